@@ -1,0 +1,273 @@
+"""One validated configuration model for a crush, with the reference study's defaults.
+
+Every value that can reach a LAMMPS deck passes through this model: numbers are
+checked for type, finiteness and range; choices are enumerations.  Unknown keys
+are refused.  Values are stored in SI units (m, Pa, kg, s); in TOML files and
+``--set`` overrides they may also be written with a unit suffix, e.g.
+``weibull_scale = "8.1 MPa"``.
+
+Defaults follow Qiu et al., Table 2 (see ``data/qiu2023.toml``); where the
+study is ambiguous the choice made here is documented next to the field and in
+the README.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import tomllib
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Any
+
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
+
+from .units import to_si
+
+#: Sieve classes of the study, in mm.
+SIZE_CLASSES: dict[str, tuple[float, float]] = {
+    "6-9": (6.0, 9.0),
+    "9-12": (9.0, 12.0),
+    "12-15": (12.0, 15.0),
+    "15-18": (15.0, 18.0),
+    "18-21": (18.0, 21.0),
+}
+
+
+def _si(dimension: str):
+    return BeforeValidator(lambda v: to_si(v, dimension))
+
+
+def _finite(v: Any) -> Any:
+    if isinstance(v, bool):
+        raise ValueError("expected a number, got a boolean")
+    if isinstance(v, (int, float)) and not math.isfinite(v):
+        raise ValueError("must be a finite number")
+    return v
+
+
+Finite = BeforeValidator(_finite)
+Pressure = Annotated[float, _si("pressure")]
+Length = Annotated[float, _si("length")]
+Speed = Annotated[float, _si("speed")]
+Density = Annotated[float, _si("density")]
+Seconds = Annotated[float, _si("time")]
+Ratio = Annotated[float, Finite]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", validate_assignment=True, frozen=False)
+
+
+class SizeClass(str, Enum):
+    c6_9 = "6-9"
+    c9_12 = "9-12"
+    c12_15 = "12-15"
+    c15_18 = "15-18"
+    c18_21 = "18-21"
+
+    @property
+    def bounds_m(self) -> tuple[float, float]:
+        lo, hi = SIZE_CLASSES[self.value]
+        return lo * 1e-3, hi * 1e-3
+
+
+class Resolution(str, Enum):
+    count = "count"  # a target number of spheres per grain, whatever its size
+    radius = "radius"  # a fixed mean sphere radius across sizes
+
+
+class Seating(str, Enum):
+    face = "face"  # rests on its most stable face, as a grain placed on a platen
+    random = "random"  # random orientation, lowest point on the platen
+
+
+class GrainConfig(Strict):
+    """Shape and size of the convex polyhedron."""
+
+    size_class: SizeClass = Field(SizeClass.c9_12, description="sieve class, mm")
+    size: Length | None = Field(
+        None, gt=1e-3, lt=0.1,
+        description="sieve size d (m); drawn uniformly within the class when omitted",
+    )
+    elongation: Ratio = Field(0.75, gt=0.2, le=1.0, description="b/a of the generating ellipsoid (Zingg)")
+    flatness: Ratio = Field(0.75, gt=0.2, le=1.0, description="c/b of the generating ellipsoid (Zingg)")
+    vertices: int = Field(30, ge=8, le=500, description="random points whose convex hull is the grain")
+    roughness: Ratio = Field(0.15, ge=0.0, lt=0.6, description="radial scatter of hull points (angularity)")
+    seating: Seating = Field(Seating.face, description="orientation on the bottom platen")
+
+
+class PackingConfig(Strict):
+    """Sphere assembly inside the polyhedron."""
+
+    resolution: Resolution = Field(Resolution.count, description="count: fixed spheres per grain; radius: fixed radius")
+    spheres: int = Field(2500, ge=50, le=200_000, description="target spheres per grain (resolution=count)")
+    sphere_radius: Length = Field(0.3e-3, gt=1e-6, lt=5e-3, description="mean sphere radius (m, resolution=radius)")
+    radius_spread: Ratio = Field(0.2, ge=0.0, le=0.5, description="radii uniform in r(1±spread)")
+    solid_fraction: Ratio = Field(0.58, ge=0.3, le=0.64, description="target packing density of the aggregate")
+    max_overlap: Ratio = Field(0.01, gt=0.0, le=0.1, description="relaxation stops when overlaps are below this × r")
+    max_iterations: int = Field(4000, ge=10, le=100_000, description="relaxation sweeps at most")
+
+
+class BondConfig(Strict):
+    """Parallel bonds and their Weibull strengths."""
+
+    gap_tolerance: Ratio = Field(0.05, ge=0.0, le=0.5, description="bond pairs with gap < tol × (ri + rj)")
+    radius_multiplier: Ratio = Field(1.0, gt=0.0, le=1.0, description="bond radius = λ min(ri, rj) (PFC λ)")
+    weibull_scale: Pressure = Field(8.1e6, gt=0.0, le=1e10, description="Φ of δ = Φ[-ln(1-U)]^(1/t), Pa")
+    weibull_shape: Ratio = Field(1.5, gt=0.0, le=50.0, description="t of δ = Φ[-ln(1-U)]^(1/t)")
+    cohesion_ratio: Ratio = Field(1.0, gt=0.0, le=10.0, description="cohesion / tensile strength of each bond")
+    strength_scale: Ratio = Field(1.0, gt=0.0, le=1e4, description="calibration factor on every bond strength")
+    strength_types: int = Field(64, ge=1, le=4096, description="quantile bins of the Weibull law (bond types)")
+    radius_types: int = Field(4, ge=1, le=64, description="bins of bond radius (bond types)")
+
+
+class MaterialConfig(Strict):
+    """Micro-parameters of Table 2 that set stiffness, friction and mass."""
+
+    effective_modulus: Pressure = Field(3.8e9, gt=0.0, le=1e12, description="E* of bonds and contacts, Pa")
+    stiffness_ratio: Ratio = Field(1.25, gt=0.0, le=100.0, description="k̄n/k̄s (Table 2: 1e10/8e9)")
+    stiffness_scale: Ratio = Field(1.0, gt=0.0, le=1e4, description="calibration factor on every stiffness")
+    density: Density = Field(2650.0, gt=0.0, le=25_000.0, description="solid density of the spheres, kg/m3")
+    friction: Ratio = Field(0.1, ge=0.0, le=10.0, description="sphere-sphere friction coefficient μ*")
+    platen_friction: Ratio = Field(0.1, ge=0.0, le=10.0, description="sphere-platen friction coefficient")
+    friction_angle: Ratio = Field(55.0, ge=0.0, lt=90.0, description="bond friction angle φ̄ (deg; PFC rule only, recorded)")
+    restitution: Ratio = Field(0.5, gt=0.0, le=1.0, description="restitution coefficient of unbonded contacts")
+
+
+class LoadingConfig(Strict):
+    """Platens, damping, time step and the stop rule."""
+
+    platen_speed: Speed = Field(0.05, gt=0.0, le=10.0, description="top platen speed, m/s")
+    density_scale: Ratio = Field(100.0, ge=1.0, le=1e6, description="mass scaling S (effective speed v·√S)")
+    local_damping: Ratio = Field(0.7, ge=0.0, lt=1.0, description="PFC local damping (fix damping/cundall)")
+    bond_damping: Ratio = Field(0.05, ge=0.0, le=1.0, description="viscous bond damping, fraction of critical")
+    timestep_factor: Ratio = Field(0.1, gt=0.0, le=0.5, description="dt = factor × sqrt(m_min / k_max)")
+    stop_drop: Ratio = Field(0.3, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
+    stop_travel: Ratio = Field(0.03, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
+    max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
+    output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
+    dump_interval: Length = Field(0.0, ge=0.0, le=1e-2, description="platen travel between dumps, m (0: no dumps)")
+
+
+class RunConfig(Strict):
+    """How the engine is launched."""
+
+    mpi_ranks: int = Field(1, ge=1, le=1024, description="MPI ranks per crush")
+    timeout: Seconds = Field(3600.0, gt=0.0, le=30 * 86400.0, description="wall-clock limit per crush, s")
+
+
+class CrushConfig(Strict):
+    """Everything that defines one crush; its hash names the run directory."""
+
+    seed: int = Field(1, ge=0, lt=2**63, description="seed of geometry, packing and strengths")
+    grain: GrainConfig = GrainConfig()
+    packing: PackingConfig = PackingConfig()
+    bonds: BondConfig = BondConfig()
+    material: MaterialConfig = MaterialConfig()
+    loading: LoadingConfig = LoadingConfig()
+    run: RunConfig = RunConfig()
+
+    @model_validator(mode="after")
+    def _check_size(self) -> "CrushConfig":
+        if self.grain.size is not None:
+            lo, hi = self.grain.size_class.bounds_m
+            if not lo <= self.grain.size <= hi:
+                raise ValueError(
+                    f"grain.size = {self.grain.size * 1e3:g} mm lies outside class "
+                    f"{self.grain.size_class.value} mm (valid range {lo * 1e3:g}-{hi * 1e3:g} mm)"
+                )
+        return self
+
+    def physics_dict(self) -> dict[str, Any]:
+        """Parameters that change the result (not how it is launched)."""
+        return self.model_dump(mode="json", exclude={"run"})
+
+    def digest(self) -> str:
+        """Stable hash of the physics parameters, used to name run directories."""
+        blob = json.dumps(self.physics_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+class ConfigError(ValueError):
+    """A configuration value is invalid; the message names the field and the valid range."""
+
+
+def _describe(err: ValidationError) -> str:
+    lines = []
+    for e in err.errors():
+        field = ".".join(str(p) for p in e["loc"]) or "(config)"
+        msg = e["msg"]
+        ctx = e.get("ctx") or {}
+        bounds = [f"{k} {v}" for k, v in ctx.items() if k in ("gt", "ge", "lt", "le")]
+        if e["type"] == "extra_forbidden":
+            msg = "unknown key"
+        elif e["type"] == "enum":
+            msg = f"invalid choice {e.get('input')!r}; valid: {ctx.get('expected', '')}"
+        if bounds and "valid range" not in msg:
+            msg += f" (valid range: {', '.join(bounds)})"
+        lines.append(f"{field}: {msg}")
+    return "invalid configuration:\n  " + "\n  ".join(lines)
+
+
+def _set_path(tree: dict, dotted: str, value: Any) -> None:
+    keys = dotted.split(".")
+    node = tree
+    for k in keys[:-1]:
+        node = node.setdefault(k, {})
+        if not isinstance(node, dict):
+            raise ConfigError(f"{dotted}: {k} is not a section")
+    node[keys[-1]] = value
+
+
+def _parse_override(item: str) -> tuple[str, Any]:
+    if "=" not in item:
+        raise ConfigError(f"--set {item!r}: expected key=value, e.g. bonds.weibull_shape=1.5")
+    key, raw = item.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:  # TOML literal (number, bool, quoted string); bare words stay strings
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def load_config(
+    path: str | Path | None = None,
+    overrides: list[str] | None = None,
+    base: dict[str, Any] | None = None,
+) -> CrushConfig:
+    """Build a validated :class:`CrushConfig` from defaults, a TOML file and ``key=value`` overrides.
+
+    Raises
+    ------
+    ConfigError
+        Naming every offending field with its valid range.
+    """
+    tree: dict[str, Any] = json.loads(json.dumps(base)) if base else {}
+    if path is not None:
+        p = Path(path)
+        try:
+            data = tomllib.loads(p.read_text())
+        except FileNotFoundError:
+            raise ConfigError(f"config file not found: {p}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+        data.pop("profile", None)  # provenance block of calibrated profiles
+        _merge(tree, data)
+    for item in overrides or []:
+        key, value = _parse_override(item)
+        _set_path(tree, key, value)
+    try:
+        return CrushConfig.model_validate(tree)
+    except ValidationError as exc:
+        raise ConfigError(_describe(exc)) from None
+
+
+def _merge(into: dict, new: dict) -> None:
+    for k, v in new.items():
+        if isinstance(v, dict) and isinstance(into.get(k), dict):
+            _merge(into[k], v)
+        else:
+            into[k] = v

@@ -1,0 +1,218 @@
+"""Render a self-contained run directory for one crush from the Jinja templates.
+
+The templates receive numbers only: the environment's ``finalize`` hook refuses
+anything that is not a finite int or float, so no string from a user (or
+anywhere else) can ever become a LAMMPS command.  File names in the deck are
+literals of the template.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import jinja2
+import numpy as np
+
+from .. import __version__
+from ..config import CrushConfig
+from ..layout import BOND_TABLE, BOND_TYPES, DATA, DECK, MANIFEST, SCHEMA, SPHERES
+from .grain import Grain, build_grain, sphere_table
+from .micro import bond_coefficients, contact_stiffness, critical_timestep
+
+
+
+def _only_numbers(value: Any) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise TypeError(f"deck templates accept numbers only, got {type(value).__name__}: {value!r}")
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if not math.isfinite(value):
+        raise ValueError(f"non-finite number {value!r} in a deck")
+    return f"{float(value):.12g}"
+
+
+_ENV = jinja2.Environment(
+    loader=jinja2.PackageLoader("crushgen", "templates"),
+    undefined=jinja2.StrictUndefined,
+    finalize=_only_numbers,
+    autoescape=False,
+    keep_trailing_newline=True,
+)
+
+
+@dataclass(frozen=True)
+class DeckParameters:
+    """Derived numbers of the deck, recorded in the manifest."""
+
+    dt: float
+    critical_dt: float
+    density_scaled: float
+    speed: float
+    z_top0: float
+    gap0: float
+    out_every: int
+    chunk: int
+    max_chunks: int
+    stop_travel: float
+    max_travel: float
+    kn_pair: float
+    kn_wall: float
+    skin: float
+    ghost_cutoff: float
+
+
+def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
+    ld = cfg.loading
+    rho = cfg.material.density * ld.density_scale
+    crit = critical_timestep(cfg.material, float(grain.radii.min()), rho)
+    dt = ld.timestep_factor * crit
+    step_travel = ld.platen_speed * dt
+    r_mean, r_max = float(grain.radii.mean()), float(grain.radii.max())
+    z_top0 = float((grain.positions[:, 2] + grain.radii).max() + 1e-3 * r_mean)
+    out_every = max(1, round(ld.output_interval / step_travel))
+    # test the stop rule every 0.25 % of the gap (in whole table intervals)
+    chunk = out_every * max(1, round(0.0025 * z_top0 / (out_every * step_travel)))
+    max_chunks = math.ceil(ld.max_travel * z_top0 / (chunk * step_travel)) + 2
+    contact = contact_stiffness(cfg.material, r_mean)
+    skin = 0.3 * r_mean
+    return DeckParameters(
+        dt=dt,
+        critical_dt=crit,
+        density_scaled=rho,
+        speed=ld.platen_speed,
+        z_top0=z_top0,
+        gap0=z_top0,
+        out_every=out_every,
+        chunk=chunk,
+        max_chunks=max_chunks,
+        stop_travel=ld.stop_travel * z_top0,
+        max_travel=ld.max_travel * z_top0,
+        kn_pair=contact.kn_pair,
+        kn_wall=contact.kn_wall,
+        skin=skin,
+        ghost_cutoff=4.0 * r_max * (1.0 + cfg.bonds.gap_tolerance) + skin,
+    )
+
+
+def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str, str]:
+    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+    contact = contact_stiffness(cfg.material, float(grain.radii.mean()))
+    ld = cfg.loading
+    dump_every = 0
+    if ld.dump_interval > 0:
+        dump_every = max(1, round(ld.dump_interval / (p.speed * p.dt)))
+    deck = _ENV.get_template("in.crush.j2").render(
+        ghost_cutoff=p.ghost_cutoff,
+        skin=p.skin,
+        out_every=p.out_every,
+        bond_types=coeffs.to_dict("records"),
+        kn_pair=contact.kn_pair,
+        kt_pair=contact.kt_pair,
+        kn_wall=contact.kn_wall,
+        kt_wall=contact.kt_wall,
+        restitution=cfg.material.restitution,
+        friction=cfg.material.friction,
+        platen_friction=cfg.material.platen_friction,
+        local_damping=ld.local_damping,
+        speed=p.speed,
+        z_top0=p.z_top0,
+        n_bonds=grain.n_bonds,
+        dt=p.dt,
+        thermo_every=p.chunk,
+        dump_every=dump_every,
+        max_travel=p.max_travel,
+        stop_travel=p.stop_travel,
+        stop_drop=ld.stop_drop,
+        chunk=p.chunk,
+        max_chunks=p.max_chunks,
+    )
+    x, r = grain.positions, grain.radii
+    span = float(np.ptp(x[:, :2], axis=0).max()) + 2 * float(r.max())
+    centre = x[:, :2].mean(axis=0)
+    atoms = zip(range(1, grain.n_spheres + 1), (2 * r).tolist(), *x.T.tolist())
+    b = grain.bonds.bonds
+    data = _ENV.get_template("grain.data.j2").render(
+        n_atoms=grain.n_spheres,
+        n_bonds=grain.n_bonds,
+        n_bond_types=len(grain.bonds.types),
+        xlo=centre[0] - 2.5 * span, xhi=centre[0] + 2.5 * span,
+        ylo=centre[1] - 2.5 * span, yhi=centre[1] + 2.5 * span,
+        zlo=-0.5 * p.gap0, zhi=1.5 * p.gap0,
+        density=p.density_scaled,
+        atoms=atoms,
+        bonds=zip(b["bond"].tolist(), b["type"].tolist(), b["id1"].tolist(), b["id2"].tolist()),
+    )
+    return {DECK: deck, DATA: data}
+
+
+def _versions() -> dict[str, str]:
+    import jinja2 as j
+    import scipy
+
+    return {"crushgen": __version__, "numpy": np.__version__, "scipy": scipy.__version__, "jinja2": j.__version__}
+
+
+def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
+    """Write deck, data file, bond tables and manifest into ``path`` atomically."""
+    p = deck_parameters(grain, cfg)
+    files = _render_files(grain, cfg, p)
+    path = Path(path)
+    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    for name, text in files.items():
+        (tmp / name).write_text(text)
+    grain.bonds.bonds.to_csv(tmp / BOND_TABLE, index=False, float_format="%.9g")
+    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+    grain.bonds.types.merge(coeffs, on="type").to_csv(tmp / BOND_TYPES, index=False, float_format="%.9g")
+    sphere_table(grain).to_csv(tmp / SPHERES, index=False, float_format="%.9g")
+    manifest = {
+        "schema": SCHEMA,
+        "crushgen_version": __version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "digest": cfg.digest(),
+        "seed": cfg.seed,
+        "size_class": cfg.grain.size_class.value,
+        "config": cfg.model_dump(mode="json"),
+        "grain": grain.summary(),
+        "deck": asdict(p),
+        "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
+        "versions": _versions(),
+        "files": sorted([*files, BOND_TABLE, BOND_TYPES, SPHERES]),
+    }
+    (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+    if path.exists():
+        shutil.rmtree(path)
+    os.replace(tmp, path)
+    return path
+
+
+def run_dir_name(cfg: CrushConfig) -> str:
+    return f"crush-{cfg.grain.size_class.value}-seed{cfg.seed}-{cfg.digest()[:10]}"
+
+
+def render(cfg: CrushConfig, out_root: str | Path) -> Path:
+    """Generate the grain of ``cfg`` and write its run directory under ``out_root``.
+
+    The directory is named by the configuration's hash; an existing directory
+    with a complete manifest for the same hash is reused as it is.
+    """
+    root = Path(out_root)
+    path = root / run_dir_name(cfg)
+    manifest = path / MANIFEST
+    if manifest.exists():
+        try:
+            if json.loads(manifest.read_text()).get("digest") == cfg.digest():
+                return path
+        except (OSError, json.JSONDecodeError):
+            pass
+    root.mkdir(parents=True, exist_ok=True)
+    return write_run_dir(build_grain(cfg), cfg, path)

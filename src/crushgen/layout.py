@@ -1,0 +1,45 @@
+"""The run directory contract: file names every floor agrees on, and the manifest reader.
+
+A run directory holds everything a later step needs (deck, data, bond table,
+manifest, LAMMPS outputs), so any step can be rerun alone, on this machine or
+on files copied from a cluster.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+MANIFEST = "crushgen.json"
+DECK = "in.crush"
+DATA = "grain.data"
+BOND_TABLE = "bonds.csv"
+BOND_TYPES = "bond_types.csv"
+SPHERES = "spheres.csv"
+LOG = "log.lammps"
+SCREEN = "screen.txt"
+PLATEN_TABLE = "platen.txt"
+BREAKS = "breaks.txt"
+RESULT = "result.json"
+ATOM_DUMP = "dump.atoms"
+BOND_DUMP = "dump.bonds"
+
+#: Manifest schema this version writes and reads.
+SCHEMA = 1
+
+
+def read_manifest(run_dir: str | Path) -> dict:
+    """The manifest of ``run_dir``; a clear error when it is missing or from a newer crushgen."""
+    path = Path(run_dir) / MANIFEST
+    if not path.exists():
+        raise FileNotFoundError(f"{run_dir}: no {MANIFEST}; not a crushgen run directory")
+    try:
+        manifest = json.loads(path.read_text())
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: corrupt manifest ({exc})") from None
+    if int(manifest.get("schema", 0)) > SCHEMA:
+        raise ValueError(
+            f"{path}: manifest schema {manifest.get('schema')} was written by a newer crushgen "
+            f"({manifest.get('crushgen_version')}); this one reads schema {SCHEMA}"
+        )
+    return manifest

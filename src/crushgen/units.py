@@ -1,0 +1,62 @@
+"""Physical quantities with optional unit suffixes, converted to SI.
+
+Configuration values may be given as plain numbers (SI units) or as strings
+such as ``"8.1 MPa"``, ``"0.3 mm"`` or ``"1 mm/min"``.  Only the suffixes
+listed in :data:`UNITS` for the field's dimension are accepted, so that a
+length can never be given in pascals.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+#: Accepted suffixes per dimension, with their factor to SI.
+UNITS: dict[str, dict[str, float]] = {
+    "pressure": {"Pa": 1.0, "kPa": 1e3, "MPa": 1e6, "GPa": 1e9},
+    "length": {"m": 1.0, "mm": 1e-3, "um": 1e-6, "µm": 1e-6},
+    "speed": {"m/s": 1.0, "mm/s": 1e-3, "mm/min": 1e-3 / 60.0, "m/min": 1.0 / 60.0},
+    "density": {"kg/m3": 1.0, "kg/m^3": 1.0, "g/cm3": 1e3, "g/cm^3": 1e3},
+    "time": {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0},
+}
+
+_NUMBER_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S*)\s*$")
+
+
+def to_si(value: object, dimension: str) -> float:
+    """Convert ``value`` (number, or string with a unit suffix) to SI.
+
+    Raises
+    ------
+    ValueError
+        If the value is not a finite number or carries an unknown suffix;
+        the message lists the valid suffixes.
+    """
+    table = UNITS[dimension]
+    if isinstance(value, bool):
+        raise ValueError(f"expected a number ({dimension}), got a boolean")
+    if isinstance(value, (int, float)):
+        number, factor = float(value), 1.0
+    elif isinstance(value, str):
+        match = _NUMBER_UNIT.match(value)
+        if not match:
+            raise ValueError(
+                f"cannot read {value!r} as a {dimension}; write a number in SI units "
+                f"or a number followed by one of {', '.join(table)}"
+            )
+        number = float(match.group(1))
+        suffix = match.group(2)
+        if suffix == "":
+            factor = 1.0
+        elif suffix in table:
+            factor = table[suffix]
+        else:
+            raise ValueError(
+                f"unknown unit {suffix!r} for a {dimension}; valid units: {', '.join(table)}"
+            )
+    else:
+        raise ValueError(f"expected a number ({dimension}), got {type(value).__name__}")
+    result = number * factor
+    if not math.isfinite(result):
+        raise ValueError(f"{dimension} must be finite, got {value!r}")
+    return result
