@@ -1,0 +1,177 @@
+"""crushgen command line: one function per command, each calling one library function."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .config import SIZE_CLASSES, ConfigError, CrushConfig, load_config
+
+app = typer.Typer(
+    add_completion=False,
+    no_args_is_help=True,
+    help="DEM crushing of single rock grains (LAMMPS BPM) with Weibull bond strength. All quantities in SI units "
+    "unless a unit is written (e.g. --set bonds.weibull_scale='8.1 MPa').",
+)
+console = Console()
+err = Console(stderr=True)
+
+SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
+SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
+LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
+
+
+def _fail(message: str, code: int = 2) -> None:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(code)
+
+
+def _config(size: Optional[str], seed: Optional[int], config: Optional[Path], overrides: list[str]) -> CrushConfig:
+    extra = list(overrides or [])
+    if size is not None:
+        if size not in SIZE_CLASSES:
+            _fail(f"--size {size!r}: unknown sieve class; valid: {', '.join(SIZE_CLASSES)}")
+        extra.insert(0, f'grain.size_class="{size}"')
+    if seed is not None:
+        extra.insert(0, f"seed={seed}")
+    try:
+        return load_config(config, extra)
+    except ConfigError as exc:
+        _fail(str(exc))
+    raise AssertionError  # unreachable
+
+
+def _engine(lmp: Optional[str]):
+    from .runs.engine import EngineNotFound, find_engine
+
+    try:
+        return find_engine(lmp)
+    except EngineNotFound as exc:
+        _fail(str(exc), code=3)
+
+
+def _print_result(row: dict) -> None:
+    t = Table(show_header=False, box=None)
+    fmt = [
+        ("crushing strength σ = F/d²", f"{row['sigma'] / 1e6:.3f} MPa  (d = platen gap {row['d_gap'] * 1e3:.3f} mm)"),
+        ("σ with nominal size", f"{row['sigma_nominal'] / 1e6:.3f} MPa  (d = {row['d_nominal'] * 1e3:.3f} mm)"),
+        ("peak force F", f"{row['peak_force']:.2f} N at {row['travel_at_peak'] * 1e3:.4f} mm travel"),
+        ("spheres / bonds", f"{row['spheres']} / {row['bonds']}"),
+        ("damage at peak p", f"{row['p_peak']:.4f}  (p_w {row['p_w_peak']:.4f}, p_h {row['p_h_peak']:.4f}, Ψ {row['psi_peak']})"),
+        ("broken bonds peak / end", f"{row['broken_peak']} / {row['broken_end']}"),
+        ("steps", f"{row['steps']}"),
+        ("wall time", f"{row.get('wall_time', float('nan')):.1f} s"),
+        ("engine", f"{row.get('engine', {}).get('version', '?')} ({row.get('engine', {}).get('path', '?')})"),
+        ("run directory", row["run_dir"]),
+    ]
+    for k, v in fmt:
+        t.add_row(k, v)
+    console.print(t)
+
+
+@app.command()
+def render(
+    size: Optional[str] = typer.Option(None, help=SIZE_HELP),
+    seed: Optional[int] = typer.Option(None, help="seed of geometry, packing and bond strengths"),
+    out: Path = typer.Option(Path("runs"), help="root folder; the run directory inside is named by the parameters' hash"),
+    config: Optional[Path] = typer.Option(None, help="TOML configuration file (see `crushgen show-config`)"),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+) -> None:
+    """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
+    from .generator.deck import render as render_dir
+
+    cfg = _config(size, seed, config, set_)
+    path = render_dir(cfg, out)
+    manifest = json.loads((path / "crushgen.json").read_text())
+    g = manifest["grain"]
+    console.print(
+        f"{path}\n  {g['spheres']} spheres, {g['bonds']} bonds, porosity {g['porosity']:.3f}, "
+        f"coordination {g['coordination']:.2f}, gap {manifest['deck']['gap0'] * 1e3:.3f} mm, "
+        f"dt {manifest['deck']['dt']:.3e} s"
+    )
+
+
+@app.command()
+def run(
+    run_dir: Path = typer.Argument(..., help="a run directory written by `crushgen render`"),
+    lmp: Optional[str] = typer.Option(None, help=LMP_HELP),
+    ranks: Optional[int] = typer.Option(None, min=1, help="MPI ranks (default: run.mpi_ranks of the manifest)"),
+    json_out: bool = typer.Option(False, "--json", help="print the result as JSON"),
+) -> None:
+    """Run LAMMPS on a rendered run directory and print the crush's result."""
+    from .runs.launch import LammpsError, run_lammps
+
+    if not (run_dir / "crushgen.json").exists():
+        _fail(f"{run_dir}: not a crushgen run directory (no crushgen.json)")
+    try:
+        row = run_lammps(run_dir, _engine(lmp), ranks)
+    except LammpsError as exc:
+        _fail(str(exc), code=4)
+    console.print_json(json.dumps(row)) if json_out else _print_result(row)
+
+
+@app.command()
+def crush(
+    size: Optional[str] = typer.Option(None, help=SIZE_HELP),
+    seed: Optional[int] = typer.Option(None, help="seed of geometry, packing and bond strengths"),
+    out: Path = typer.Option(Path("runs"), help="root folder of run directories"),
+    config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    lmp: Optional[str] = typer.Option(None, help=LMP_HELP),
+    json_out: bool = typer.Option(False, "--json", help="print the result as JSON"),
+) -> None:
+    """Render, run and summarise one crush: σ (MPa), F (N), d, spheres, bonds, p, Ψ, wall time."""
+    from .generator.deck import render as render_dir
+    from .runs.launch import LammpsError, run_lammps
+
+    cfg = _config(size, seed, config, set_)
+    engine = _engine(lmp)
+    path = render_dir(cfg, out)
+    try:
+        row = run_lammps(path, engine)
+    except LammpsError as exc:
+        _fail(str(exc), code=4)
+    console.print_json(json.dumps(row)) if json_out else _print_result(row)
+
+
+@app.command()
+def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
+    """Say which LAMMPS crushgen uses, and which required styles each candidate lacks."""
+    from .runs.engine import ENV_VAR, REQUIRED_STYLES, EngineNotFound, candidates, find_engine, inspect
+
+    t = Table(title="LAMMPS candidates")
+    for col in ("origin", "path", "version", "status"):
+        t.add_column(col)
+    for e in candidates(lmp):
+        inspect(e)
+        status = "[green]usable[/]" if e.usable else f"[red]{e.error or 'lacks ' + ', '.join(e.missing)}[/]"
+        t.add_row(e.origin, str(e.path), e.version or "?", status)
+    console.print(t)
+    need = "; ".join(f"{k.lower()}: {', '.join(v)}" for k, v in REQUIRED_STYLES.items())
+    console.print(f"required styles — {need}", highlight=False)
+    try:
+        chosen = find_engine(lmp)
+    except EngineNotFound as exc:
+        _fail(str(exc), code=3)
+    extra = f" (LD_LIBRARY_PATH += {chosen.env['LD_LIBRARY_PATH']})" if chosen.env.get("LD_LIBRARY_PATH") else ""
+    console.print(f"crushgen uses: [bold]{chosen.path}[/] — {chosen.version}{extra}")
+    console.print(f"override with --lmp PATH or {ENV_VAR}=PATH")
+
+
+@app.command("show-config")
+def show_config(
+    config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+) -> None:
+    """Print the full validated configuration (defaults of the reference study, SI units) as JSON."""
+    cfg = _config(None, None, config, set_)
+    console.print_json(cfg.model_dump_json())
+
+
+def main() -> None:  # pragma: no cover
+    app()

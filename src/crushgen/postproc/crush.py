@@ -1,0 +1,117 @@
+"""From a run directory's raw output to the measured quantities of one crush.
+
+* peak force F: the largest top-platen force in the platen table (what a load
+  cell under the top platen records);
+* crushing strength σ = F/d² (the study's Eq. 14), with d the platen gap at
+  first contact (``sigma``) and, for comparison, with the nominal sieve size
+  (``sigma_nominal``);
+* bond-break records joined with the bond table (each broken bond's strength,
+  step, platen travel);
+* damage ratios up to the peak, as the study defines them: p = broken/total,
+  p_w = broken weak/total, p_h = broken strong/total (weak: strength below the
+  Weibull scale Φ), Ψ = p_w/p_h; the per-kind fractions (broken weak / weak)
+  are reported as ``weak_fraction_broken`` and ``strong_fraction_broken``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
+from .tables import log_value, read_breaks, read_platen_table
+
+
+def force_displacement(run_dir: str | Path) -> pd.DataFrame:
+    """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke."""
+    return read_platen_table(Path(run_dir) / PLATEN_TABLE)
+
+
+def bond_breaks(run_dir: str | Path, manifest: dict | None = None) -> pd.DataFrame:
+    """Every broken bond with its strength, the step it broke and the platen travel then."""
+    run_dir = Path(run_dir)
+    manifest = manifest or read_manifest(run_dir)
+    breaks = read_breaks(run_dir / BREAKS)
+    bonds = pd.read_csv(run_dir / BOND_TABLE)
+    joined = breaks.merge(bonds, on=["id1", "id2"], how="left", validate="one_to_one")
+    if joined["bond"].isna().any():
+        raise ValueError(f"{run_dir}: {int(joined['bond'].isna().sum())} broken bond(s) are not in {BOND_TABLE}")
+    deck = manifest["deck"]
+    joined["time"] = joined["step"] * deck["dt"]
+    joined["travel"] = joined["time"] * deck["speed"]
+    joined["weak"] = joined["tensile_strength"] < manifest["weak_strong_threshold"]
+    return joined
+
+
+def damage_ratios(breaks: pd.DataFrame, bonds: pd.DataFrame, threshold: float) -> dict[str, float]:
+    """p, p_w, p_h, Ψ of the study for the breaks given (e.g. those before the peak)."""
+    total = len(bonds)
+    weak_total = int((bonds["tensile_strength"] < threshold).sum())
+    weak = int((breaks["tensile_strength"] < threshold).sum())
+    strong = len(breaks) - weak
+    return {
+        "broken": len(breaks),
+        "p": len(breaks) / total,
+        "p_w": weak / total,
+        "p_h": strong / total,
+        "psi": weak / strong if strong else math.inf if weak else math.nan,
+        "weak_fraction_broken": weak / weak_total if weak_total else math.nan,
+        "strong_fraction_broken": strong / (total - weak_total) if total > weak_total else math.nan,
+    }
+
+
+def _finite_or_none(x: float) -> float | None:
+    return float(x) if math.isfinite(x) else None
+
+
+def summarise(run_dir: str | Path) -> dict:
+    """The result row of one crush (a halted run yields what it has, with ``complete = False``)."""
+    run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)
+    table = force_displacement(run_dir)
+    if table.empty:
+        raise ValueError(f"{run_dir}: the platen table has no rows")
+    bonds = pd.read_csv(run_dir / BOND_TABLE)
+    breaks = bond_breaks(run_dir, manifest)
+    i_peak = int(table["F_top"].to_numpy().argmax())
+    peak = table.iloc[i_peak]
+    threshold = manifest["weak_strong_threshold"]
+    at_peak = damage_ratios(breaks[breaks["step"] <= peak["step"]], bonds, threshold)
+    at_end = damage_ratios(breaks, bonds, threshold)
+    gap0 = manifest["deck"]["gap0"]
+    d_nominal = manifest["grain"]["sieve_size"]
+    log_text = (run_dir / LOG).read_text(errors="replace") if (run_dir / LOG).exists() else ""
+    complete = "CRUSHGEN_DONE" in log_text
+    if not complete:
+        warnings.warn(f"{run_dir}: the run did not finish; results cover the part that ran", stacklevel=2)
+    row = {
+        "run_dir": str(run_dir),
+        "digest": manifest["digest"],
+        "seed": manifest["seed"],
+        "size_class": manifest["size_class"],
+        "d_nominal": d_nominal,
+        "d_gap": gap0,
+        "spheres": manifest["grain"]["spheres"],
+        "bonds": manifest["grain"]["bonds"],
+        "porosity": manifest["grain"]["porosity"],
+        "coordination": manifest["grain"]["coordination"],
+        "peak_force": float(peak["F_top"]),
+        "peak_force_bottom": float(table["F_bottom"].max()),
+        "travel_at_peak": float(peak["travel"]),
+        "step_at_peak": int(peak["step"]),
+        "steps": int(table["step"].iloc[-1]),
+        "final_travel": float(table["travel"].iloc[-1]),
+        "sigma": float(peak["F_top"]) / gap0**2,
+        "sigma_nominal": float(peak["F_top"]) / d_nominal**2,
+        "complete": complete,
+        "lammps_wall_time": log_value(log_text, "Total wall time:"),
+    }
+    row.update({f"{k}_peak": _finite_or_none(v) for k, v in at_peak.items()})
+    row.update({f"{k}_end": _finite_or_none(v) for k, v in at_end.items()})
+    row["broken_peak"] = int(at_peak["broken"])
+    row["broken_end"] = int(at_end["broken"])
+    return row
