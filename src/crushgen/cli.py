@@ -149,7 +149,9 @@ def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
         t.add_column(col)
     for e in candidates(lmp):
         inspect(e)
-        status = "[green]usable[/]" if e.usable else f"[red]{e.error or 'lacks ' + ', '.join(e.missing)}[/]"
+        lacks = [f"no {pkg} package" for pkg in ("BPM", "GRANULAR") if e.packages and pkg not in e.packages]
+        reason = e.error or "; ".join([*lacks, "lacks " + ", ".join(e.missing)])
+        status = "[green]usable[/]" if e.usable else f"[red]{reason}[/]"
         t.add_row(e.origin, str(e.path), e.version or "?", status)
     console.print(t)
     need = "; ".join(f"{k.lower()}: {', '.join(v)}" for k, v in REQUIRED_STYLES.items())

@@ -29,6 +29,8 @@ from .micro import bond_coefficients, contact_stiffness, critical_timestep
 
 
 def _only_numbers(value: Any) -> Any:
+    if isinstance(value, jinja2.Undefined):
+        str(value)  # StrictUndefined raises UndefinedError naming the missing value
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise TypeError(f"deck templates accept numbers only, got {type(value).__name__}: {value!r}")
     if isinstance(value, (int, np.integer)):

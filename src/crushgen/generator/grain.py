@@ -26,6 +26,7 @@ class Grain:
     bonds: BondTable
     packing: Packing
     rattlers: int  # spheres dropped because no bond tied them to the grain
+    radius_factor: float  # radii shrink that removed the last overlaps (<= 1)
 
     @property
     def n_spheres(self) -> int:
@@ -58,6 +59,7 @@ class Grain:
             "mean_radius": float(self.radii.mean()),
             "packing_iterations": self.packing.iterations,
             "max_overlap": self.packing.max_overlap,
+            "radius_factor": self.radius_factor,
         }
 
 
@@ -81,11 +83,12 @@ def build_grain(cfg: CrushConfig) -> Grain:
     # bonds take their reference state at the first step, but a bonded overlap
     # would turn into a contact force the moment its bond breaks and release
     # energy that the loading never put in (a cascade of spurious breaks).
-    r = r * contact_free_factor(x, r, pairs)
+    factor = contact_free_factor(x, r, pairs)
+    r = r * factor
     x = x.copy()
     x[:, 2] -= (x[:, 2] - r).min()  # rest on the bottom platen
     table = build_bond_table(x, r, pairs, cfg.bonds, rng["strength"])
-    return Grain(poly, x, r, table, packing, int((~keep).sum()))
+    return Grain(poly, x, r, table, packing, int((~keep).sum()), factor)
 
 
 def contact_free_factor(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> float:

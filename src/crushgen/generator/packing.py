@@ -107,6 +107,7 @@ def pack_spheres(poly: Polyhedron, cfg: PackingConfig, rng: np.random.Generator)
         x += _push_walls(x, r, poly)
         if it >= grow and worst < cfg.max_overlap:
             break
-    # a final wall projection: no sphere may cross the boundary
-    x += _push_walls(x, final, poly)
+    # final wall projections (a corner needs a few): no sphere may cross the boundary
+    for _ in range(5):
+        x += _push_walls(x, final, poly)
     return Packing(x, final, it, float(worst), volume)

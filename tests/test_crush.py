@@ -1,0 +1,129 @@
+"""Real LAMMPS crushes of a small grain: the physics the pipeline must show."""
+
+import json
+import os
+import signal
+import threading
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from crushgen.generator.deck import render
+from crushgen.layout import BREAKS, DECK, PLATEN_TABLE, RESULT
+from crushgen.postproc.crush import bond_breaks, force_displacement
+from crushgen.runs.launch import LammpsError, run_lammps
+
+from .conftest import small_config
+
+pytestmark = pytest.mark.lammps
+
+
+def test_force_rises_to_a_peak_then_drops(small_crush):
+    run_dir, row = small_crush
+    t = force_displacement(run_dir)
+    i = int(t.F_top.to_numpy().argmax())
+    assert row["peak_force"] > 100.0  # newtons: a real load, not noise
+    assert 0 < i < len(t) - 1
+    # loading before the peak: the force at a quarter of the peak travel is well below the peak
+    assert t.F_top.iloc[: max(1, i // 4)].max() < 0.8 * row["peak_force"]
+    # and it has dropped well below the peak when the stop rule ended the run
+    assert t.F_top.iloc[-5:].max() < 0.6 * row["peak_force"]
+    assert row["complete"]
+    # the bottom platen carries the load too (near quasi-static)
+    assert row["peak_force_bottom"] > 0.6 * row["peak_force"]
+
+
+def test_parsed_peak_equals_raw_table_maximum(small_crush):
+    run_dir, row = small_crush
+    raw = np.loadtxt(run_dir / PLATEN_TABLE, skiprows=1)
+    assert row["peak_force"] == raw[:, 4].max()
+    assert row["sigma"] == pytest.approx(raw[:, 4].max() / raw[0, 3] ** 2, rel=1e-6)
+
+
+def test_bonds_break_and_their_count_grows(small_crush):
+    run_dir, row = small_crush
+    t = force_displacement(run_dir)
+    assert row["broken_end"] > 0 and row["broken_peak"] > 0
+    assert (np.diff(t.broken.to_numpy()) >= 0).all()
+    assert t.broken.iloc[-1] > t.broken.iloc[len(t) // 4]
+    # every break recorded per bond, joined with its strength
+    breaks = bond_breaks(run_dir)
+    assert len(breaks) == t.broken.iloc[-1]
+    assert breaks.tensile_strength.notna().all() and (breaks.tensile_strength > 0).all()
+    # weak bonds break preferentially: broken bonds are weaker than the average bond
+    bonds = pd.read_csv(run_dir / "bonds.csv")
+    assert breaks.tensile_strength.mean() < bonds.tensile_strength.mean()
+    # damage ratios add up as in the study's Eq. 19
+    assert row["p_peak"] == pytest.approx(row["p_w_peak"] + row["p_h_peak"])
+    assert row["psi_peak"] == pytest.approx(row["p_w_peak"] / row["p_h_peak"])
+
+
+def test_same_seed_gives_the_same_strength(small_crush, tmp_path, engine):
+    _, row = small_crush
+    again = run_lammps(render(small_config(), tmp_path), engine)
+    assert again["sigma"] == row["sigma"]
+    assert again["broken_end"] == row["broken_end"]
+
+
+def test_finished_run_is_not_rerun(small_crush, engine):
+    run_dir, row = small_crush
+    before = (run_dir / RESULT).stat().st_mtime_ns
+    assert run_lammps(run_dir, engine)["sigma"] == row["sigma"]
+    assert (run_dir / RESULT).stat().st_mtime_ns == before
+
+
+def test_lammps_error_is_reported_with_the_log(tmp_path, engine):
+    run_dir = render(small_config(seed=8), tmp_path)
+    deck = (run_dir / DECK).read_text().replace("pair_style      granular", "pair_style      no_such_style")
+    (run_dir / DECK).write_text(deck)
+    with pytest.raises(LammpsError) as info:
+        run_lammps(run_dir, engine)
+    msg = str(info.value)
+    assert "ERROR" in msg and "no_such_style" in msg
+    assert "last lines of the log" in msg
+    assert not (run_dir / RESULT).exists()
+
+
+def test_timeout_stops_lammps(tmp_path, engine):
+    run_dir = render(small_config(seed=9), tmp_path)
+    with pytest.raises(LammpsError, match="wall-clock limit"):
+        run_lammps(run_dir, engine, timeout=1.0)
+    assert not (run_dir / RESULT).exists()
+
+
+def test_killed_lammps_is_reported_not_hidden(tmp_path, engine):
+    run_dir = render(small_config(seed=10), tmp_path)
+
+    def kill_when_started():
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            for pid in os.listdir("/proc"):
+                if not pid.isdigit():
+                    continue
+                try:
+                    cwd = os.readlink(f"/proc/{pid}/cwd")
+                    cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+                except OSError:
+                    continue
+                if cwd == str(run_dir) and b"lmp" in cmd:
+                    os.kill(int(pid), signal.SIGKILL)
+                    return
+            time.sleep(0.05)
+
+    killer = threading.Thread(target=kill_when_started)
+    killer.start()
+    with pytest.raises(LammpsError, match="killed by signal 9"):
+        run_lammps(run_dir, engine)
+    killer.join()
+    assert not (run_dir / RESULT).exists()
+
+
+def test_result_json_is_complete(small_crush):
+    run_dir, row = small_crush
+    saved = json.loads((run_dir / RESULT).read_text())
+    for key in ("sigma", "peak_force", "d_gap", "d_nominal", "spheres", "bonds", "p_peak", "psi_peak", "engine", "seed"):
+        assert key in saved
+    assert saved["engine"]["version"]
+    assert (run_dir / BREAKS).exists()

@@ -1,0 +1,110 @@
+"""Geometry, packing, bonds and the Weibull bond table of a grain."""
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from crushgen.config import load_config
+from crushgen.generator.bonds import quantile_bins, weibull_strength
+from crushgen.generator.geometry import make_polyhedron
+from crushgen.generator.grain import build_grain
+
+from .conftest import small_config
+
+
+@pytest.fixture(scope="module")
+def grain():
+    return build_grain(small_config())
+
+
+def test_polyhedron_is_seeded_and_sized():
+    cfg = load_config(overrides=['grain.size_class="12-15"'])
+    a = make_polyhedron(cfg.grain, np.random.default_rng(5))
+    b = make_polyhedron(cfg.grain, np.random.default_rng(5))
+    c = make_polyhedron(cfg.grain, np.random.default_rng(6))
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    assert not np.array_equal(a.vertices, c.vertices)
+    assert 12e-3 <= a.sieve_size <= 15e-3
+    assert a.vertices[:, 2].min() == pytest.approx(0.0, abs=1e-12)
+    # the hull is convex: every vertex lies inside or on every face plane
+    assert a.signed_distance(a.vertices).max() < 1e-12
+    # elongated and flat: the three extents differ, the height is the smallest
+    ext = np.sort(a.extent)
+    assert ext[0] < ext[2]
+
+
+def test_packing_is_inside_dense_and_overlap_free(grain):
+    x, r = grain.positions, grain.radii
+    # every packed sphere lies inside the polyhedron
+    pack = grain.packing
+    assert (grain.polyhedron.signed_distance(pack.positions) + pack.radii).max() < 1e-6 * r.mean()
+    # relaxation leaves overlaps of a few per cent at most; shrinking radii removes them
+    assert pack.max_overlap < 0.03 and grain.radius_factor > 0.98
+    assert 0.30 < grain.packing.porosity < 0.50
+    b = grain.bonds.bonds
+    i, j = b.id1.to_numpy() - 1, b.id2.to_numpy() - 1
+    gap = np.linalg.norm(x[i] - x[j], axis=1) - (r[i] + r[j])
+    assert gap.min() >= 0.0  # no bonded overlap: nothing to release when a bond breaks
+    assert 4.0 < grain.coordination < 9.0
+    assert grain.n_spheres >= 240
+
+
+def test_default_resolution_gives_at_least_2500_spheres():
+    cfg = load_config(overrides=["seed=3"])
+    from crushgen.generator.packing import sphere_count_and_radius
+
+    poly = make_polyhedron(cfg.grain, np.random.default_rng(3))
+    n, r = sphere_count_and_radius(cfg.packing, poly.volume)
+    assert n >= 2500
+    cfg_r = load_config(overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.2 mm"'])
+    n_r, r_r = sphere_count_and_radius(cfg_r.packing, poly.volume)
+    assert r_r == 2e-4 and n_r > n  # fixed radius: a grain of this size holds more spheres
+
+
+def test_same_seed_same_grain_and_strength_change_keeps_geometry():
+    a = build_grain(small_config(seed=11))
+    b = build_grain(small_config(seed=11))
+    c = build_grain(small_config("bonds.strength_scale=5", seed=11))
+    np.testing.assert_array_equal(a.positions, b.positions)
+    np.testing.assert_array_equal(a.positions, c.positions)  # common random numbers
+    np.testing.assert_allclose(c.bonds.bonds.strength_drawn, a.bonds.bonds.strength_drawn / 4.0)
+
+
+def test_eq13_matches_scipy_weibull():
+    u = np.linspace(0.01, 0.99, 50)
+    expected = stats.weibull_min.ppf(u, 1.5, scale=8.1e6)
+    np.testing.assert_allclose(weibull_strength(u, 8.1e6, 1.5), expected, rtol=1e-12)
+
+
+def weibull_fit(values):
+    shape, _, scale = stats.weibull_min.fit(values, floc=0)
+    return shape, scale
+
+
+def test_binned_strengths_fit_the_continuous_weibull_within_2_percent():
+    u = np.random.default_rng(0).random(100_000)
+    shape_c, scale_c = weibull_fit(weibull_strength(u, 8.1e6, 1.5))
+    k = load_config().bonds.strength_types
+    binned = weibull_strength((np.arange(k) + 0.5) / k, 8.1e6, 1.5)[quantile_bins(u, k)]
+    shape_b, scale_b = weibull_fit(binned)
+    assert shape_b == pytest.approx(shape_c, rel=0.02)
+    assert scale_b == pytest.approx(scale_c, rel=0.02)
+    # and the check has teeth: 8 bins are too coarse
+    coarse = weibull_strength((np.arange(8) + 0.5) / 8, 8.1e6, 1.5)[quantile_bins(u, 8)]
+    assert weibull_fit(coarse)[0] != pytest.approx(shape_c, rel=0.02)
+
+
+def test_bond_table_of_a_grain_fits_phi_and_t():
+    g = build_grain(load_config(overrides=["seed=2", "packing.spheres=1500", 'grain.size_class="6-9"']))
+    b = g.bonds.bonds
+    shape, scale = weibull_fit(b.strength_drawn)
+    n = len(b)
+    assert n > 4000
+    assert shape == pytest.approx(1.5, rel=4 / np.sqrt(n) * 3)
+    assert scale == pytest.approx(8.1e6, rel=0.05)
+    assert set(b.columns) >= {"id1", "id2", "type", "radius", "tensile_strength", "cohesion"}
+    assert (b.id1 < b.id2).all()
+    # each bond's type row holds its applied strength and radius bin
+    t = g.bonds.types.set_index("type").loc[b.type]
+    np.testing.assert_allclose(t.tensile_strength.to_numpy(), b.tensile_strength.to_numpy())
+    assert np.abs(t.radius.to_numpy() / b.radius.to_numpy() - 1).max() < 0.25
