@@ -140,6 +140,71 @@ def crush(
 
 
 @app.command()
+def sweep(
+    sizes: str = typer.Option(",".join(SIZE_CLASSES), help="comma-separated sieve classes (mm)"),
+    grains: Optional[int] = typer.Option(None, min=1, help="grains per class (default 35; 8 with --quick)"),
+    seed: int = typer.Option(1, help="campaign seed: grain i of class c always gets the same grain"),
+    out: Path = typer.Option(Path("sweep"), help="sweep directory (resumes if it exists)"),
+    config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    quick: bool = typer.Option(False, help="a small campaign: 8 grains per class at 400 spheres (minutes)"),
+    workers: int = typer.Option(2, min=1, help="concurrent crushes on the local Dask cluster"),
+    scheduler: Optional[str] = typer.Option(None, help="address of an existing Dask scheduler, e.g. tcp://10.0.0.1:8786"),
+    slurm: bool = typer.Option(False, help="run on a SLURM cluster through dask-jobqueue"),
+    queue: Optional[str] = typer.Option(None, help="SLURM partition (with --slurm)"),
+    account: Optional[str] = typer.Option(None, help="SLURM account (with --slurm)"),
+    walltime: str = typer.Option("04:00:00", help="SLURM job wall time (with --slurm)"),
+    jobs: int = typer.Option(4, min=1, help="SLURM jobs to start (with --slurm)"),
+    cores: int = typer.Option(1, min=1, help="cores per SLURM job (with --slurm)"),
+    memory: str = typer.Option("2GB", help="memory per SLURM job (with --slurm)"),
+) -> None:
+    """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+    from .runs.sweep import QUICK, SweepLocked, SweepSpec, run_sweep
+
+    overrides = list(set_)
+    if quick:
+        overrides = [*QUICK["overrides"], *overrides]
+        grains = grains or QUICK["grains"]
+    spec = SweepSpec(
+        sizes=[s.strip() for s in sizes.split(",") if s.strip()],
+        grains=grains or 35,
+        seed=seed,
+        overrides=overrides,
+        config_file=str(config) if config else None,
+    )
+    try:
+        spec.validate()
+    except ConfigError as exc:
+        _fail(str(exc))
+    _engine(None)  # a missing engine is reported before any cluster starts
+    slurm_opts = None
+    if slurm:
+        slurm_opts = {"queue": queue, "account": account, "walltime": walltime, "cores": cores,
+                      "memory": memory, "processes": 1, "jobs": jobs}
+    bar = Progress(
+        TextColumn("[bold]crushes"), BarColumn(), MofNCompleteColumn(),
+        TextColumn("failed {task.fields[failed]} · running {task.fields[running]}"),
+        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+    )
+    task = bar.add_task("sweep", total=None, failed=0, running=0)
+
+    def show(p) -> None:
+        bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running)
+
+    try:
+        with bar:
+            table = run_sweep(out, spec, workers=workers, scheduler=scheduler, slurm=slurm_opts, on_progress=show)
+    except (SweepLocked, ConfigError) as exc:
+        _fail(str(exc))
+    console.print(f"{len(table)} crushes in {out / 'results.parquet'}")
+    if len(table):
+        summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
+        console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
+
+
+@app.command()
 def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
     """Say which LAMMPS crushgen uses, and which required styles each candidate lacks."""
     from .runs.engine import ENV_VAR, REQUIRED_STYLES, EngineNotFound, candidates, find_engine, inspect

@@ -15,7 +15,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from ..layout import DECK, LOG, RESULT, SCREEN, read_manifest
+from ..layout import ATOM_DUMP, BOND_DUMP, BREAKS, DECK, LOG, PLATEN_TABLE, RESULT, SCREEN, read_manifest
 from ..postproc.crush import summarise
 from .engine import Engine, find_engine, mpiexec
 
@@ -48,6 +48,21 @@ def _error_line(run_dir: Path) -> str | None:
     return None
 
 
+#: files a run writes; cleared before a (re)run so no stale output survives
+OUTPUTS = (LOG, SCREEN, PLATEN_TABLE, BREAKS, ATOM_DUMP, BOND_DUMP)
+
+
+def _die_with_parent() -> None:
+    """In the child: ask Linux to kill LAMMPS if the process that launched it dies (no orphans)."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except OSError:
+        pass
+    os.setsid()  # own process group, so a timeout stops mpiexec and its ranks together
+
+
 def command(engine: Engine, ranks: int) -> list[str]:
     base = [str(engine.path), "-in", DECK, "-log", LOG, "-screen", SCREEN, "-nocite"]
     if ranks > 1:
@@ -74,6 +89,8 @@ def run_lammps(
     run_cfg = manifest["config"]["run"]
     ranks = ranks or int(run_cfg["mpi_ranks"])
     timeout = timeout or float(run_cfg["timeout"])
+    for name in OUTPUTS:
+        (run_dir / name).unlink(missing_ok=True)
     start = time.monotonic()
     proc = subprocess.Popen(
         command(engine, ranks),
@@ -82,7 +99,7 @@ def run_lammps(
         stdin=subprocess.DEVNULL,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
-        start_new_session=True,  # so a timeout can stop mpiexec and its ranks together
+        preexec_fn=_die_with_parent,
     )
     try:
         _, stderr = proc.communicate(timeout=timeout)
