@@ -1,0 +1,138 @@
+"""Campaigns on Dask: two local workers, resume after a kill -9, lock, retry, refusal of a changed definition."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from crushgen.config import ConfigError
+from crushgen.runs.sweep import RESULTS, SweepLocked, SweepSpec, read_results, run_sweep, sweep_lock
+
+pytestmark = pytest.mark.lammps
+
+#: tiny, strong grains: a few seconds of LAMMPS each
+TINY = ["packing.spheres=150", "bonds.strength_scale=20"]
+
+
+def tiny_spec(grains: int = 2, sizes=("6-9", "9-12"), extra=()) -> SweepSpec:
+    return SweepSpec(sizes=list(sizes), grains=grains, seed=3, overrides=[*TINY, *extra])
+
+
+def result_times(root: Path) -> dict[str, float]:
+    """Modification time of each finished run's result.json (a rerun would change it)."""
+    return {p.parent.name: p.stat().st_mtime_ns for p in (root / "runs").glob("*/result.json")}
+
+
+@pytest.fixture(scope="module")
+def finished_sweep(tmp_path_factory):
+    root = tmp_path_factory.mktemp("sweep")
+    seen = []
+    table = run_sweep(root, tiny_spec(), workers=2, on_progress=lambda p: seen.append((p.done, p.failed)))
+    return root, table, seen
+
+
+def test_two_workers_crush_every_grain(finished_sweep):
+    root, table, seen = finished_sweep
+    assert len(table) == 4
+    assert table["digest"].is_unique
+    assert sorted(table["size_class"]) == ["6-9", "6-9", "9-12", "9-12"]
+    assert (table["sigma"] > 1e6).all()  # every grain reached a real peak (> 1 MPa at strength x20)
+    assert (table["broken_end"] > 0).all()
+    assert seen[-1] == (4, 0)
+    on_disk = read_results(root)
+    assert on_disk["digest"].tolist() == table["digest"].tolist()
+    # different grains: the seeds of a class differ and so do their strengths
+    assert table.groupby("size_class")["seed"].nunique().tolist() == [2, 2]
+    assert table["sigma"].nunique() == 4
+
+
+def test_rerun_resumes_without_crushing_again(finished_sweep):
+    root, table, _ = finished_sweep
+    before = result_times(root)
+    again = run_sweep(root, tiny_spec(), workers=2)
+    assert result_times(root) == before
+    assert sorted(again["digest"]) == sorted(table["digest"])
+
+
+def test_changed_definition_is_refused(finished_sweep):
+    root, _, _ = finished_sweep
+    with pytest.raises(ConfigError, match="another definition"):
+        run_sweep(root, tiny_spec(grains=3), workers=1)
+
+
+def test_second_sweep_on_the_same_directory_is_refused(tmp_path):
+    with sweep_lock(tmp_path):
+        with pytest.raises(SweepLocked, match="another sweep is running"):
+            run_sweep(tmp_path, tiny_spec(grains=1), workers=1)
+    assert not (tmp_path / RESULTS).exists()
+
+
+def test_failed_crush_is_recorded_and_the_sweep_goes_on(tmp_path):
+    # a wall-clock limit no crush can meet: every crush times out, twice
+    table = run_sweep(tmp_path, tiny_spec(grains=1, sizes=("6-9",), extra=["run.timeout=0.05"]), workers=1)
+    assert table.empty
+    failures = pd.read_parquet(tmp_path / "failures.parquet")
+    assert len(failures) == 1
+    assert "timeout" in failures["error"].iloc[0].lower() or "wall" in failures["error"].iloc[0].lower()
+
+
+def test_bad_class_is_refused_before_anything_runs(tmp_path):
+    with pytest.raises(ConfigError, match="unknown sieve class.*valid: 6-9"):
+        run_sweep(tmp_path / "s", SweepSpec(sizes=["5-7"], grains=1))
+    assert not (tmp_path / "s").exists()
+
+
+def _sweep_command(root: Path, grains: int) -> list[str]:
+    sets = [x for o in TINY for x in ("--set", o)]
+    return [sys.executable, "-c", "from crushgen.cli import app; app()", "sweep", "--sizes", "6-9,9-12",
+            "--grains", str(grains), "--seed", "5", "--out", str(root), "--workers", "2", *sets]
+
+
+def _rows(root: Path) -> int:
+    try:
+        return len(pd.read_parquet(root / RESULTS))
+    except (FileNotFoundError, OSError):
+        return 0
+
+
+@pytest.mark.parametrize("kill_after_rows", [0, 2])
+def test_sweep_killed_with_sigkill_resumes_without_loss(tmp_path, kill_after_rows):
+    """A real sweep process (and its Dask workers and LAMMPS runs) is killed -9, then started again."""
+    root = tmp_path / "sweep"
+    grains = 3
+    proc = subprocess.Popen(_sweep_command(root, grains), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            start_new_session=True)
+    deadline = time.monotonic() + 300
+    # kill_after_rows = 0: kill as soon as a crush is running (no row yet); else after that many rows
+    while time.monotonic() < deadline and proc.poll() is None:
+        if kill_after_rows == 0 and list((root / "runs").glob("*/log.lammps")):
+            break
+        if kill_after_rows and _rows(root) >= kill_after_rows:
+            break
+        time.sleep(0.1)
+    assert proc.poll() is None, f"the sweep ended before the kill: {proc.stderr.read().decode()[-2000:]}"
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    time.sleep(0.5)
+    rows_at_kill = _rows(root)  # the table is readable right after the kill
+    assert rows_at_kill >= kill_after_rows
+    finished = result_times(root)
+    assert len(finished) < 2 * grains, "the kill came too late to test anything"
+
+    done = subprocess.run(_sweep_command(root, grains), capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+    table = pd.read_parquet(root / RESULTS)
+    assert len(table) == 2 * grains
+    assert table["digest"].is_unique
+    after = result_times(root)
+    # nothing that had finished before the kill was crushed again
+    assert {k: after[k] for k in finished} == finished
+    assert json.loads((root / "sweep.json").read_text())["grains"] == grains
