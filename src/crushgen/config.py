@@ -233,12 +233,54 @@ def _parse_override(item: str) -> tuple[str, Any]:
     return key, value
 
 
+def overrides_tree(overrides: list[str]) -> dict[str, Any]:
+    """``["bonds.strength_scale=20", ...]`` as a nested dict (the shape of a TOML config file)."""
+    tree: dict[str, Any] = {}
+    for item in overrides:
+        key, value = _parse_override(item)
+        _set_path(tree, key, value)
+    return tree
+
+
+#: calibrated profiles shipped with crushgen (``--profile NAME``)
+PROFILE_DIR = Path(__file__).parent / "profiles"
+
+
+def shipped_profiles() -> list[str]:
+    return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+
+
+def profile_path(name: str | Path) -> Path:
+    """A profile given by name (shipped) or by path; a clear error listing the shipped ones."""
+    p = Path(name)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    shipped = PROFILE_DIR / f"{name}.toml"
+    if shipped.exists():
+        return shipped
+    raise ConfigError(f"--profile {name!s}: no such profile file or shipped profile; shipped: {', '.join(shipped_profiles()) or 'none'}")
+
+
+def _read_toml(p: Path) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(p.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"config file not found: {p}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    data.pop("profile", None)  # provenance block of calibrated profiles
+    return data
+
+
 def load_config(
     path: str | Path | None = None,
     overrides: list[str] | None = None,
     base: dict[str, Any] | None = None,
+    profile: str | Path | None = None,
 ) -> CrushConfig:
-    """Build a validated :class:`CrushConfig` from defaults, a TOML file and ``key=value`` overrides.
+    """Build a validated :class:`CrushConfig` from defaults, a profile, a TOML file and ``key=value`` overrides.
+
+    Later sources win: defaults < ``base`` < ``profile`` < ``path`` < ``overrides``.
 
     Raises
     ------
@@ -246,19 +288,11 @@ def load_config(
         Naming every offending field with its valid range.
     """
     tree: dict[str, Any] = json.loads(json.dumps(base)) if base else {}
+    if profile is not None:
+        _merge(tree, _read_toml(profile_path(profile)))
     if path is not None:
-        p = Path(path)
-        try:
-            data = tomllib.loads(p.read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"config file not found: {p}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-        data.pop("profile", None)  # provenance block of calibrated profiles
-        _merge(tree, data)
-    for item in overrides or []:
-        key, value = _parse_override(item)
-        _set_path(tree, key, value)
+        _merge(tree, _read_toml(Path(path)))
+    _merge(tree, overrides_tree(overrides or []))
     try:
         return CrushConfig.model_validate(tree)
     except ValidationError as exc:

@@ -93,10 +93,15 @@ def _validate(strengths) -> np.ndarray:
     x = np.asarray(strengths, dtype=float).ravel()
     bad = ~np.isfinite(x)
     if bad.any():
-        raise ValueError(f"strengths contain {bad.sum()} non-finite value(s) {x[bad].tolist()} at index {np.flatnonzero(bad).tolist()}")
+        raise ValueError(
+            f"strengths contain {bad.sum()} non-finite value(s) {x[bad].tolist()} at index {np.flatnonzero(bad).tolist()}"
+        )
     bad = x <= 0
     if bad.any():
-        raise ValueError(f"strengths must be positive; got {bad.sum()} value(s) <= 0: {x[bad].tolist()} at index {np.flatnonzero(bad).tolist()}")
+        raise ValueError(
+            f"strengths must be positive; got {bad.sum()} value(s) <= 0: {x[bad].tolist()}"
+            f" at index {np.flatnonzero(bad).tolist()}"
+        )
     if x.size < MIN_STRENGTHS:
         raise ValueError(f"a Weibull fit needs at least {MIN_STRENGTHS} strengths, got {x.size}")
     return x
@@ -181,10 +186,14 @@ def linear_fit(strengths, estimator: str = "rank") -> WeibullFit:
     with np.errstate(divide="ignore"):
         yv = np.log(np.log(1.0 / ps))
     keep = np.isfinite(yv)
-    if np.ptp(xv[keep], initial=0.0) == 0:
-        raise ValueError("fewer than 2 distinct strengths remain once the Ps = 1 point is dropped; use estimator='median' or 'mean'")
+    if keep.sum() < 2 or np.ptp(xv[keep]) == 0:
+        raise ValueError(
+            "fewer than 2 distinct strengths remain once the Ps = 1 point is dropped; use estimator='median' or 'mean'"
+        )
     m, b, r2 = _line(xv[keep], yv[keep])
-    return WeibullFit(m=m, sigma0=float(np.exp(-b / m)), r2=r2, n=sigma.size, method=f"linear/{estimator}", n_fit=int(keep.sum()))
+    return WeibullFit(
+        m=m, sigma0=float(np.exp(-b / m)), r2=r2, n=sigma.size, method=f"linear/{estimator}", n_fit=int(keep.sum())
+    )
 
 
 # --------------------------------------------------------------------------- MLE
@@ -236,7 +245,8 @@ def _mle_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     mean_lx = lx.mean(axis=1)
     y = lx - mean_lx[:, None]
     flat = np.ptp(y, axis=1) == 0
-    y_safe = np.where(flat[:, None], np.linspace(-1.0, 1.0, x.shape[1]), y)  # placeholder, result discarded
+    # rows without spread have no finite root: solve a placeholder, discard the result
+    y_safe = np.where(flat[:, None], np.linspace(-1.0, 1.0, x.shape[1]), y)
     m = _solve_shape(y_safe)
     # σ0 = (mean x^m)^(1/m), in logs
     log_s0 = mean_lx + (special.logsumexp(m[:, None] * y_safe, axis=1) - np.log(x.shape[1])) / m
@@ -277,7 +287,8 @@ def _bootstrap(x: np.ndarray, n_boot: int, ci: float, seed) -> tuple[tuple, tupl
     m, s0 = _mle_rows(x[rng.integers(0, x.size, size=(n_boot, x.size))])
     flat = int(np.isnan(m).sum())
     if flat:
-        warnings.warn(f"{flat} of {n_boot} bootstrap resamples had all strengths equal and were skipped", DroppedValues, stacklevel=3)
+        msg = f"{flat} of {n_boot} bootstrap resamples had all strengths equal and were skipped"
+        warnings.warn(msg, DroppedValues, stacklevel=3)
     return _percentile_ci(m, ci), _percentile_ci(s0, ci)
 
 
@@ -312,7 +323,10 @@ def mle_fit(strengths, n_boot: int = 2000, ci: float = 0.95, seed=0) -> WeibullF
     m_ci = s0_ci = None
     if n_boot > 0:
         m_ci, s0_ci = _bootstrap(x, int(n_boot), ci, seed)
-    return WeibullFit(m=float(m), sigma0=float(s0), r2=np.nan, n=x.size, method="mle", n_fit=x.size, m_ci=m_ci, sigma0_ci=s0_ci, ci=ci if m_ci else None)
+    return WeibullFit(
+        m=float(m), sigma0=float(s0), r2=np.nan, n=x.size, method="mle", n_fit=x.size,
+        m_ci=m_ci, sigma0_ci=s0_ci, ci=ci if m_ci else None,
+    )
 
 
 # -------------------------------------------------------------------- size effect
@@ -365,14 +379,16 @@ def _positive_vector(name: str, v, n: int | None = None) -> np.ndarray:
         raise ValueError(f"{name} has {a.size} value(s), expected {n} (one per size class)")
     bad = ~(np.isfinite(a) & (a > 0))
     if bad.any():
-        raise ValueError(f"{name} must be finite and positive; bad value(s) {a[bad].tolist()} at index {np.flatnonzero(bad).tolist()}")
+        raise ValueError(
+            f"{name} must be finite and positive; bad value(s) {a[bad].tolist()} at index {np.flatnonzero(bad).tolist()}"
+        )
     return a
 
 
 def _interval_array(name: str, v, n: int) -> np.ndarray:
     a = np.asarray(v, dtype=float)
     if a.shape != (n, 2):
-        raise ValueError(f"{name} must hold one (low, high) pair per size class, shape ({n}, 2); got shape {a.shape}")
+        raise ValueError(f"{name} must hold one (low, high) pair per size class, shape ({n}, 2); got {a.shape}")
     _positive_vector(name, a)
     if np.any(a[:, 1] < a[:, 0]):
         raise ValueError(f"{name}: every interval needs low <= high")
@@ -437,7 +453,10 @@ def size_effect(d, sigma0, sigma0_ci=None, m=None, m_ci=None, n_boot: int = 2000
     n = s0.size
     dd = _positive_vector("d", d, n)
     if n < 2 or np.ptp(dd) == 0:
-        raise ValueError(f"a size effect needs at least 2 size classes of different d, got {n} class(es) with {np.unique(dd).size} distinct d")
+        raise ValueError(
+            f"a size effect needs at least 2 size classes of different d, got {n} class(es)"
+            f" with {np.unique(dd).size} distinct d"
+        )
     ld, ls = np.log(dd), np.log(s0)
     slope, intercept, r2 = _line(ld, ls)
     rng = np.random.default_rng(seed)
@@ -453,8 +472,8 @@ def size_effect(d, sigma0, sigma0_ci=None, m=None, m_ci=None, n_boot: int = 2000
             draws = _lognormal_draws(rng, mm, _interval_array("m_ci", m_ci, n), n_boot, ci)
             aw_ci = _percentile_ci(3.0 / draws.mean(axis=1), ci)
     return SizeEffect(
-        alpha=-slope, alpha_ci=_t_interval(ld, ls, slope, intercept, ci), alpha_ci_boot=boot, A=float(np.exp(intercept)),
-        r2=r2, n=n, m_mean=m_mean, alpha_weibull=aw, alpha_weibull_ci=aw_ci, ci=ci,
+        alpha=-slope, alpha_ci=_t_interval(ld, ls, slope, intercept, ci), alpha_ci_boot=boot,
+        A=float(np.exp(intercept)), r2=r2, n=n, m_mean=m_mean, alpha_weibull=aw, alpha_weibull_ci=aw_ci, ci=ci,
     )
 
 
@@ -499,7 +518,8 @@ def _finite_pairs(sigma, psi) -> tuple[np.ndarray, np.ndarray, int]:
     keep = np.isfinite(s) & np.isfinite(p)
     dropped = int((~keep).sum())
     if dropped:
-        warnings.warn(f"eq23_fit: dropped {dropped} of {s.size} point(s) with non-finite sigma or psi", DroppedValues, stacklevel=3)
+        msg = f"eq23_fit: dropped {dropped} of {s.size} point(s) with non-finite sigma or psi"
+        warnings.warn(msg, DroppedValues, stacklevel=3)
     s, p = s[keep], p[keep]
     if np.any(p < 0):
         raise ValueError(f"psi = p_w/p_h cannot be negative; got {p[p < 0].tolist()}")
@@ -531,7 +551,10 @@ def eq23_fit(sigma, psi) -> Eq23Fit:
     ss_tot = np.sum((s - s.mean()) ** 2)
     r2 = 1.0 - np.sum(resid**2) / ss_tot if ss_tot > 0 else np.nan
     se = np.sqrt(np.diag(pcov))
-    return Eq23Fit(k1=float(popt[0]), k3=float(popt[1]), k1_se=float(se[0]), k3_se=float(se[1]), r2=float(r2), n=s.size, n_dropped=dropped)
+    return Eq23Fit(
+        k1=float(popt[0]), k3=float(popt[1]), k1_se=float(se[0]), k3_se=float(se[1]),
+        r2=float(r2), n=s.size, n_dropped=dropped,
+    )
 
 
 # -------------------------------------------------------------------- class table
@@ -578,7 +601,9 @@ def _class_row(label, values: np.ndarray, n_boot: int, seed) -> dict:
     return row
 
 
-def class_table(results: pd.DataFrame, strength: str = "sigma", by: str = "size_class", n_boot: int = 2000, seed: int = 0) -> pd.DataFrame:
+def class_table(
+    results: pd.DataFrame, strength: str = "sigma", by: str = "size_class", n_boot: int = 2000, seed: int = 0
+) -> pd.DataFrame:
     """Per-class Weibull statistics of a results table (the study's Table 3).
 
     Parameters
@@ -613,4 +638,5 @@ def class_table(results: pd.DataFrame, strength: str = "sigma", by: str = "size_
     for label in _class_order(list(groups)):
         seq = np.random.SeedSequence([seed, zlib.crc32(str(label).encode())])
         rows.append(_class_row(label, groups[label], n_boot, seq))
-    return pd.DataFrame(rows, columns=["size_class", "n", "n_invalid", "mean_mpa", "sd_mpa", *_FIT_COLUMNS, "note"]).rename(columns={"size_class": by})
+    columns = ["size_class", "n", "n_invalid", "mean_mpa", "sd_mpa", *_FIT_COLUMNS, "note"]
+    return pd.DataFrame(rows, columns=columns).rename(columns={"size_class": by})

@@ -52,6 +52,18 @@ class SweepSpec:
     seed: int = 1
     overrides: list[str] = field(default_factory=list)
     config_file: str | None = None
+    #: a calibrated profile's configuration (copied in, so the sweep stays the same if the profile changes)
+    profile: str | None = None
+    base: dict = field(default_factory=dict)
+
+    @classmethod
+    def with_profile(cls, profile: str | None, **kw) -> "SweepSpec":
+        from ..config import _read_toml, profile_path
+
+        if profile is None:
+            return cls(**kw)
+        path = profile_path(profile)
+        return cls(profile=str(profile), base=_read_toml(path), **kw)
 
     def validate(self) -> None:
         bad = [s for s in self.sizes if s not in SIZE_CLASSES]
@@ -74,7 +86,7 @@ class SweepSpec:
         for size in self.sizes:
             for i in range(self.grains):
                 extra = [f'grain.size_class="{size}"', f"seed={self.grain_seed(size, i)}", *self.overrides]
-                out.append((size, i, load_config(self.config_file, extra)))
+                out.append((size, i, load_config(self.config_file, extra, base=self.base)))
         return out
 
 

@@ -1,0 +1,55 @@
+"""Calibrated parameter sets saved as named TOML profiles.
+
+A profile is an ordinary crushgen configuration file (the sections of
+``crushgen show-config``) plus a ``[profile]`` block that records where its
+numbers came from: the target, the fitted classes, seeds, resolution, engine,
+the fitted values with their uncertainty, and the held-out predictions.
+``crushgen crush/sweep --profile NAME`` loads it as the base configuration.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from pathlib import Path
+from typing import Any
+
+import tomli_w
+
+from ..config import overrides_tree
+from .fit import CalibrationResult
+
+
+def profile_document(result: CalibrationResult, engine: dict[str, str], name: str) -> dict[str, Any]:
+    tree = overrides_tree([*result.base_overrides, *(f"{p['key']}={p['value']!r}" for p in result.params.values())])
+    provenance: dict[str, Any] = {
+        "name": name,
+        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "target": result.target,
+        "fit_classes": result.fit_classes,
+        "grains_per_class": result.grains,
+        "campaign_seed": result.seed,
+        "engine": engine.get("version", "?"),
+        "engine_path": engine.get("path", "?"),
+        "chi2": result.chi2,
+        "dof": result.dof,
+        "crushes": result.crushes,
+        "wall_time_s": round(result.wall_time, 1),
+        "fitted": {k: {"value": v["value"], "ci95": v["ci95"], "sd_log": v["sd_log"]} for k, v in result.params.items()},
+    }
+    if result.predictions:
+        provenance["held_out"] = [
+            {k: v for k, v in p.items() if k != "sweep_dir" and v is not None} for p in result.predictions
+        ]
+    return {"profile": provenance, **tree}
+
+
+def write_profile(result: CalibrationResult, engine: dict[str, str], path: str | Path, name: str) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(
+        "# crushgen calibrated profile: a configuration file with its provenance in [profile]\n"
+        + tomli_w.dumps(profile_document(result, engine, name))
+    )
+    tmp.replace(path)
+    return path

@@ -1,0 +1,72 @@
+"""A tiny real calibration: recover two parameters from a synthetic target made by crushgen itself."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from crushgen.calibrate import Calibration, load_target
+from crushgen.calibrate.targets import ClassStats, from_results
+from crushgen.config import ConfigError, load_config
+from crushgen.runs.sweep import SweepSpec, run_sweep
+
+pytestmark = pytest.mark.lammps
+
+TINY = ["packing.spheres=120"]
+TRUE = {"strength_scale": 20.0, "stiffness_scale": 1.0}
+
+
+def test_recovers_strength_and_stiffness_scales(tmp_path):
+    # the synthetic "laboratory": other grains (seed 11) crushed at the true parameters
+    spec = SweepSpec(sizes=["6-9"], grains=8, seed=11,
+                     overrides=[*TINY, *(f"{k.replace('strength', 'bonds.strength').replace('stiffness', 'material.stiffness')}={v}" for k, v in TRUE.items())])
+    lab = run_sweep(tmp_path / "lab", spec, workers=2)
+    target = from_results(lab, name="synthetic")
+    assert target.classes["6-9"].travel is not None
+
+    cal = Calibration(target, tmp_path / "cal", ["strength_scale", "stiffness_scale"], grains=8, seed=1, on_event=print,
+                      base_overrides=[*TINY, "bonds.strength_scale=8", "material.stiffness_scale=2.5"])
+    result = cal.fit(max_evals=8)
+    print(result.params, result.chi2, result.crushes)
+    for name, true in TRUE.items():
+        p = result.params[name]
+        lo, hi = p["ci95"]
+        assert p["sd_log"] > 0
+        # recovered within the reported uncertainty, and that uncertainty is informative (< factor 2)
+        assert lo <= true <= hi, f"{name}: fitted {p['value']:.3g} (95 % CI {lo:.3g}-{hi:.3g}), true {true}"
+        assert hi / lo < 4.0
+    # started a factor 2.5 off in both: the fit really moved
+    assert abs(math.log(result.params["strength_scale"]["value"] / 8)) > 0.4
+    assert result.crushes >= 8 * 3
+
+
+def test_study_target_and_errors():
+    target = load_target("qiu2023")
+    assert target.classes["9-12"] == ClassStats(n=35, sigma0=33.68e6, m=2.93)
+    # asymptotic MLE errors: se(ln σ0) = 1.053/(m sqrt n), se(m) = 0.78 m / sqrt n
+    assert target.classes["9-12"].se_ln_sigma0() == pytest.approx(1.0531 / (2.93 * math.sqrt(35)), rel=1e-3)
+    assert target.classes["9-12"].se_m() == pytest.approx(0.7797 * 2.93 / math.sqrt(35), rel=1e-3)
+    assert load_target("qiu2023:simulation").classes["6-9"].sigma0 == 39.82e6
+    with pytest.raises(ValueError, match="unknown target 'foo'; valid: qiu2023"):
+        load_target("foo")
+    with pytest.raises(ValueError, match="no class 5-7"):
+        target.restrict(["5-7"])
+    with pytest.raises(ConfigError, match="unknown parameter.*valid: strength_scale"):
+        Calibration(target, "/tmp/x", ["youngs"])
+
+
+def test_profile_round_trip(tmp_path):
+    from crushgen.calibrate.fit import CalibrationResult
+    from crushgen.calibrate.profile import write_profile
+
+    result = CalibrationResult(
+        target="qiu2023", fit_classes=["9-12"], chi2=1.0, dof=1, grains=8, seed=1,
+        params={"strength_scale": {"value": 23.5, "sd_log": 0.05, "ci95": [21.3, 25.9], "key": "bonds.strength_scale"}},
+        base_overrides=["packing.spheres=400"],
+    )
+    path = write_profile(result, {"version": "test"}, tmp_path / "p.toml", "p")
+    cfg = load_config(profile=path, overrides=["seed=3"])
+    assert cfg.bonds.strength_scale == 23.5 and cfg.packing.spheres == 400 and cfg.seed == 3
+    with pytest.raises(ConfigError, match="no such profile"):
+        load_config(profile="nonexistent")
