@@ -10,7 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
-from .config import SIZE_CLASSES, ConfigError, CrushConfig, load_config
+from .config import SIZE_CLASSES, ConfigError, CrushConfig, load_config, shipped_profiles
 
 app = typer.Typer(
     add_completion=False,
@@ -23,6 +23,7 @@ err = Console(stderr=True)
 
 SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
 SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
+PROFILE_HELP = "calibrated parameter profile: a shipped name (e.g. qiu2023-basalt) or a TOML path; --config and --set apply on top"
 LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
 
 
@@ -31,7 +32,9 @@ def _fail(message: str, code: int = 2) -> None:
     raise typer.Exit(code)
 
 
-def _config(size: Optional[str], seed: Optional[int], config: Optional[Path], overrides: list[str]) -> CrushConfig:
+def _config(
+    size: Optional[str], seed: Optional[int], config: Optional[Path], overrides: list[str], profile: Optional[str] = None
+) -> CrushConfig:
     extra = list(overrides or [])
     if size is not None:
         if size not in SIZE_CLASSES:
@@ -40,7 +43,7 @@ def _config(size: Optional[str], seed: Optional[int], config: Optional[Path], ov
     if seed is not None:
         extra.insert(0, f"seed={seed}")
     try:
-        return load_config(config, extra)
+        return load_config(config, extra, profile=profile)
     except ConfigError as exc:
         _fail(str(exc))
     raise AssertionError  # unreachable
@@ -81,11 +84,12 @@ def render(
     out: Path = typer.Option(Path("runs"), help="root folder; the run directory inside is named by the parameters' hash"),
     config: Optional[Path] = typer.Option(None, help="TOML configuration file (see `crushgen show-config`)"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
 ) -> None:
     """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
     from .generator.deck import render as render_dir
 
-    cfg = _config(size, seed, config, set_)
+    cfg = _config(size, seed, config, set_, profile)
     path = render_dir(cfg, out)
     manifest = json.loads((path / "crushgen.json").read_text())
     g = manifest["grain"]
@@ -124,12 +128,13 @@ def crush(
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     lmp: Optional[str] = typer.Option(None, help=LMP_HELP),
     json_out: bool = typer.Option(False, "--json", help="print the result as JSON"),
+    profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
 ) -> None:
     """Render, run and summarise one crush: σ (MPa), F (N), d, spheres, bonds, p, Ψ, wall time."""
     from .generator.deck import render as render_dir
     from .runs.launch import LammpsError, run_lammps
 
-    cfg = _config(size, seed, config, set_)
+    cfg = _config(size, seed, config, set_, profile)
     engine = _engine(lmp)
     path = render_dir(cfg, out)
     try:
@@ -147,7 +152,9 @@ def sweep(
     out: Path = typer.Option(Path("sweep"), help="sweep directory (resumes if it exists)"),
     config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
-    quick: bool = typer.Option(False, help="a small campaign: 8 grains per class at 400 spheres (minutes)"),
+    quick: bool = typer.Option(False, help="a small campaign: 8 grains per class at 400 spheres, with the "
+                               "profile calibrated at that resolution (minutes)"),
+    profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
     workers: int = typer.Option(2, min=1, help="concurrent crushes on the local Dask cluster"),
     scheduler: Optional[str] = typer.Option(None, help="address of an existing Dask scheduler, e.g. tcp://10.0.0.1:8786"),
     slurm: bool = typer.Option(False, help="run on a SLURM cluster through dask-jobqueue"),
@@ -167,14 +174,17 @@ def sweep(
     if quick:
         overrides = [*QUICK["overrides"], *overrides]
         grains = grains or QUICK["grains"]
-    spec = SweepSpec(
-        sizes=[s.strip() for s in sizes.split(",") if s.strip()],
-        grains=grains or 35,
-        seed=seed,
-        overrides=overrides,
-        config_file=str(config) if config else None,
-    )
+        if profile is None and QUICK["profile"] in shipped_profiles():
+            profile = QUICK["profile"]  # calibrated at the quick resolution
     try:
+        spec = SweepSpec.with_profile(
+            profile,
+            sizes=[s.strip() for s in sizes.split(",") if s.strip()],
+            grains=grains or 35,
+            seed=seed,
+            overrides=overrides,
+            config_file=str(config) if config else None,
+        )
         spec.validate()
     except ConfigError as exc:
         _fail(str(exc))
@@ -185,7 +195,7 @@ def sweep(
                       "memory": memory, "processes": 1, "jobs": jobs}
     bar = Progress(
         TextColumn("[bold]crushes"), BarColumn(), MofNCompleteColumn(),
-        TextColumn("failed {task.fields[failed]} · running {task.fields[running]}"),
+        TextColumn("failed {task.fields[failed]} · in progress or queued {task.fields[running]}"),
         TimeElapsedColumn(), TimeRemainingColumn(), console=console,
     )
     task = bar.add_task("sweep", total=None, failed=0, running=0)
@@ -202,6 +212,53 @@ def sweep(
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
+
+
+@app.command()
+def calibrate(
+    target: str = typer.Option("qiu2023", help="qiu2023 (experiment), qiu2023:simulation, or a per-grain CSV (size_class, sigma_mpa)"),
+    classes: str = typer.Option("9-12", help="comma-separated classes to fit; the target's other classes are predicted"),
+    params: str = typer.Option("strength_scale", help="comma-separated parameters: strength_scale, stiffness_scale, "
+                               "cohesion_ratio, radius_multiplier, weibull_shape"),
+    grains: int = typer.Option(8, min=3, help="grains per class in every candidate's campaign (the same grains each time)"),
+    seed: int = typer.Option(1, help="campaign seed (common random numbers)"),
+    out: Path = typer.Option(Path("calibration"), help="work folder: one cached campaign per candidate (resumes)"),
+    config: Optional[Path] = typer.Option(None, help="TOML configuration file (the starting point)"),
+    set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    profile: Optional[str] = typer.Option(None, help="start from this profile"),
+    save: Path = typer.Option(Path("profiles/calibrated.toml"), help="where to write the calibrated profile"),
+    max_evals: int = typer.Option(10, min=2, help="campaigns at most during the fit"),
+    predict: bool = typer.Option(True, help="crush the held-out classes with the fitted parameters"),
+    workers: int = typer.Option(2, min=1, help="concurrent crushes"),
+) -> None:
+    """Fit micro-parameters to a target's σ0 (and m, travel at peak) on some classes; predict the others."""
+    from .calibrate import Calibration, load_target
+    from .calibrate.profile import write_profile
+
+    fit_classes = [c.strip() for c in classes.split(",") if c.strip()]
+    try:
+        full = load_target(target)
+        fit_target = full.restrict(fit_classes)
+        cal = Calibration(fit_target, out, [p.strip() for p in params.split(",") if p.strip()], grains=grains,
+                          seed=seed, base_overrides=list(set_), config_file=str(config) if config else None,
+                          profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False))
+    except (ConfigError, ValueError) as exc:
+        _fail(str(exc))
+    engine = _engine(None)
+    result = cal.fit(max_evals=max_evals)
+    held_out = [c for c in full.classes if c not in fit_classes] if predict else []
+    cal.predict(result, full, held_out)
+    path = write_profile(result, {"version": engine.version, "path": str(engine.path)}, save, save.stem)
+    (out / "calibration.json").write_text(result.to_json())
+    for name, p in result.params.items():
+        console.print(f"{name} = {p['value']:.4g}  (95 % CI {p['ci95'][0]:.4g}-{p['ci95'][1]:.4g})")
+    for pr in result.predictions:
+        console.print(
+            f"{pr['size_class']}: predicted σ0 {pr['sigma0_sim_mpa']:.2f} MPa "
+            f"({pr['sigma0_sim_ci'][0]:.2f}-{pr['sigma0_sim_ci'][1]:.2f}), m {pr['m_sim']:.2f}; "
+            f"target σ0 {pr.get('sigma0_target_mpa', float('nan')):.2f}, m {pr.get('m_target', float('nan')):.2f}"
+        )
+    console.print(f"{result.crushes} crushes, {result.wall_time:.0f} s; profile {path}; details {out / 'calibration.json'}")
 
 
 @app.command()

@@ -38,7 +38,7 @@ SPEC = "sweep.json"
 LOCK = ".lock"
 
 #: A quick campaign that finishes in minutes on a laptop: what the README's main job runs.
-QUICK = {"grains": 8, "overrides": ["packing.spheres=400"]}
+QUICK = {"grains": 8, "overrides": ["packing.spheres=400"], "profile": "qiu2023-basalt-quick"}
 
 
 class SweepLocked(RuntimeError):
@@ -182,7 +182,8 @@ def make_client(workers: int, scheduler: str | None = None, slurm: dict | None =
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        # the scheduler's HTTP server (dashboard, health) on loopback and a free port: never on a network interface
+        dashboard_address="127.0.0.1:0",
         silence_logs=40,
     )
     return Client(cluster)
