@@ -47,7 +47,7 @@ def main(argv: list[str] | None = None) -> dict:
     a = ap.parse_args(argv)
 
     base = [f'grain.size_class="{a.size}"', *a.overrides]
-    v = load_config(overrides=base).loading.platen_speed
+    v = load_config(overrides=base).platen_speed()
     jobs = []
     for seed in range(a.first_seed, a.first_seed + a.grains):
         jobs.append(([*base, f"seed={seed}"], a.out))

@@ -98,3 +98,16 @@ def test_toml_file_and_digest(tmp_path):
     # how a crush is launched does not change its identity
     assert a.digest() == load_config(f, ["run.mpi_ranks=2"]).digest()
     assert not math.isnan(a.bonds.weibull_scale)
+
+
+def test_platen_speed_keeps_the_quasi_static_number():
+    """v = I σ_ref / sqrt(ρ S E*): weaker bonds (smaller failure strain) get a slower platen."""
+    base = load_config()
+    strong = load_config(overrides=["bonds.strength_scale=20"])
+    assert strong.platen_speed() == pytest.approx(20 * base.platen_speed())
+    stiff = load_config(overrides=["material.stiffness_scale=4"])
+    assert stiff.platen_speed() == pytest.approx(base.platen_speed() / 2)
+    # I = v sqrt(ρ S E*) / σ_ref holds for the default
+    i = base.platen_speed() * (2650 * 100 * 3.8e9) ** 0.5 / 8.1e6
+    assert i == pytest.approx(0.01)
+    assert load_config(overrides=["loading.platen_speed='1 mm/min'"]).platen_speed() == pytest.approx(1e-3 / 60)

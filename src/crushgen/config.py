@@ -139,7 +139,14 @@ class MaterialConfig(Strict):
 class LoadingConfig(Strict):
     """Platens, damping, time step and the stop rule."""
 
-    platen_speed: Speed = Field(0.05, gt=0.0, le=10.0, description="top platen speed, m/s")
+    platen_speed: Speed | None = Field(
+        None, gt=0.0, le=10.0,
+        description="top platen speed, m/s (default: from quasi_static_number, see CrushConfig.platen_speed)",
+    )
+    quasi_static_number: Ratio = Field(
+        0.01, gt=0.0, le=1.0,
+        description="I = v·sqrt(ρ S E*)/σ_ref: platen speed over wave speed, relative to the bond failure strain",
+    )
     density_scale: Ratio = Field(100.0, ge=1.0, le=1e6, description="mass scaling S (effective speed v·√S)")
     local_damping: Ratio = Field(0.7, ge=0.0, lt=1.0, description="PFC local damping (fix damping/cundall)")
     bond_damping: Ratio = Field(0.05, ge=0.0, le=1.0, description="viscous bond damping, fraction of critical")
@@ -179,6 +186,24 @@ class CrushConfig(Strict):
                     f"{self.grain.size_class.value} mm (valid range {lo * 1e3:g}-{hi * 1e3:g} mm)"
                 )
         return self
+
+    def platen_speed(self) -> float:
+        """Top platen speed (m/s): the configured one, else the quasi-static speed.
+
+        A crush is quasi-static when the platen moves slowly compared with the
+        elastic waves that carry its load through the grain, measured against
+        the strain at which bonds fail: (v/c)/ε_f = v·sqrt(ρ S E*)/σ_ref = I,
+        with c = sqrt(E*/(ρ S)) the wave speed of the mass-scaled solid and
+        ε_f = σ_ref/E* (σ_ref = strength_scale × Φ).  Weak bonds fail at small
+        strains and need a slower platen; I = 0.01 keeps the peak within about
+        1-2 % of a 4× slower crush (benchmarks/quasi_static.py).
+        """
+        ld, mat, b = self.loading, self.material, self.bonds
+        if ld.platen_speed is not None:
+            return ld.platen_speed
+        modulus = mat.effective_modulus * mat.stiffness_scale
+        sigma_ref = b.weibull_scale * b.strength_scale
+        return ld.quasi_static_number * sigma_ref / math.sqrt(mat.density * ld.density_scale * modulus)
 
     def physics_dict(self) -> dict[str, Any]:
         """Parameters that change the result (not how it is launched)."""

@@ -75,7 +75,8 @@ def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
     rho = cfg.material.density * ld.density_scale
     crit = critical_timestep(cfg.material, float(grain.radii.min()), rho)
     dt = ld.timestep_factor * crit
-    step_travel = ld.platen_speed * dt
+    speed = cfg.platen_speed()
+    step_travel = speed * dt
     r_mean, r_max = float(grain.radii.mean()), float(grain.radii.max())
     z_top0 = float((grain.positions[:, 2] + grain.radii).max() + 1e-3 * r_mean)
     out_every = max(1, round(ld.output_interval / step_travel))
@@ -88,7 +89,7 @@ def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
         dt=dt,
         critical_dt=crit,
         density_scaled=rho,
-        speed=ld.platen_speed,
+        speed=speed,
         z_top0=z_top0,
         gap0=z_top0,
         out_every=out_every,
