@@ -215,6 +215,24 @@ def sweep(
 
 
 @app.command()
+def report(
+    sweep_dir: Path = typer.Argument(..., help="a sweep directory written by `crushgen sweep`"),
+    out: Optional[Path] = typer.Option(None, help="output folder (default SWEEP_DIR/report)"),
+    study: str = typer.Option("qiu2023", help="published study to compare with"),
+    n_boot: int = typer.Option(2000, min=100, help="bootstrap resamples for the confidence intervals"),
+    seed: int = typer.Option(0, help="seed of the bootstrap"),
+) -> None:
+    """Weibull statistics, size effect, failure modes and damage ratios of a sweep, next to the study's tables."""
+    from .postproc.report import write_report
+
+    try:
+        index = write_report(sweep_dir, out, study=study, n_boot=n_boot, seed=seed)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    console.print(f"report: {index}  (Markdown: {index.with_name('report.md')})")
+
+
+@app.command()
 def calibrate(
     target: str = typer.Option("qiu2023", help="qiu2023 (experiment), qiu2023:simulation, or a per-grain CSV (size_class, sigma_mpa)"),
     classes: str = typer.Option("9-12", help="comma-separated classes to fit; the target's other classes are predicted"),

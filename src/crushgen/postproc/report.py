@@ -25,6 +25,7 @@ import datetime as _dt
 import json
 import math
 import os
+import textwrap
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,6 +34,7 @@ import jinja2
 import numpy as np
 import pandas as pd
 from markupsafe import Markup, escape
+from matplotlib import ticker
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
@@ -66,6 +68,8 @@ FIGURES = {
 }
 GRAINS_CSV = "grains.csv"
 DASH = "—"
+#: Longest list of per-crush notes written into the report (the rest are in grains.csv).
+MAX_LISTED = 20
 MODE_COLOURS = {"I": "tab:blue", "II": "tab:orange", "III": "tab:red", "unclassified": "0.7"}
 
 
@@ -145,7 +149,8 @@ def load_sweep(sweep_dir: str | Path) -> SweepData:
     notes: list[str] = []
     spec = _read_spec(root, notes)
     results, failures = _read_results(root), _read_failures(root)
-    classes = order_classes((spec or {}).get("sizes", []), results["size_class"].dropna(), failures["size_class"].dropna())
+    labels = (spec or {}).get("sizes", []), results["size_class"].dropna(), failures["size_class"].dropna()
+    classes = order_classes(*labels)
     return SweepData(root, spec, results, failures, classes, notes)
 
 
@@ -264,8 +269,8 @@ def fit_size_effects(stats: pd.DataFrame, ref: pd.DataFrame, n_boot: int, seed: 
     ok = _fittable(stats)
     exp, sim = _study_size_effect(ref, "exp"), _study_size_effect(ref, "sim")
     if len(ok) < 2:
-        note = (f"a size effect needs the MLE σ0 of at least 2 size classes; {len(ok)} class(es) "
-                f"have one ({', '.join(ok.index) or 'none'})")
+        note = (f"a size effect needs the MLE σ0 of at least 2 size classes, found {len(ok)}"
+                f"{' (' + ', '.join(ok.index) + ')' if len(ok) else ''}")
         return SizeEffectSummary(None, exp, sim, list(ok.index), note)
     ours = size_effect(
         ok["d_mid_mm"], ok["sigma0_mle_mpa"], ok[["sigma0_mle_lo_mpa", "sigma0_mle_hi_mpa"]].to_numpy(),
@@ -332,7 +337,8 @@ def fit_eq23(results: pd.DataFrame) -> Eq23Summary:
     keep = np.isfinite(results["psi_peak"].astype(float)) & np.isfinite(results["sigma"].astype(float))
     sigma, psi = results.loc[keep, "sigma"].to_numpy(float) / MPA, results.loc[keep, "psi_peak"].to_numpy(float)
     if keep.sum() < 3:
-        return Eq23Summary(None, int(keep.sum()), f"Eq. 23 needs at least 3 grains with a finite Ψ; {int(keep.sum())} have one")
+        note = f"Eq. 23 needs at least 3 grains with a finite Ψ, found {int(keep.sum())}"
+        return Eq23Summary(None, int(keep.sum()), note)
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # covariance warnings: the standard errors are then inf, reported as such
@@ -346,11 +352,12 @@ def fit_eq23(results: pd.DataFrame) -> Eq23Summary:
 
 def fmt(x, digits: int = 2) -> str:
     """A number with ``digits`` decimals; a dash for None/NaN."""
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+    if x is None:
         return DASH
     if isinstance(x, (int, np.integer)):
         return str(int(x))
-    return f"{float(x):.{digits}f}"
+    x = float(x)
+    return f"{x:.{digits}f}" if math.isfinite(x) else DASH
 
 
 def fmt_ci(lo, hi, digits: int = 2) -> str:
@@ -417,7 +424,8 @@ def _provenance_row(data: SweepData, label: str) -> list[str]:
 def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
     spec = data.spec or {}
     items = [
-        f"Sweep directory: `{data.root.resolve()}`; report written {now} by crushgen {__version__} into `{out_dir.resolve()}`.",
+        f"Sweep directory: `{data.root.resolve()}`; report written {now} by crushgen {__version__} "
+        f"into `{out_dir.resolve()}`.",
         f"Definition ({SPEC}): classes {', '.join(spec.get('sizes', [])) or DASH}; {spec.get('grains', DASH)} grains "
         f"per class; sweep seed {spec.get('seed', DASH)}; overrides: "
         f"{', '.join(f'`{o}`' for o in spec.get('overrides', [])) or 'none'}; configuration file: "
@@ -462,8 +470,8 @@ def class_blocks(stats: pd.DataFrame, ref: pd.DataFrame, study: str) -> list[dic
     header = ["class (mm)", "n", "failed", "mean σ (MPa)", "sd σ (MPa)", "mean σ nominal d (MPa)",
               "m LSQ", "σ0 LSQ (MPa)", "R² LSQ", "m MLE", "m 95 % CI", "σ0 MLE (MPa)", "σ0 95 % CI (MPa)", "note"]
     rows = [_stats_row(c, r) for c, r in stats.iterrows()]
-    cmp_header = ["class (mm)", "ours LSQ", "ours MLE", "ours 95 % CI", f"{study} experiment",
-                  f"{study} simulation", "ours − exp", "ours − sim", "study sim − exp", "exp in our CI", "sim in our CI"]
+    cmp_header = ["class (mm)", "ours LSQ", "ours MLE", "ours 95 % CI", f"{study} experiment", f"{study} simulation",
+                  "ours − exp", "ours − sim", "study sim − exp", "exp in our CI", "sim in our CI"]
     s0_rows = [_compare_row(c, r, ref, "sigma0") for c, r in stats.iterrows()]
     m_rows = [_compare_row(c, r, ref, "m") for c, r in stats.iterrows()]
     return [
@@ -480,7 +488,9 @@ def class_blocks(stats: pd.DataFrame, ref: pd.DataFrame, study: str) -> list[dic
 
 
 def _alpha_text(se, ci) -> str:
-    return f"α = {se.alpha:.2f} (95 % CI {fmt_ci(*ci)}, R² = {fmt(se.r2, 3)})"
+    # through two points the line is exact: an R² of 1 would read as a quality it does not have
+    r2 = f", R² = {fmt(se.r2, 3)}" if se.n > 2 else ", a line through two points"
+    return f"α = {se.alpha:.2f} (95 % CI {fmt_ci(*ci)}{r2})"
 
 
 def _weakest_link_verdict(summary: SizeEffectSummary) -> str:
@@ -494,7 +504,8 @@ def _weakest_link_verdict(summary: SizeEffectSummary) -> str:
 def size_effect_blocks(summary: SizeEffectSummary, study: str) -> list[dict]:
     blocks = [heading("Size effect")]
     exp, sim = summary.exp, summary.sim
-    ref = (f"For reference, {study}'s experimental σ0 give α = {exp.alpha:.2f} against 3/m̄ = {exp.alpha_weibull:.2f}, "
+    ref = (f"For reference, {study}'s experimental σ0 give α = {exp.alpha:.2f} "
+           f"against 3/m̄ = {exp.alpha_weibull:.2f}, "
            f"its simulated σ0 α = {sim.alpha:.2f} against 3/m̄ = {sim.alpha_weibull:.2f} (same mid-sizes).")
     if summary.ours is None:
         return blocks + [para(f"No size-effect fit: {summary.note}. {ref}"), figure("sigma0_d", _SIGMA0_CAPTION)]
@@ -502,7 +513,8 @@ def size_effect_blocks(summary: SizeEffectSummary, study: str) -> list[dict]:
     kind = "parametric bootstrap of the per-class MLE intervals" if se.alpha_ci_boot else "regression t interval"
     t_note = f"; regression t interval {fmt_ci(*se.alpha_ci)}" if all(np.isfinite(se.alpha_ci)) else \
         " (the regression's t interval needs at least 3 classes)"
-    text = (f"Fitting σ0 = A d^(-α) to the MLE σ0 of {se.n} classes ({', '.join(summary.classes)}; d = sieve mid-size "
+    text = (f"Fitting σ0 = A d^(-α) to the MLE σ0 of {se.n} classes ({', '.join(summary.classes)}; "
+            "d = sieve mid-size "
             f"in mm) gives {_alpha_text(se, summary.alpha_interval())} — interval from the {kind}{t_note}; "
             f"A = {se.A:.1f} MPa·mm^α. Weakest-link theory (Eq. 15: Ps depends on (d/d0)³(σ/σ0)^m) predicts "
             f"α = 3/m̄ = {fmt(se.alpha_weibull)} with m̄ = {fmt(se.m_mean)} the mean MLE modulus "
@@ -510,7 +522,8 @@ def size_effect_blocks(summary: SizeEffectSummary, study: str) -> list[dict]:
     return blocks + [para(text + _weakest_link_verdict(summary) + " " + ref), figure("sigma0_d", _SIGMA0_CAPTION)]
 
 
-_SIGMA0_CAPTION = "Characteristic strength σ0 against class mid-size, log-log, with our 95 % intervals and the study's values."
+_SIGMA0_CAPTION = ("Characteristic strength σ0 against class mid-size, log-log, with our 95 % intervals "
+                   "and the study's values.")
 
 
 def mode_blocks(data: SweepData, modes: pd.DataFrame) -> list[dict]:
@@ -526,8 +539,10 @@ def mode_blocks(data: SweepData, modes: pd.DataFrame) -> list[dict]:
         table("Crushes per mode", ["class (mm)", "I", "II", "III", "unclassified", "total"], rows),
     ]
     if skipped:
-        blocks.append(para(f"{len(skipped)} crush(es) were not classified and have no curve here:"))
-        blocks.append(bullets(skipped))
+        blocks.append(para(f"{len(skipped)} crush(es) were not classified and have no curve here"
+                           f" (all listed in {GRAINS_CSV}, column mode_note):"))
+        more = [f"… and {len(skipped) - MAX_LISTED} more"] if len(skipped) > MAX_LISTED else []
+        blocks.append(bullets(skipped[:MAX_LISTED] + more))
     return blocks + [figure("modes", "Share of each failure mode per class."),
                      figure("force", "Example force-displacement curve of one crush per mode.")]
 
@@ -551,6 +566,9 @@ def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str) -> list[d
         eq_text = (f"Eq. 23, σ = k3 (1 + (k1 − 1)/(1 + Ψ)), fitted to the {f.n} grains with a finite Ψ: "
                    f"k1 = {fmt(f.k1)} ± {fmt(f.k1_se)}, k3 = {fmt(f.k3)} ± {fmt(f.k3_se)} MPa, R² = {fmt(f.r2, 3)} "
                    "(the study reports R² = 0.98 and no k1, k3).")
+        if f.k1 <= 1:
+            eq_text += (" The fitted k1 ≤ 1 contradicts the model's premise k1 = a_h/a_w > 1 "
+                        "(strong bonds carry more).")
     return [
         heading("Damage at the peak force"),
         para("Damage ratios from the start of loading to the peak (means over the class): p broken/total bonds, "
@@ -593,13 +611,26 @@ def _save(fig: Figure, path: Path) -> None:
     os.replace(tmp, path)
 
 
+#: Legend to the right of the axes: with five classes it would hide the points.
+_OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
+
+
 def _colour(label: str) -> str:
     order = order_classes(SIZE_CLASSES, [label])
     return f"C{order.index(label) % 10}"
 
 
 def _empty_note(ax, text: str) -> None:
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", color="0.4", wrap=True)
+    # wrapped by hand: matplotlib's wrap=True ignores the axes' width
+    ax.text(0.5, 0.5, textwrap.fill(text, 45), transform=ax.transAxes, ha="center", va="center", color="0.4")
+
+
+def _by_class(frame: pd.DataFrame, classes: list[str]):
+    """(label, rows) in the sweep's class order (groupby would sort the labels as text: 12-15 before 6-9)."""
+    for label in classes:
+        rows = frame[frame["size_class"] == label]
+        if len(rows):
+            yield label, rows
 
 
 def _strengths(data: SweepData, label: str) -> np.ndarray:
@@ -608,7 +639,7 @@ def _strengths(data: SweepData, label: str) -> np.ndarray:
 
 
 def plot_weibull(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = _new_figure(width=9.0)
     drawn = 0
     for label, r in stats.iterrows():
         x = _strengths(data, label)
@@ -620,7 +651,7 @@ def plot_weibull(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
         ax.plot(lx, ly, "o", color=_colour(label), label=f"{label} mm (n = {x.size})")
         line = np.linspace(lx.min() - 0.1, lx.max() + 0.1, 50)  # over the plotted points only
         ax.plot(line, r["m_lin"] * (line - np.log(r["sigma0_lin_mpa"])), "-", color=_colour(label),
-                label=f"LSQ: m = {r['m_lin']:.2f}, σ0 = {r['sigma0_lin_mpa']:.2f} MPa, R² = {r['r2_lin']:.3f}")
+                label=f"LSQ: m = {r['m_lin']:.2f}, σ0 = {r['sigma0_lin_mpa']:.2f} MPa,\nR² = {r['r2_lin']:.3f}")
         drawn += 1
     if not drawn:
         _empty_note(ax, f"no class has {MIN_STRENGTHS} or more grains with a fit")
@@ -628,13 +659,14 @@ def plot_weibull(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
     ax.set_ylabel("ln ln(1/Ps)  (–)")
     ax.set_title("Weibull plot (Eq. 17)")
     if drawn:
-        ax.legend(fontsize="small", title="weakest grain of each class (Ps = 1) not shown", title_fontsize="x-small")
+        ax.legend(fontsize="small", title="weakest grain of each class\n(Ps = 1) not shown", title_fontsize="x-small",
+                  **_OUTSIDE)
     ax.grid(alpha=0.3)
     _save(fig, path)
 
 
 def plot_survival(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = _new_figure(width=9.0)
     drawn = 0
     for label, r in stats.iterrows():
         x = _strengths(data, label)
@@ -645,11 +677,11 @@ def plot_survival(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
         if np.isfinite(r["m_mle"]):
             grid = np.linspace(0, 1.3 * sigma.max(), 200)
             ax.plot(grid, np.exp(-(grid / r["sigma0_mle_mpa"]) ** r["m_mle"]), "--", color=_colour(label),
-                    label=f"MLE Weibull: m = {r['m_mle']:.2f}, σ0 = {r['sigma0_mle_mpa']:.2f} MPa")
+                    label=f"MLE Weibull: m = {r['m_mle']:.2f},\nσ0 = {r['sigma0_mle_mpa']:.2f} MPa")
         drawn += 1
     if drawn:
         ax.axhline(math.exp(-1), color="0.5", lw=0.8, ls=":", label="Ps = 1/e (σ = σ0)")
-        ax.legend(fontsize="small")
+        ax.legend(fontsize="small", **_OUTSIDE)
     else:
         _empty_note(ax, f"no class has {MIN_STRENGTHS} or more grains")
     ax.set_xlabel("crushing strength σ (MPa)")
@@ -690,6 +722,9 @@ def plot_sigma0_d(stats: pd.DataFrame, summary: SizeEffectSummary, ref: pd.DataF
     ax.set_yscale("log")
     ax.set_xticks([6, 9, 12, 15, 18, 21], labels=["6", "9", "12", "15", "18", "21"])
     ax.minorticks_off()
+    # σ0 spans less than a decade: label 1-1.5-2-3-4-5-7 steps, not only powers of ten
+    ax.yaxis.set_major_locator(ticker.LogLocator(base=10, subs=(1.0, 1.5, 2.0, 3.0, 4.0, 5.0, 7.0)))
+    ax.yaxis.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:g}"))
     ax.set_xlabel("class mid-size d (mm)")
     ax.set_ylabel("characteristic strength σ0 (MPa)")
     ax.set_title("Size effect of σ0")
@@ -718,7 +753,7 @@ def plot_modes(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
     ax.set_xlabel("size class (mm)")
     ax.set_ylabel("share of crushes (–)")
     ax.set_title("Failure modes per class")
-    ax.legend(fontsize="small", loc="lower right")
+    ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
     _save(fig, path)
 
 
@@ -726,12 +761,13 @@ def plot_psi_d(data: SweepData, damage: pd.DataFrame, path: Path) -> None:
     fig, (ax,) = _new_figure()
     res = data.results
     finite = res[np.isfinite(res["psi_peak"].astype(float))]
-    for label, grains in finite.groupby("size_class"):
+    for label, grains in _by_class(finite, data.classes):
         ax.plot(grains["d_nominal"] * 1e3, grains["psi_peak"], "o", alpha=0.6, color=_colour(label),
                 label=f"{label} mm grains (nominal d)")
     means = damage[np.isfinite(damage["psi_mean"].astype(float))]
     if len(means):
-        ax.plot([mid_size(c) for c in means.index], means["psi_mean"], "D-", color="k", label="class mean (mid-size)")
+        ax.plot([mid_size(c) for c in means.index], means["psi_mean"], "D-", color="k",
+                label="class mean of finite Ψ (at mid-size)")
     else:
         _empty_note(ax, "no grain has a finite Ψ at the peak")
     ax.set_xlabel("grain size d (mm)")
@@ -747,11 +783,13 @@ def plot_eq23(data: SweepData, eq23: Eq23Summary, path: Path) -> None:
     fig, (ax,) = _new_figure()
     res = data.results
     finite = res[np.isfinite(res["psi_peak"].astype(float))]
-    for label, grains in finite.groupby("size_class"):
+    for label, grains in _by_class(finite, data.classes):
         ax.plot(grains["psi_peak"], grains["sigma"] / MPA, "o", color=_colour(label), label=f"{label} mm")
     if eq23.fit is not None:
         f = eq23.fit
-        psi = np.linspace(0, 1.1 * finite["psi_peak"].max(), 200)
+        # over the data only: the fitted hyperbola says nothing outside them
+        lo, hi = finite["psi_peak"].min(), finite["psi_peak"].max()
+        psi = np.linspace(max(0.0, lo - 0.05 * (hi - lo)), hi + 0.05 * (hi - lo), 200)
         ax.plot(psi, f.k3 * (1 + (f.k1 - 1) / (1 + psi)), "k-",
                 label=f"Eq. 23: k1 = {f.k1:.2f}, k3 = {f.k3:.2f} MPa, R² = {f.r2:.3f}")
     else:
@@ -823,7 +861,8 @@ code { background: #f3f3f3; }
 <tr>{% for h in b.header %}<th>{{ h }}</th>{% endfor %}</tr>
 {% for row in b.rows %}<tr>{% for c in row %}<td>{{ c | code }}</td>{% endfor %}</tr>
 {% endfor %}</table>
-{%- elif b.kind == "figure" %}<figure><img src="{{ b.src }}" alt="{{ b.caption }}"><figcaption>{{ b.caption }}</figcaption></figure>
+{%- elif b.kind == "figure" %}<figure><img src="{{ b.src }}" alt="{{ b.caption }}">
+<figcaption>{{ b.caption }}</figcaption></figure>
 {%- endif %}
 {% endfor %}
 </body></html>
