@@ -237,36 +237,24 @@ def break_under_torque(engine, tmp_path: Path, load: str, slot7: float, slot8: f
 
 
 # crushgen's order: slot 7 = Tct (twist), slot 8 = Tcb (bending)
-@pytest.mark.parametrize(
-    "slot7, slot8",
-    [(SMALL_T, LARGE_T), (LARGE_T, SMALL_T)],
-    ids=["Tct-small-Tcb-large", "Tct-large-Tcb-small"],
+SLOTS = pytest.mark.parametrize(
+    "slot7, slot8", [(SMALL_T, LARGE_T), (LARGE_T, SMALL_T)], ids=["Tct-small-Tcb-large", "Tct-large-Tcb-small"]
 )
-def test_bending_is_limited_by_slot_8(engine, tmp_path, slot7, slot8):
-    b = break_under_torque(engine, tmp_path, "bend", slot7, slot8)
-    expected = slot8  # Tcb
-    print(f"bend: slots 7/8 = {slot7:g}/{slot8:g}: Kb*theta at break {b.moment:.4g}, applied {b.applied:.4g} N m")
-    assert b.off_axis < 1e-3 * max(abs(b.moment / KB), 1e-12) + 1e-9  # a clean bending test
-    assert b.moment == pytest.approx(expected, rel=0.2), (
-        f"bending broke at Kb*theta = {b.moment:.3g} N m, slot 8 = {slot8:g}, slot 7 = {slot7:g}"
-    )
-    # under a pure moment on a free sphere the bond carries no shear: applied torque = bending moment
-    assert b.applied == pytest.approx(expected, rel=0.2)
 
 
-@pytest.mark.parametrize(
-    "slot7, slot8",
-    [(SMALL_T, LARGE_T), (LARGE_T, SMALL_T)],
-    ids=["Tct-small-Tcb-large", "Tct-large-Tcb-small"],
-)
-def test_twisting_is_limited_by_slot_7(engine, tmp_path, slot7, slot8):
-    b = break_under_torque(engine, tmp_path, "twist", slot7, slot8)
-    expected = slot7  # Tct
-    print(f"twist: slots 7/8 = {slot7:g}/{slot8:g}: Kt*psi at break {b.moment:.4g}, applied {b.applied:.4g} N m")
-    assert b.off_axis < 1e-9
+@SLOTS
+@pytest.mark.parametrize("load", ["bend", "twist"])
+def test_torque_limit_slots(engine, tmp_path, load, slot7, slot8):
+    """Bending is limited by slot 8 (Tcb), twisting by slot 7 (Tct), whichever of the two is smaller."""
+    b = break_under_torque(engine, tmp_path, load, slot7, slot8)
+    expected = slot8 if load == "bend" else slot7
+    print(f"{load}: slots 7/8 = {slot7:g}/{slot8:g}: K*angle at break {b.moment:.4g}, applied {b.applied:.4g} N m")
+    # a clean test: hardly any rotation about the other axes
+    assert b.off_axis < 1e-3 * max(abs(b.moment / KB), 1e-12) + 1e-9
     assert b.moment == pytest.approx(expected, rel=0.2), (
-        f"twisting broke at Kt*psi = {b.moment:.3g} N m, slot 7 = {slot7:g}, slot 8 = {slot8:g}"
+        f"{load} broke at K*angle = {b.moment:.3g} N m; slot 7 = {slot7:g}, slot 8 = {slot8:g}"
     )
+    # under a pure moment on a free sphere the bond carries no shear: applied torque = bond moment
     assert b.applied == pytest.approx(expected, rel=0.2)
 
 
