@@ -233,6 +233,53 @@ def report(
 
 
 @app.command()
+def inspect(
+    target: Path = typer.Argument(..., help="a run directory, or any LAMMPS atom dump (id, x y z, radius)"),
+    frame: Optional[int] = typer.Option(None, help="one dump frame (negative counts from the end)"),
+    json_out: bool = typer.Option(False, "--json", help="print the summary as JSON"),
+    pictures: Optional[Path] = typer.Option(None, help="write grain and force-displacement pictures (PNG) here"),
+) -> None:
+    """Per dump frame: platen gap, force, broken bonds and fragments (sizes as fractions of the grain's mass)."""
+    from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary
+
+    try:
+        if json_out:
+            console.print_json(json.dumps(inspect_summary(target, frame), default=float))
+        elif target.is_dir():
+            table = frame_table(target).drop(columns=["fragment_sizes"], errors="ignore")
+            if frame is not None:
+                table = table.iloc[[frame]]
+                console.print(fragments_of_frame(target, frame).to_string(index=False))
+            console.print(table.to_string(index=False))
+        else:
+            console.print_json(json.dumps(inspect_summary(target, frame), default=float))
+        if pictures is not None:
+            from .postproc.pictures import run_pictures
+
+            for path in run_pictures(target, pictures):
+                console.print(f"picture: {path}")
+    except (FileNotFoundError, ValueError, IndexError) as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def export(
+    run_dir: Path = typer.Argument(..., help="a run directory"),
+    vtk: bool = typer.Option(True, "--vtk", help="VTK PolyData per frame + a .pvd series for ParaView"),
+    out: Optional[Path] = typer.Option(None, help="output folder (default RUN_DIR/vtk)"),
+    ascii_: bool = typer.Option(False, "--ascii", help="human-readable VTK instead of binary"),
+) -> None:
+    """Export spheres (radius, fragment) and bonds (state, strength) for ParaView; OVITO opens dump.atoms directly."""
+    from .postproc.export import export_vtk
+
+    try:
+        files = export_vtk(run_dir, out_dir=out, binary=not ascii_)
+    except (FileNotFoundError, ValueError) as exc:
+        _fail(str(exc))
+    console.print(f"{files[-1]}  ({len(files) - 1} frame(s))")
+
+
+@app.command()
 def calibrate(
     target: str = typer.Option("qiu2023", help="qiu2023 (experiment), qiu2023:simulation, or a per-grain CSV (size_class, sigma_mpa)"),
     classes: str = typer.Option("9-12", help="comma-separated classes to fit; the target's other classes are predicted"),

@@ -163,6 +163,10 @@ class RunConfig(Strict):
 
     mpi_ranks: int = Field(1, ge=1, le=1024, description="MPI ranks per crush")
     timeout: Seconds = Field(3600.0, gt=0.0, le=30 * 86400.0, description="wall-clock limit per crush, s")
+    stall_timeout: Seconds = Field(
+        600.0, gt=0.0, le=30 * 86400.0,
+        description="stall watchdog: kill a crush whose log and tables have not changed for this long, s",
+    )
 
 
 class CrushConfig(Strict):

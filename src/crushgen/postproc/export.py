@@ -89,7 +89,8 @@ def write_vtp(path: str | Path, points: np.ndarray, lines: np.ndarray, point_dat
         'NumberOfStrips="0" NumberOfPolys="0">\n'
         f"<PointData>{pd_xml}</PointData>\n<CellData>{cd_xml}</CellData>\n"
         f"<Points>{_data_array('Points', np.asarray(points, dtype=np.float64).reshape(-1, 3), binary)}</Points>\n"
-        f"<Lines>{_data_array('connectivity', lines.ravel(), binary)}{_data_array('offsets', offsets, binary)}</Lines>\n"
+        f"<Lines>{_data_array('connectivity', lines.ravel(), binary)}"
+        f"{_data_array('offsets', offsets, binary)}</Lines>\n"
         "</Piece>\n</PolyData>\n</VTKFile>\n"
     )
     path = Path(path)

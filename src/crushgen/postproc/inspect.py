@@ -21,9 +21,10 @@ values**: positions and radii in m, velocities in m/s, forces in N, masses in
 kg and ``ts.time`` in s (``dt`` is taken from the manifest; a foreign dump
 has ``dt = 1``, so its time is the step). MDAnalysis moves dump positions so
 that the box starts at the origin; :func:`open_universe` moves them back, so
-z = 0 is the bottom platen as in LAMMPS. Positions are float32 there (an
-MDAnalysis choice, about 1e-10 m at grain size); :func:`read_frame` keeps
-float64.
+z = 0 is the bottom platen as in LAMMPS. Precision: ``dump custom`` writes
+6 significant digits (about 1e-9 m at grain size), and MDAnalysis holds
+positions as float32 (1e-7 relative); :func:`read_frame` keeps float64.
+For a crushgen run the radii come from ``spheres.csv`` (9 digits).
 
 Which bonds are broken at a frame comes from ``breaks.txt`` (bonds broken at
 or before the frame's step), the record every other crushgen table uses;
@@ -51,8 +52,8 @@ COORDINATES = {
     "scaled": ("xs", "ys", "zs"),
     "scaled_unwrapped": ("xsu", "ysu", "zsu"),
 }
-#: Mass-fraction bins of the piece counts in :func:`frame_table` (lower edges).
-SIZE_BINS = {"pieces_ge_10pct": 0.1, "pieces_1_10pct": 0.01, "pieces_lt_1pct": 0.0}
+#: Piece counts of :func:`frame_table` by mass fraction: [0, 1 %), [1 %, 10 %), [10 %, 100 %].
+SIZE_BINS = {"pieces_lt_1pct": 0.0, "pieces_1_10pct": 0.01, "pieces_ge_10pct": 0.1}
 
 
 @dataclass(frozen=True)
@@ -129,11 +130,11 @@ def _read_header(f, path: Path):
     bounds, n_lines = np.zeros((3, 2)), 0
     while columns is None:
         line = f.readline()
-        if not line.strip():
-            if not line and n_lines:
+        if not line:
+            if n_lines:
                 warnings.warn(f"{path}: last frame has an incomplete header; dropped", stacklevel=3)
-            if not line:
-                return None
+            return None
+        if not line.strip():
             continue
         item = line.decode(errors="replace").strip()
         n_lines += 1
@@ -278,7 +279,8 @@ def open_universe(run_dir_or_dump: str | Path):
     Returns
     -------
     MDAnalysis.Universe
-        One atom per sphere in id order; ``atoms.radii`` (m, first frame),
+        One atom per sphere in id order; ``atoms.radii`` (m; the first frame's,
+        or ``spheres.csv``'s for a crushgen run),
         velocities and forces when dumped, positions in the simulation frame.
         For a crushgen run (the dump's directory has a manifest) also:
         ``bonds`` (every bond of the initial grain, types = bond type),
@@ -323,19 +325,27 @@ def open_universe(run_dir_or_dump: str | Path):
     k = _matching_shift(lab, u.trajectory[0].positions.astype(float), origins[0], convention)
     u.trajectory.add_transformations(_RestoreOrigin((k * origins).astype(np.float32)))
     u.trajectory[0]
-    radii = first["radius"].to_numpy(dtype=float)
+    if manifest is None:
+        u.add_TopologyAttr("radii", first["radius"].to_numpy(dtype=float))
+        return u
+    ids = u.atoms.ids
+    spheres = pd.read_csv(run_dir / SPHERES).set_index("id")
+    if not np.isin(ids, spheres.index).all() or len(ids) != len(spheres):
+        raise ValueError(f"{dump}: the atom ids differ from those of {SPHERES}")
+    radii = spheres["radius"].reindex(ids).to_numpy()  # 9 digits; the dump has LAMMPS's default 6
     u.add_TopologyAttr("radii", radii)
-    if manifest is not None:
-        rho = float(manifest["deck"]["density_scaled"])
-        u.atoms.masses = rho * 4.0 / 3.0 * math.pi * radii**3
-        bonds = bond_topology(run_dir)
-        ids = u.atoms.ids
-        ends = np.column_stack([np.searchsorted(ids, bonds["id1"]), np.searchsorted(ids, bonds["id2"])])
-        u.add_bonds([tuple(map(int, e)) for e in ends], types=[str(t) for t in bonds["type"]])
+    u.atoms.masses = float(manifest["deck"]["density_scaled"]) * 4.0 / 3.0 * math.pi * radii**3
+    bonds = bond_topology(run_dir)
+    ends = np.column_stack([np.searchsorted(ids, bonds["id1"]), np.searchsorted(ids, bonds["id2"])])
+    u.add_bonds([tuple(map(int, e)) for e in ends], types=[str(t) for t in bonds["type"]])
     return u
 
 
 # ---------------------------------------------------------------- per-frame tables
+
+
+#: Platen-table columns interpolated at each frame's step.
+PLATEN_STATE = ("travel", "gap", "F_top", "F_bottom")
 
 
 def _bond_dump_counts(run_dir: Path) -> dict[int, int]:
@@ -349,6 +359,18 @@ def _bond_dump_counts(run_dir: Path) -> dict[int, int]:
 
 def _broken_mask(bonds: pd.DataFrame, breaks: pd.DataFrame, step: int) -> np.ndarray:
     return bonds["bond"].isin(breaks.loc[breaks["step"] <= step, "bond"]).to_numpy()
+
+
+def _fragment_stats(table: pd.DataFrame) -> dict:
+    summary = fragment_summary(table)
+    masses = table["mass_fraction"].to_numpy()
+    counted = masses[(table["spheres"].to_numpy() >= MIN_SPHERES) & (masses >= MIN_MASS)]
+    counts = np.histogram(masses, [*SIZE_BINS.values(), math.inf])[0]
+    return {
+        **{k: summary[k] for k in ("fragments", "pieces", "largest", "second")},
+        "fragment_sizes": np.round(counted, 6).tolist(),
+        **{name: int(n) for name, n in zip(SIZE_BINS, counts)},
+    }
 
 
 def frame_table(run_dir: str | Path) -> pd.DataFrame:
@@ -388,30 +410,17 @@ def frame_table(run_dir: str | Path) -> pd.DataFrame:
     for i, frame in enumerate(frames):
         broken = _broken_mask(bonds, breaks, frame.step)
         labels = fragment_labels(len(spheres), bonds["id1"], bonds["id2"], ~broken)
-        table = fragment_table(radii, labels)
-        summary = fragment_summary(table)
-        masses = table["mass_fraction"].to_numpy()
-        counted = table[(table["spheres"] >= MIN_SPHERES) & (masses >= MIN_MASS)]
-        row = {
+        rows.append({
             "frame": i,
             "step": frame.step,
             "time": frame.step * manifest["deck"]["dt"],
-            **{c: float(np.interp(frame.step, platen["step"], platen[c])) for c in ("travel", "gap", "F_top", "F_bottom")},
+            **{c: float(np.interp(frame.step, platen["step"], platen[c])) for c in PLATEN_STATE},
             "broken": int(broken.sum()),
             "broken_weak": int((broken & weak_bond).sum()),
             "broken_strong": int((broken & ~weak_bond).sum()),
             "broken_dump": len(bonds) - dumped[frame.step] if frame.step in dumped else math.nan,
-            "fragments": summary["fragments"],
-            "pieces": summary["pieces"],
-            "largest": summary["largest"],
-            "second": summary["second"],
-            "fragment_sizes": counted["mass_fraction"].round(6).tolist(),
-        }
-        edges = [*SIZE_BINS.values()]
-        for j, name in enumerate(SIZE_BINS):
-            upper = edges[j - 1] if j else math.inf
-            row[name] = int(((masses >= edges[j]) & (masses < upper)).sum())
-        rows.append(row)
+            **_fragment_stats(fragment_table(radii, labels)),
+        })
     return pd.DataFrame(rows)
 
 
@@ -449,6 +458,17 @@ def _records(df: pd.DataFrame) -> list[dict]:
     return [{k: _plain(v) for k, v in row.items()} for row in df.to_dict("records")]
 
 
+def _dump_info(dump: Path | None) -> dict:
+    frames = scan_dump(dump) if dump is not None else []
+    return {
+        "atom_dump": str(dump) if dump is not None else None,
+        "n_frames": len(frames),
+        "steps": [f.step for f in frames],
+        "columns": list(frames[0].columns) if frames else [],
+        "atoms": sorted({f.rows for f in frames}),
+    }
+
+
 def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
     """What the dumps of a run (or a bare dump file) hold, as a JSON-ready dict.
 
@@ -465,21 +485,43 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
     -------
     dict
         ``source``, ``atom_dump`` (None without dumps), ``n_frames``,
-        ``steps``, ``columns``, ``atoms``; for a run directory also ``units``,
-        ``spheres``, ``bonds``, ``peak`` (force N, step, travel m) and the
-        frame information.
+        ``steps``, ``columns``, ``atoms`` (the atom counts seen); for a run
+        directory also ``units``, ``spheres``, ``bonds``, ``peak`` (force N,
+        step, travel m), ``end_fragments`` (fragment summary at the end of
+        the run) and the frame information.
     """
     target = Path(run_dir)
     if not _is_run_dir(target):
-        frames = scan_dump(_dump_path(target))
-        info = {"source": str(target), "atom_dump": str(target), "n_frames": len(frames)}
-        info["steps"] = [f.step for f in frames]
-        info["columns"] = list(frames[0].columns) if frames else []
-        info["atoms"] = sorted({f.rows for f in frames})
+        info = {"source": str(target), **_dump_info(_dump_path(target))}
         if frame is not None:
-            chosen = frames[frame]
-            info["frame"] = {"step": chosen.step, "atoms": chosen.rows}
+            frames = scan_dump(target)
+            info["frame"] = {"step": frames[frame].step, "atoms": frames[frame].rows}
         return info
+    manifest = read_manifest(target)
+    platen = force_displacement(target)
+    peak = platen.iloc[int(platen["F_top"].to_numpy().argmax())]
+    dump = target / ATOM_DUMP
+    info = {
+        "source": str(target),
+        "units": "SI (m, s, N, kg)",
+        "spheres": int(manifest["grain"]["spheres"]),
+        "bonds": int(manifest["grain"]["bonds"]),
+        "peak": {"force": float(peak["F_top"]), "step": int(peak["step"]), "travel": float(peak["travel"])},
+        "end_fragments": _plain_dict(fragment_summary(fragments_at(target))),
+        **(_dump_info(dump) if dump.exists() else _dump_info(None)),
+    }
+    if not dump.exists():
+        if frame is not None:
+            raise FileNotFoundError(f"{dump}: no atom dump, so no frame {frame} (loading.dump_interval = 0)")
+        return info
+    table = frame_table(target)
+    if frame is None:
+        info["frames"] = _records(table)
+    else:
+        row = _records(table.iloc[[frame]])[0]
+        row["fragment_table"] = _records(fragments_of_frame(target, frame))
+        info["frame"] = row
+    return info
     manifest = read_manifest(target)
     platen = force_displacement(target)
     i_peak = int(platen["F_top"].to_numpy().argmax())
@@ -488,7 +530,11 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
         "units": "SI (m, s, N, kg)",
         "spheres": int(manifest["grain"]["spheres"]),
         "bonds": int(manifest["grain"]["bonds"]),
-        "peak": {k: _plain(platen[c].iloc[i_peak]) for k, c in (("force", "F_top"), ("step", "step"), ("travel", "travel"))},
+        "peak": {
+            "force": _plain(platen["F_top"].iloc[i_peak]),
+            "step": _plain(platen["step"].iloc[i_peak]),
+            "travel": _plain(platen["travel"].iloc[i_peak]),
+        },
     }
     dump = target / ATOM_DUMP
     if not dump.exists():

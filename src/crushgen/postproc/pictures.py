@@ -92,10 +92,15 @@ def _colours(run: _Run, broken: np.ndarray) -> tuple[list[str], list[tuple[str, 
     return [by_label.get(lab, DEBRIS) for lab in labels], legend
 
 
-def _draw_view(ax, xyzr, colours, segments, weak, gap, axes: tuple[int, int, int]) -> None:
-    h, v, depth = axes
+#: Views as (horizontal axis, vertical axis, depth axis, sign of depth away from the viewer):
+#: x-z seen from -y, y-z seen from +x, both right-handed.
+VIEWS = ((0, 2, 1, 1.0), (1, 2, 0, -1.0))
+
+
+def _draw_view(ax, xyzr, colours, segments, weak, gap, view: tuple[int, int, int, float]) -> None:
+    h, v, depth, away = view
     ok = ~np.isnan(xyzr[:, 0])
-    order = np.argsort(-xyzr[ok, depth])  # far spheres first, near ones drawn over them
+    order = np.argsort(-away * xyzr[ok, depth])  # far spheres first, near ones drawn over them
     pts = xyzr[ok][order] * MM
     cols = np.asarray(colours, dtype=object)[ok][order]
     ax.add_collection(
@@ -133,14 +138,16 @@ def grain_picture(run_dir: str | Path, path: str | Path, step: int | None = None
         ``spheres.csv``) and at the first dump frame at or after the peak
         force (the last frame if the peak came later), both coloured by the
         fragments of the later state, so one sees where the pieces come from.
-        An int: one row at the dump frame nearest that step (0: initial
-        positions), coloured by the fragments then. Without a dump the
-        spheres stay at their initial positions and the titles say so.
+        Without a dump, one row: the initial positions coloured by the
+        fragments at the peak, and the title says so. An int: one row at the
+        dump frame nearest that step (0: initial positions), coloured by the
+        fragments then.
     """
     run = _Run(run_dir)
-    if step is None:
-        later = next((f.step for f in run.frames if f.step >= run.peak_step), None)
-        later = later if later is not None else (run.frames[-1].step if run.frames else run.peak_step)
+    if step is None and not run.frames:
+        states = [(run.peak_step, run.peak_step)]  # a second row would repeat the initial positions
+    elif step is None:
+        later = next((f.step for f in run.frames if f.step >= run.peak_step), run.frames[-1].step)
         states = [(0, later), (later, later)]
     else:
         states = [(step, step)]
@@ -161,18 +168,20 @@ def grain_picture(run_dir: str | Path, path: str | Path, step: int | None = None
         else:
             what = f"dump frame {frame}, step {shown}, travel {(run.gap(0) - run.gap(shown)) * MM:.2f} mm"
         sub.suptitle(
-            f"{what}\ncolours: fragments at step {colour_step}; segments: the {int(broken.sum())} bonds broken by then",
+            f"{what}\ncolours: fragments at step {colour_step}{' (peak force)' if colour_step == run.peak_step else ''}; "
+            f"segments: the {int(broken.sum())} bonds broken by then",
             fontsize=9,
         )
         axes = sub.subplots(1, 2)
-        for ax, view in zip(axes, [(0, 2, 1), (1, 2, 0)]):
+        for ax, view in zip(axes, VIEWS):
             _draw_view(ax, xyzr, colours, segments[keep], run.weak[broken][keep], run.gap(shown), view)
         handles = [Patch(color=c, label=f"fragment {k + 1}: {m:.1%}") for k, (c, m) in enumerate(legend[:6])]
         handles += [Patch(color=DEBRIS, label="debris")]
-        handles += [Line2D([], [], color=WEAK, label="broken weak bond"), Line2D([], [], color=STRONG, label="broken strong bond")]
+        handles += [Line2D([], [], color=c, label=f"broken {k} bond") for c, k in ((WEAK, "weak"), (STRONG, "strong"))]
         axes[1].legend(handles=handles, loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
     m = run.manifest
-    fig.suptitle(f"{run.dir.name}: {m['size_class']} mm, seed {m['seed']}, {len(run.spheres)} spheres (x-z and y-z views)")
+    n = len(run.spheres)
+    fig.suptitle(f"{run.dir.name}: {m['size_class']} mm, seed {m['seed']}, {n} spheres, x-z and y-z views")
     return _save(fig, path)
 
 

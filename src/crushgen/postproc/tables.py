@@ -21,8 +21,22 @@ class TruncatedOutput(UserWarning):
     """A table ended in the middle of a row (a run that was stopped)."""
 
 
-def _numeric_rows(lines: list[str], ncols: int, source: str) -> np.ndarray:
-    rows, bad = [], 0
+def _lines(path: Path) -> tuple[list[str], int]:
+    """The lines of ``path`` and how many were cut: a last line without its newline was being written.
+
+    LAMMPS writes whole lines, so an unterminated last line is a row cut mid-write (a halted run, a
+    full disk, a copy that stopped); even if it still splits into the right number of fields, its
+    last number may have lost digits.  It is dropped, never parsed.
+    """
+    text = Path(path).read_text(errors="replace")
+    lines = text.splitlines()
+    if lines and not text.endswith(("\n", "\r")):
+        return lines[:-1], 1
+    return lines, 0
+
+
+def _numeric_rows(lines: list[str], ncols: int, source: str, cut: int = 0) -> np.ndarray:
+    rows, bad = [], cut
     for line in lines:
         parts = line.split()
         if not parts:
@@ -44,10 +58,13 @@ def read_platen_table(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise FileNotFoundError(f"{path}: no platen table (did the run start?)")
-    lines = path.read_text(errors="replace").splitlines()
+    lines, cut = _lines(path)
+    if not lines and cut:
+        # only a header cut mid-write: the run stopped before its first row
+        lines, cut = path.read_text(errors="replace").splitlines(), 0
     if not lines or lines[0].lstrip("# ").split() != PLATEN_COLUMNS:
         raise ValueError(f"{path}: not a crushgen platen table (expected header {' '.join(PLATEN_COLUMNS)})")
-    data = _numeric_rows(lines[1:], len(PLATEN_COLUMNS), str(path))
+    data = _numeric_rows(lines[1:], len(PLATEN_COLUMNS), str(path), cut)
     df = pd.DataFrame(data, columns=PLATEN_COLUMNS)
     df[["step", "broken"]] = df[["step", "broken"]].round().astype(np.int64)
     # fix print writes the step-0 row twice when a run is split in chunks
@@ -61,7 +78,8 @@ def read_breaks(path: str | Path) -> pd.DataFrame:
         return pd.DataFrame({c: pd.Series(dtype=float) for c in BREAK_COLUMNS}).astype(
             {"id1": np.int64, "id2": np.int64, "step": np.int64}
         )
-    data = _numeric_rows(path.read_text(errors="replace").splitlines(), len(BREAK_COLUMNS), str(path))
+    lines, cut = _lines(path)
+    data = _numeric_rows(lines, len(BREAK_COLUMNS), str(path), cut)
     df = pd.DataFrame(data, columns=BREAK_COLUMNS)
     df[["id1", "id2", "step"]] = df[["id1", "id2", "step"]].round().astype(np.int64)
     lo, hi = np.minimum(df.id1, df.id2), np.maximum(df.id1, df.id2)
@@ -79,7 +97,10 @@ def read_log_thermo(path: str | Path) -> list[pd.DataFrame]:
         if header and body:
             blocks.append(pd.DataFrame(_numeric_rows(body, len(header), str(path)), columns=header))
 
-    for line in Path(path).read_text(errors="replace").splitlines():
+    lines, cut = _lines(Path(path))
+    if cut:
+        warnings.warn(f"{path}: dropped a last line cut mid-write", TruncatedOutput, stacklevel=2)
+    for line in lines:
         words = line.split()
         if words[:1] == ["Step"]:
             flush()

@@ -1,9 +1,11 @@
 """Launching LAMMPS on a run directory as a subprocess.
 
-The log stays in the run directory.  A LAMMPS error, a crash, a kill or a
-timeout raises :class:`LammpsError` quoting the error line and the last lines
-of the log, never a silent partial result.  A run that finished leaves
-``result.json``; running a directory that has one does nothing (resume).
+The log stays in the run directory.  A LAMMPS error, a crash, a kill, a
+timeout, a stall (no output for ``run.stall_timeout`` seconds) or output that
+could not be written completely (disk full, file-size limit) raises
+:class:`LammpsError` quoting the error line and the last lines of the log,
+never a silent partial result.  A run that finished leaves ``result.json``;
+running a directory that has one does nothing (resume).
 """
 
 from __future__ import annotations
@@ -12,11 +14,15 @@ import json
 import os
 import signal
 import subprocess
+import tempfile
 import time
+import warnings
 from pathlib import Path
 
+from ..config import RunConfig
 from ..layout import ATOM_DUMP, BOND_DUMP, BREAKS, DECK, LOG, PLATEN_TABLE, RESULT, SCREEN, read_manifest
 from ..postproc.crush import summarise
+from ..postproc.tables import TruncatedOutput
 from .engine import Engine, find_engine, mpiexec
 
 
@@ -73,44 +79,109 @@ def command(engine: Engine, ranks: int) -> list[str]:
     return base
 
 
+def _output_state(run_dir: Path) -> tuple:
+    """Size and modification time of every output file: any change means LAMMPS is writing."""
+    state = []
+    for name in OUTPUTS:
+        try:
+            st = os.stat(run_dir / name)
+        except OSError:
+            state.append(None)
+        else:
+            state.append((st.st_size, st.st_mtime_ns))
+    return tuple(state)
+
+
+def _watch(proc: subprocess.Popen, run_dir: Path, timeout: float, stall: float, start: float) -> str | None:
+    """Wait for ``proc``; the reason to kill it (wall-clock limit, stall), or None once it exited."""
+    poll = max(0.05, min(1.0, stall / 20, timeout / 20))
+    state, changed = _output_state(run_dir), start
+    while True:
+        try:
+            proc.wait(timeout=poll)
+            return None
+        except subprocess.TimeoutExpired:
+            pass
+        now = time.monotonic()
+        if now - start > timeout:
+            return f"LAMMPS exceeded the wall-clock limit of {timeout:g} s"
+        new = _output_state(run_dir)
+        if new != state:
+            state, changed = new, now
+        elif now - changed > stall:
+            return (
+                f"no output for {stall:g} s: LAMMPS stopped writing its log and tables "
+                "(hung; stall watchdog run.stall_timeout) and was killed"
+            )
+
+
+def _kill_group(proc: subprocess.Popen) -> None:
+    try:
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:  # already gone
+        pass
+    proc.wait()
+
+
+def _read_result(path: Path) -> dict | None:
+    """A finished run's summary; None (with a warning) if the file is damaged, so the run is redone."""
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        warnings.warn(f"{path}: unreadable result ({exc}); running the crush again", stacklevel=3)
+        return None
+
+
 def run_lammps(
     run_dir: str | Path,
     engine: Engine | None = None,
     ranks: int | None = None,
     timeout: float | None = None,
+    stall_timeout: float | None = None,
 ) -> dict:
-    """Run the deck in ``run_dir`` and return its summary (also written to ``result.json``)."""
+    """Run the deck in ``run_dir`` and return its summary (also written to ``result.json``).
+
+    ``timeout`` (default ``run.timeout``) limits the wall-clock time; ``stall_timeout`` (default
+    ``run.stall_timeout``) kills LAMMPS when none of its output files changed for that long.
+    """
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     result_path = run_dir / RESULT
     if result_path.exists():
-        return json.loads(result_path.read_text())
+        done = _read_result(result_path)
+        if done is not None:
+            return done
+        result_path.unlink()
     engine = engine or find_engine()
     run_cfg = manifest["config"]["run"]
     ranks = ranks or int(run_cfg["mpi_ranks"])
     timeout = timeout or float(run_cfg["timeout"])
+    # manifests written before the watchdog existed carry no stall_timeout
+    stall = stall_timeout or float(run_cfg.get("stall_timeout", RunConfig.model_fields["stall_timeout"].default))
     for name in OUTPUTS:
         (run_dir / name).unlink(missing_ok=True)
     start = time.monotonic()
-    proc = subprocess.Popen(
-        command(engine, ranks),
-        cwd=run_dir,
-        env=engine.environment(),
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        preexec_fn=_die_with_parent,
-    )
-    try:
-        _, stderr = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        raise LammpsError(f"LAMMPS exceeded the wall-clock limit of {timeout:g} s", run_dir, log_tail(run_dir))
-    except BaseException:
-        os.killpg(proc.pid, signal.SIGKILL)
-        proc.wait()
-        raise
+    # stderr goes to an unnamed file, not a pipe: a pipe nobody drains while we poll could fill and block LAMMPS
+    with tempfile.TemporaryFile() as err_file:
+        proc = subprocess.Popen(
+            command(engine, ranks),
+            cwd=run_dir,
+            env=engine.environment(),
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=err_file,
+            preexec_fn=_die_with_parent,
+        )
+        try:
+            reason = _watch(proc, run_dir, timeout, stall, start)
+        except BaseException:
+            _kill_group(proc)
+            raise
+        if reason:
+            _kill_group(proc)
+            raise LammpsError(reason, run_dir, log_tail(run_dir))
+        err_file.seek(0)
+        stderr = err_file.read()[-65536:]
     wall = time.monotonic() - start
     if proc.returncode != 0:
         error = _error_line(run_dir)
@@ -120,13 +191,30 @@ def run_lammps(
             why = f"LAMMPS exited with code {proc.returncode}"
         if error:
             why += f": {error}"
-        elif stderr:
+        elif stderr.strip():
             why += f": {stderr.decode(errors='replace').strip().splitlines()[-1]}"
         raise LammpsError(why, run_dir, log_tail(run_dir))
-    summary = summarise(run_dir)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        summary = summarise(run_dir)
+    truncated = [str(w.message) for w in caught if issubclass(w.category, TruncatedOutput)]
+    for w in caught:
+        if not issubclass(w.category, TruncatedOutput) and "did not finish" not in str(w.message):
+            warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    if truncated or not summary["complete"]:
+        # LAMMPS ignores failed writes (disk full, file-size limit) and exits 0: its output is not a result
+        what = "; ".join(truncated) or f"{LOG} has no CRUSHGEN_DONE line (the deck did not reach its end)"
+        raise LammpsError(
+            f"LAMMPS exited normally but its output is incomplete (disk full or file-size limit?): {what}",
+            run_dir, log_tail(run_dir),
+        )
     summary["wall_time"] = wall
     summary["engine"] = {**engine.describe(), "ranks": ranks}
     tmp = result_path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(summary, indent=2))
-    os.replace(tmp, result_path)
+    try:
+        tmp.write_text(json.dumps(summary, indent=2))
+        os.replace(tmp, result_path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # never a partial result.json
+        raise
     return summary
