@@ -211,6 +211,7 @@ def sweep(
     console.print(f"{len(table)} crushes in {out / 'results.parquet'}")
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
+        summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
         console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
 
 
