@@ -28,6 +28,10 @@ from crushgen.generator.deck import render
 from crushgen.runs.launch import run_lammps
 
 
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.3f}"
+
+
 def crush(args: tuple[list[str], str]) -> dict:
     overrides, out = args
     cfg = load_config(overrides=overrides)
@@ -79,6 +83,8 @@ def main(argv: list[str] | None = None) -> dict:
                 "peak_force": f["peak_force"],
                 "peak_force_slow": s["peak_force"],
                 "steps": f["steps"],
+                "bottom_top_at_peak": f.get("bottom_top_at_peak"),
+                "bottom_top_at_peak_slow": s.get("bottom_top_at_peak"),
                 "steps_slow": s["steps"],
                 "wall_time": f["wall_time"],
                 "wall_time_slow": s["wall_time"],
@@ -98,12 +104,14 @@ def main(argv: list[str] | None = None) -> dict:
         "",
         f"engine: {report['engine']['version']}; overrides: {a.overrides or 'none'}",
         "",
-        "| seed | spheres | F at v (N) | F at v/%g (N) | ratio | steps v | steps v/%g |" % (a.factor, a.factor),
-        "|---|---|---|---|---|---|---|",
+        "| seed | spheres | F at v (N) | F at v/%g (N) | ratio | steps v | steps v/%g | F_bot/F_top at peak, v | same, v/%g |"
+        % (a.factor, a.factor, a.factor),
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for g, r in zip(report["per_grain"], ratio):
         lines.append(
-            f"| {g['seed']} | {g['spheres']} | {g['peak_force']:.1f} | {g['peak_force_slow']:.1f} | {r:.3f} | {g['steps']} | {g['steps_slow']} |"
+            f"| {g['seed']} | {g['spheres']} | {g['peak_force']:.1f} | {g['peak_force_slow']:.1f} | {r:.3f} | {g['steps']} "
+            f"| {g['steps_slow']} | {_fmt(g['bottom_top_at_peak'])} | {_fmt(g['bottom_top_at_peak_slow'])} |"
         )
     lo, hi = report["mean_ratio_ci95"]
     lines += [

@@ -101,6 +101,9 @@ def summarise(run_dir: str | Path) -> dict:
         "coordination": manifest["grain"]["coordination"],
         "peak_force": float(peak["F_top"]),
         "peak_force_bottom": float(table["F_bottom"].max()),
+        # quasi-static indicator: the bottom platen carries the load the top one applies
+        "bottom_top_at_peak": float(peak["F_bottom"] / peak["F_top"]) if peak["F_top"] > 0 else None,
+        "ke_at_peak": float(peak["ke"]),
         "travel_at_peak": float(peak["travel"]),
         "step_at_peak": int(peak["step"]),
         "steps": int(table["step"].iloc[-1]),
