@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import tempfile
@@ -115,6 +116,15 @@ def _watch(proc: subprocess.Popen, run_dir: Path, timeout: float, stall: float, 
             )
 
 
+def _disk_note(run_dir: Path) -> str:
+    """A hint when the disk of the run directory is (nearly) full: LAMMPS then fails without a word."""
+    try:
+        free = shutil.disk_usage(run_dir).free
+    except OSError:
+        return ""
+    return f" (only {free // 1024} KiB free on the disk of the run directory: disk full?)" if free < 2**20 else ""
+
+
 def _kill_group(proc: subprocess.Popen) -> None:
     try:
         os.killpg(proc.pid, signal.SIGKILL)
@@ -180,8 +190,8 @@ def run_lammps(
         if reason:
             _kill_group(proc)
             raise LammpsError(reason, run_dir, log_tail(run_dir))
-        err_file.seek(0)
-        stderr = err_file.read()[-65536:]
+        err_file.seek(max(0, os.fstat(err_file.fileno()).st_size - 65536))
+        stderr = err_file.read()
     wall = time.monotonic() - start
     if proc.returncode != 0:
         error = _error_line(run_dir)
@@ -193,7 +203,7 @@ def run_lammps(
             why += f": {error}"
         elif stderr.strip():
             why += f": {stderr.decode(errors='replace').strip().splitlines()[-1]}"
-        raise LammpsError(why, run_dir, log_tail(run_dir))
+        raise LammpsError(why + _disk_note(run_dir), run_dir, log_tail(run_dir))
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         summary = summarise(run_dir)
@@ -205,7 +215,8 @@ def run_lammps(
         # LAMMPS ignores failed writes (disk full, file-size limit) and exits 0: its output is not a result
         what = "; ".join(truncated) or f"{LOG} has no CRUSHGEN_DONE line (the deck did not reach its end)"
         raise LammpsError(
-            f"LAMMPS exited normally but its output is incomplete (disk full or file-size limit?): {what}",
+            f"LAMMPS exited normally but its output is incomplete (disk full or file-size limit?): {what}"
+            + _disk_note(run_dir),
             run_dir, log_tail(run_dir),
         )
     summary["wall_time"] = wall
