@@ -244,10 +244,6 @@ def _sweep_root_with_results(tmp_path: Path, table: pd.DataFrame) -> tuple[Path,
     return root, spec
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (runs/sweep.py, not mine): resuming on a results table without a 'digest' column raises "
-    "KeyError('digest'), a traceback. Fix in run_sweep after read_results: if len(table) and 'digest' not in "
-    "table.columns: raise ConfigError(f'{root / RESULTS}: no digest column; not a crushgen results table')"))
 def test_resume_on_results_without_digest_column_is_a_clear_error(tmp_path):
     root, spec = _sweep_root_with_results(tmp_path, pd.DataFrame({"sigma": [1e7], "size_class": ["6-9"]}))
     with pytest.raises(ValueError, match="digest"):

@@ -227,6 +227,8 @@ def run_sweep(
         runs_root = root / "runs"
         runs_root.mkdir(exist_ok=True)
         table = read_results(root)
+        if len(table) and "digest" not in table.columns:
+            raise ConfigError(f"{root / RESULTS}: no 'digest' column; not a crushgen results table")
         rows = table.to_dict("records") if len(table) else []
         have = {r["digest"] for r in rows}
         old_failures = root / FAILURES
