@@ -244,16 +244,14 @@ def inspect(
     from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary
 
     try:
-        if json_out:
+        if json_out or not target.is_dir():  # a bare dump has no platen table: its summary is the answer
             console.print_json(json.dumps(inspect_summary(target, frame), default=float))
-        elif target.is_dir():
+        else:
             table = frame_table(target).drop(columns=["fragment_sizes"], errors="ignore")
             if frame is not None:
                 table = table.iloc[[frame]]
                 console.print(fragments_of_frame(target, frame).to_string(index=False))
             console.print(table.to_string(index=False))
-        else:
-            console.print_json(json.dumps(inspect_summary(target, frame), default=float))
         if pictures is not None:
             from .postproc.pictures import run_pictures
 

@@ -508,44 +508,13 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
         "bonds": int(manifest["grain"]["bonds"]),
         "peak": {"force": float(peak["F_top"]), "step": int(peak["step"]), "travel": float(peak["travel"])},
         "end_fragments": _plain_dict(fragment_summary(fragments_at(target))),
-        **(_dump_info(dump) if dump.exists() else _dump_info(None)),
+        **_dump_info(dump if dump.exists() else None),
     }
     if not dump.exists():
         if frame is not None:
             raise FileNotFoundError(f"{dump}: no atom dump, so no frame {frame} (loading.dump_interval = 0)")
         return info
     table = frame_table(target)
-    if frame is None:
-        info["frames"] = _records(table)
-    else:
-        row = _records(table.iloc[[frame]])[0]
-        row["fragment_table"] = _records(fragments_of_frame(target, frame))
-        info["frame"] = row
-    return info
-    manifest = read_manifest(target)
-    platen = force_displacement(target)
-    i_peak = int(platen["F_top"].to_numpy().argmax())
-    info = {
-        "source": str(target),
-        "units": "SI (m, s, N, kg)",
-        "spheres": int(manifest["grain"]["spheres"]),
-        "bonds": int(manifest["grain"]["bonds"]),
-        "peak": {
-            "force": _plain(platen["F_top"].iloc[i_peak]),
-            "step": _plain(platen["step"].iloc[i_peak]),
-            "travel": _plain(platen["travel"].iloc[i_peak]),
-        },
-    }
-    dump = target / ATOM_DUMP
-    if not dump.exists():
-        if frame is not None:
-            raise FileNotFoundError(f"{dump}: no atom dump, so no frame {frame} (loading.dump_interval = 0)")
-        end = fragment_summary(fragments_at(target))
-        return {**info, "atom_dump": None, "n_frames": 0, "steps": [], "end_fragments": _plain_dict(end)}
-    frames = scan_dump(dump)
-    table = frame_table(target)
-    info.update(atom_dump=str(dump), n_frames=len(frames), steps=[f.step for f in frames])
-    info.update(columns=list(frames[0].columns) if frames else [], atoms=sorted({f.rows for f in frames}))
     if frame is None:
         info["frames"] = _records(table)
     else:
