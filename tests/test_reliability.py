@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.layout import BREAKS, DECK, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest
+from crushgen.layout import BREAKS, DECK, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest, read_table
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import BREAK_COLUMNS, PLATEN_COLUMNS, TruncatedOutput, read_breaks, read_platen_table
 from crushgen.runs.engine import Engine, find_engine
@@ -257,6 +257,43 @@ def test_resume_on_a_corrupt_results_table_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match=re.escape(str(root / RESULTS))):
         run_sweep(root, spec, workers=1)
     # the report reading a results table with a missing column: tests/test_report.py::test_missing_column_is_a_value_error_naming_it
+
+
+def test_results_table_read_while_being_replaced_is_always_whole(tmp_path):
+    """read_table pins one inode; a plain read_parquet(path) on the same race fails (checked here too)."""
+    from crushgen.runs.sweep import write_table
+
+    path, stop, done = tmp_path / RESULTS, threading.Event(), []
+
+    def replace_forever():
+        n = 1
+        while not stop.is_set():
+            write_table([{"digest": f"d{i}", "sigma": float(i), "note": "x" * 40} for i in range(n)], path)
+            n += 1
+        done.append(n)
+
+    writer = threading.Thread(target=replace_forever, daemon=True)
+    write_table([{"digest": "d0", "sigma": 0.0, "note": ""}], path)
+    writer.start()
+    snapshot_errors, plain_errors, reads = [], 0, 0
+    deadline = time.monotonic() + 4
+    while time.monotonic() < deadline:
+        try:
+            table = read_table(path)
+            assert table["digest"].is_unique and table["sigma"].tolist() == sorted(table["sigma"])
+            reads += 1
+        except Exception as exc:  # noqa: BLE001 - any failed read is the finding
+            snapshot_errors.append(repr(exc))
+        try:
+            pd.read_parquet(path)
+        except Exception:  # noqa: BLE001 - the race this reader exists for
+            plain_errors += 1
+    stop.set()
+    writer.join()
+    assert reads > 50 and done and done[0] > 50, (reads, done)
+    assert not snapshot_errors, snapshot_errors[:3]
+    if plain_errors == 0:
+        warnings.warn("the plain-path race did not show in 4 s; the snapshot check above still holds")
 
 
 # ======================================================================== launcher faults
@@ -577,7 +614,7 @@ def _finished(root: Path) -> dict[str, int]:
 
 def _table_digests(root: Path) -> list[str]:
     path = root / RESULTS
-    return pd.read_parquet(path)["digest"].tolist() if path.exists() else []
+    return read_table(path)["digest"].tolist() if path.exists() else []
 
 
 class TablePoller(threading.Thread):
@@ -591,7 +628,7 @@ class TablePoller(threading.Thread):
         while not self.stop.is_set():
             if self.path.exists():
                 try:
-                    table = pd.read_parquet(self.path)
+                    table = read_table(self.path)
                     assert table["digest"].is_unique
                     self.reads += 1
                 except FileNotFoundError:

@@ -14,6 +14,7 @@ import pandas as pd
 import pytest
 
 from crushgen.config import ConfigError
+from crushgen.layout import read_table
 from crushgen.runs.sweep import RESULTS, SweepLocked, SweepSpec, read_results, run_sweep, sweep_lock
 
 pytestmark = pytest.mark.lammps
@@ -98,7 +99,7 @@ def _sweep_command(root: Path, grains: int) -> list[str]:
 
 def _rows(root: Path) -> int:
     try:
-        return len(pd.read_parquet(root / RESULTS))
+        return len(read_table(root / RESULTS))
     except (FileNotFoundError, OSError):
         return 0
 

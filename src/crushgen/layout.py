@@ -43,3 +43,20 @@ def read_manifest(run_dir: str | Path) -> dict:
             f"({manifest.get('crushgen_version')}); this one reads schema {SCHEMA}"
         )
     return manifest
+
+
+def read_table(path: str | Path):
+    """A Parquet table that a running sweep may be replacing, read from one snapshot.
+
+    The sweep replaces its tables atomically (write, then rename), but
+    ``pandas.read_parquet(path)`` opens the path more than once (size, footer,
+    pages), so a rename in between mixes two files and fails. One open handle
+    pins one inode: this read always sees one whole table.
+    """
+    import pandas as pd  # only the table readers need it
+
+    with open(path, "rb") as handle:
+        try:
+            return pd.read_parquet(handle)
+        except (OSError, ValueError) as exc:  # pyarrow's errors for a damaged file
+            raise ValueError(f"{path}: not a readable Parquet table ({exc})") from None

@@ -40,6 +40,7 @@ from matplotlib.figure import Figure
 
 from .. import __version__
 from ..config import SIZE_CLASSES
+from ..layout import read_table
 from ..studies import load_study, weibull_table
 from .crush import force_displacement
 from .modes import MODES, classify_run
@@ -108,7 +109,7 @@ def check_columns(results: pd.DataFrame, required=REQUIRED_COLUMNS) -> None:
 
 def _read_results(root: Path) -> pd.DataFrame:
     path = root / RESULTS
-    table = pd.read_parquet(path) if path.exists() else pd.DataFrame()
+    table = read_table(path) if path.exists() else pd.DataFrame()
     if table.empty and not len(table.columns):
         # nothing finished yet (no file, or a table written from no rows): a report of empty classes
         return pd.DataFrame({c: pd.Series(dtype=float) for c in REQUIRED_COLUMNS}).astype({"size_class": object})
@@ -118,7 +119,7 @@ def _read_results(root: Path) -> pd.DataFrame:
 
 def _read_failures(root: Path) -> pd.DataFrame:
     path = root / FAILURES
-    table = pd.read_parquet(path) if path.exists() else pd.DataFrame()
+    table = read_table(path) if path.exists() else pd.DataFrame()
     for col in ("size_class", "error", "seed", "grain_index"):
         if col not in table.columns:
             table[col] = pd.Series(dtype=object)

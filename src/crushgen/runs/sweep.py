@@ -30,7 +30,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import SIZE_CLASSES, ConfigError, CrushConfig, load_config
-from ..layout import RESULT
+from ..layout import RESULT, read_table
 
 RESULTS = "results.parquet"
 FAILURES = "failures.parquet"
@@ -137,7 +137,7 @@ def read_results(root: str | Path) -> pd.DataFrame:
     if not root.is_dir():
         raise FileNotFoundError(f"{root}: no such sweep directory")
     path = root / RESULTS
-    return pd.read_parquet(path) if path.exists() else pd.DataFrame()
+    return read_table(path) if path.exists() else pd.DataFrame()
 
 
 def crush_task(config_json: str, runs_root: str) -> dict:
@@ -232,7 +232,7 @@ def run_sweep(
         rows = table.to_dict("records") if len(table) else []
         have = {r["digest"] for r in rows}
         old_failures = root / FAILURES
-        failures: list[dict] = pd.read_parquet(old_failures).to_dict("records") if old_failures.exists() else []
+        failures: list[dict] = read_table(old_failures).to_dict("records") if old_failures.exists() else []
         todo = []
         progress = Progress(total=len(configs))
         for size, index, cfg in configs:
