@@ -25,6 +25,7 @@ SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
 SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
 PROFILE_HELP = "calibrated parameter profile: a shipped name (e.g. qiu2023-basalt) or a TOML path; --config and --set apply on top"
 LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
+PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS DEM, apt-get install liggghts); same as --set packing.packer=NAME"
 
 
 def _fail(message: str, code: int = 2) -> None:
@@ -47,6 +48,22 @@ def _config(
     except ConfigError as exc:
         _fail(str(exc))
     raise AssertionError  # unreachable
+
+
+def _with_packer(overrides: list[str], packer: Optional[str]) -> list[str]:
+    """``--packer NAME`` as the override packing.packer=NAME; LIGGGHTS must be installed to be chosen."""
+    if packer is None:
+        return list(overrides)
+    if packer not in ("crushgen", "liggghts"):
+        _fail(f"--packer {packer!r}: unknown packing engine; valid: crushgen, liggghts")
+    if packer == "liggghts":
+        from .generator.liggghts_packer import LiggghtsNotFound, find_liggghts
+
+        try:
+            find_liggghts()
+        except LiggghtsNotFound as exc:
+            _fail(str(exc), code=3)
+    return [*overrides, f"packing.packer={packer}"]
 
 
 def _engine(lmp: Optional[str]):
@@ -85,11 +102,12 @@ def render(
     config: Optional[Path] = typer.Option(None, help="TOML configuration file (see `crushgen show-config`)"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
+    packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
     from .generator.deck import render as render_dir
 
-    cfg = _config(size, seed, config, set_, profile)
+    cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
     path = render_dir(cfg, out)
     manifest = json.loads((path / "crushgen.json").read_text())
     g = manifest["grain"]
@@ -129,12 +147,13 @@ def crush(
     lmp: Optional[str] = typer.Option(None, help=LMP_HELP),
     json_out: bool = typer.Option(False, "--json", help="print the result as JSON"),
     profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
+    packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Render, run and summarise one crush: σ (MPa), F (N), d, spheres, bonds, p, Ψ, wall time."""
     from .generator.deck import render as render_dir
     from .runs.launch import LammpsError, run_lammps
 
-    cfg = _config(size, seed, config, set_, profile)
+    cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
     engine = _engine(lmp)
     path = render_dir(cfg, out)
     try:
@@ -164,13 +183,14 @@ def sweep(
     jobs: int = typer.Option(4, min=1, help="SLURM jobs to start (with --slurm)"),
     cores: int = typer.Option(1, min=1, help="cores per SLURM job (with --slurm)"),
     memory: str = typer.Option("2GB", help="memory per SLURM job (with --slurm)"),
+    packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
     from .runs.sweep import QUICK, SweepLocked, SweepSpec, run_sweep
 
-    overrides = list(set_)
+    overrides = _with_packer(set_, packer)
     if quick:
         overrides = [*QUICK["overrides"], *overrides]
         grains = grains or QUICK["grains"]

@@ -19,7 +19,7 @@ import math
 import tomllib
 from enum import Enum
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
@@ -108,6 +108,9 @@ class PackingConfig(Strict):
     solid_fraction: Ratio = Field(0.58, ge=0.3, le=0.64, description="target packing density of the aggregate")
     max_overlap: Ratio = Field(0.01, gt=0.0, le=0.1, description="relaxation stops when overlaps are below this × r")
     max_iterations: int = Field(4000, ge=10, le=100_000, description="relaxation sweeps at most")
+    packer: Literal["crushgen", "liggghts"] = Field(
+        "crushgen", description="packing engine: crushgen's geometric relaxation, or LIGGGHTS DEM (apt-get install liggghts)"
+    )
 
 
 class BondConfig(Strict):
@@ -211,7 +214,10 @@ class CrushConfig(Strict):
 
     def physics_dict(self) -> dict[str, Any]:
         """Parameters that change the result (not how it is launched)."""
-        return self.model_dump(mode="json", exclude={"run"})
+        physics = self.model_dump(mode="json", exclude={"run"})
+        if physics["packing"]["packer"] == "crushgen":  # the default packer keeps the digests it had before the option
+            del physics["packing"]["packer"]
+        return physics
 
     def digest(self) -> str:
         """Stable hash of the physics parameters, used to name run directories."""

@@ -73,7 +73,12 @@ def build_grain(cfg: CrushConfig) -> Grain:
     """Generate the grain that ``cfg`` (and its seed) defines."""
     rng = streams(cfg.seed)
     poly = make_polyhedron(cfg.grain, rng["geometry"])
-    packing = pack_spheres(poly, cfg.packing, rng["packing"])
+    if cfg.packing.packer == "liggghts":
+        from .liggghts_packer import pack_spheres_liggghts
+
+        packing = pack_spheres_liggghts(poly, cfg.packing, rng["packing"])
+    else:
+        packing = pack_spheres(poly, cfg.packing, rng["packing"])
     pairs = find_bonds(packing.positions, packing.radii, cfg.bonds.gap_tolerance)
     keep = largest_cluster(len(packing.radii), pairs)
     new_index = np.cumsum(keep) - 1
