@@ -42,8 +42,19 @@ def _si(dimension: str):
 def _finite(v: Any) -> Any:
     if isinstance(v, bool):
         raise ValueError("expected a number, got a boolean")
-    if isinstance(v, (int, float)) and not math.isfinite(v):
+    try:
+        finite = not isinstance(v, (int, float)) or math.isfinite(v)
+    except OverflowError:  # an integer too large for a float (TOML integers have any length)
+        finite = False
+    if not finite:
         raise ValueError("must be a finite number")
+    return v
+
+
+def _integer(v: Any) -> Any:
+    # pydantic's lax mode would read true/false as 1/0
+    if isinstance(v, bool):
+        raise ValueError("expected an integer, got a boolean")
     return v
 
 
@@ -54,6 +65,10 @@ Speed = Annotated[float, _si("speed")]
 Density = Annotated[float, _si("density")]
 Seconds = Annotated[float, _si("time")]
 Ratio = Annotated[float, Finite]
+Count = Annotated[int, BeforeValidator(_integer)]
+
+#: most spheres a grain may hold (the upper bound of packing.spheres)
+MAX_SPHERES = 200_000
 
 
 class Strict(BaseModel):
@@ -93,7 +108,7 @@ class GrainConfig(Strict):
     )
     elongation: Ratio = Field(0.75, gt=0.2, le=1.0, description="b/a of the generating ellipsoid (Zingg)")
     flatness: Ratio = Field(0.75, gt=0.2, le=1.0, description="c/b of the generating ellipsoid (Zingg)")
-    vertices: int = Field(30, ge=8, le=500, description="random points whose convex hull is the grain")
+    vertices: Count = Field(30, ge=8, le=500, description="random points whose convex hull is the grain")
     roughness: Ratio = Field(0.15, ge=0.0, lt=0.6, description="radial scatter of hull points (angularity)")
     seating: Seating = Field(Seating.face, description="orientation on the bottom platen")
 
@@ -102,12 +117,12 @@ class PackingConfig(Strict):
     """Sphere assembly inside the polyhedron."""
 
     resolution: Resolution = Field(Resolution.count, description="count: fixed spheres per grain; radius: fixed radius")
-    spheres: int = Field(2500, ge=50, le=200_000, description="target spheres per grain (resolution=count)")
+    spheres: Count = Field(2500, ge=50, le=MAX_SPHERES, description="target spheres per grain (resolution=count)")
     sphere_radius: Length = Field(0.3e-3, gt=1e-6, lt=5e-3, description="mean sphere radius (m, resolution=radius)")
     radius_spread: Ratio = Field(0.2, ge=0.0, le=0.5, description="radii uniform in r(1±spread)")
     solid_fraction: Ratio = Field(0.58, ge=0.3, le=0.64, description="target packing density of the aggregate")
     max_overlap: Ratio = Field(0.01, gt=0.0, le=0.1, description="relaxation stops when overlaps are below this × r")
-    max_iterations: int = Field(4000, ge=10, le=100_000, description="relaxation sweeps at most")
+    max_iterations: Count = Field(4000, ge=10, le=100_000, description="relaxation sweeps at most")
     packer: Literal["crushgen", "liggghts"] = Field(
         "crushgen", description="packing engine: crushgen's geometric relaxation, or LIGGGHTS DEM (apt-get install liggghts)"
     )
@@ -117,22 +132,22 @@ class BondConfig(Strict):
     """Parallel bonds and their Weibull strengths."""
 
     gap_tolerance: Ratio = Field(0.05, ge=0.0, le=0.5, description="bond pairs with gap < tol × (ri + rj)")
-    radius_multiplier: Ratio = Field(1.0, gt=0.0, le=1.0, description="bond radius = λ min(ri, rj) (PFC λ)")
-    weibull_scale: Pressure = Field(8.1e6, gt=0.0, le=1e10, description="Φ of δ = Φ[-ln(1-U)]^(1/t), Pa")
-    weibull_shape: Ratio = Field(1.5, gt=0.0, le=50.0, description="t of δ = Φ[-ln(1-U)]^(1/t)")
-    cohesion_ratio: Ratio = Field(1.0, gt=0.0, le=10.0, description="cohesion / tensile strength of each bond")
-    strength_scale: Ratio = Field(1.0, gt=0.0, le=1e4, description="calibration factor on every bond strength")
-    strength_types: int = Field(64, ge=1, le=4096, description="quantile bins of the Weibull law (bond types)")
-    radius_types: int = Field(4, ge=1, le=64, description="bins of bond radius (bond types)")
+    radius_multiplier: Ratio = Field(1.0, ge=1e-3, le=1.0, description="bond radius = λ min(ri, rj) (PFC λ)")
+    weibull_scale: Pressure = Field(8.1e6, ge=1e3, le=1e10, description="Φ of δ = Φ[-ln(1-U)]^(1/t), Pa")
+    weibull_shape: Ratio = Field(1.5, gt=0.05, le=50.0, description="t of δ = Φ[-ln(1-U)]^(1/t)")
+    cohesion_ratio: Ratio = Field(1.0, ge=1e-3, le=10.0, description="cohesion / tensile strength of each bond")
+    strength_scale: Ratio = Field(1.0, ge=1e-3, le=1e4, description="calibration factor on every bond strength")
+    strength_types: Count = Field(64, ge=1, le=4096, description="quantile bins of the Weibull law (bond types)")
+    radius_types: Count = Field(4, ge=1, le=64, description="bins of bond radius (bond types)")
 
 
 class MaterialConfig(Strict):
     """Micro-parameters of Table 2 that set stiffness, friction and mass."""
 
-    effective_modulus: Pressure = Field(3.8e9, gt=0.0, le=1e12, description="E* of bonds and contacts, Pa")
-    stiffness_ratio: Ratio = Field(1.25, gt=0.0, le=100.0, description="k̄n/k̄s (Table 2: 1e10/8e9)")
-    stiffness_scale: Ratio = Field(1.0, gt=0.0, le=1e4, description="calibration factor on every stiffness")
-    density: Density = Field(2650.0, gt=0.0, le=25_000.0, description="solid density of the spheres, kg/m3")
+    effective_modulus: Pressure = Field(3.8e9, ge=1e6, le=1e12, description="E* of bonds and contacts, Pa")
+    stiffness_ratio: Ratio = Field(1.25, ge=0.01, le=100.0, description="k̄n/k̄s (Table 2: 1e10/8e9)")
+    stiffness_scale: Ratio = Field(1.0, ge=1e-3, le=1e4, description="calibration factor on every stiffness")
+    density: Density = Field(2650.0, ge=10.0, le=25_000.0, description="solid density of the spheres, kg/m3")
     friction: Ratio = Field(0.1, ge=0.0, le=10.0, description="sphere-sphere friction coefficient μ*")
     platen_friction: Ratio = Field(0.1, ge=0.0, le=10.0, description="sphere-platen friction coefficient")
     friction_angle: Ratio = Field(55.0, ge=0.0, lt=90.0, description="bond friction angle φ̄ (deg; PFC rule only, recorded)")
@@ -143,17 +158,17 @@ class LoadingConfig(Strict):
     """Platens, damping, time step and the stop rule."""
 
     platen_speed: Speed | None = Field(
-        None, gt=0.0, le=10.0,
+        None, ge=1e-9, le=10.0,
         description="top platen speed, m/s (default: from quasi_static_number, see CrushConfig.platen_speed)",
     )
     quasi_static_number: Ratio = Field(
-        0.01, gt=0.0, le=1.0,
+        0.01, ge=1e-6, le=1.0,
         description="I = v·sqrt(ρ S E*)/σ_ref: platen speed over wave speed, relative to the bond failure strain",
     )
     density_scale: Ratio = Field(100.0, ge=1.0, le=1e6, description="mass scaling S (effective speed v·√S)")
     local_damping: Ratio = Field(0.7, ge=0.0, lt=1.0, description="PFC local damping (fix damping/cundall)")
     bond_damping: Ratio = Field(0.05, ge=0.0, le=1.0, description="viscous bond damping, fraction of critical")
-    timestep_factor: Ratio = Field(0.1, gt=0.0, le=0.5, description="dt = factor × sqrt(m_min / k_max)")
+    timestep_factor: Ratio = Field(0.1, ge=1e-3, le=0.5, description="dt = factor × sqrt(m_min / k_max)")
     stop_drop: Ratio = Field(0.3, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
     stop_travel: Ratio = Field(0.03, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
@@ -164,7 +179,7 @@ class LoadingConfig(Strict):
 class RunConfig(Strict):
     """How the engine is launched."""
 
-    mpi_ranks: int = Field(1, ge=1, le=1024, description="MPI ranks per crush")
+    mpi_ranks: Count = Field(1, ge=1, le=1024, description="MPI ranks per crush")
     timeout: Seconds = Field(3600.0, gt=0.0, le=30 * 86400.0, description="wall-clock limit per crush, s")
     stall_timeout: Seconds = Field(
         600.0, gt=0.0, le=30 * 86400.0,
@@ -175,7 +190,7 @@ class RunConfig(Strict):
 class CrushConfig(Strict):
     """Everything that defines one crush; its hash names the run directory."""
 
-    seed: int = Field(1, ge=0, lt=2**63, description="seed of geometry, packing and strengths")
+    seed: Count = Field(1, ge=0, lt=2**63, description="seed of geometry, packing and strengths")
     grain: GrainConfig = GrainConfig()
     packing: PackingConfig = PackingConfig()
     bonds: BondConfig = BondConfig()
@@ -192,6 +207,32 @@ class CrushConfig(Strict):
                     f"grain.size = {self.grain.size * 1e3:g} mm lies outside class "
                     f"{self.grain.size_class.value} mm (valid range {lo * 1e3:g}-{hi * 1e3:g} mm)"
                 )
+        return self
+
+    @model_validator(mode="after")
+    def _check_resolution(self) -> "CrushConfig":
+        """With resolution = 'radius' the sphere count follows from the grain: refuse an absurd one now.
+
+        The count is estimated, before anything is built, from the largest grain the class (or the
+        fixed size) can give: the generating ellipsoid itself, whose intermediate axis is the sieve
+        size.  The polyhedron lies inside it, so the estimate errs on the large side.
+        """
+        pk, g = self.packing, self.grain
+        if pk.resolution is not Resolution.radius:
+            return self
+        d = g.size if g.size is not None else g.size_class.bounds_m[1]
+        mean_cube = 1.0 + pk.radius_spread**2
+        # solid_fraction × ellipsoid volume / mean sphere volume, the ellipsoid's semi-axes d/(2e), d/2, d f/2
+        per_r3 = pk.solid_fraction * d**3 * g.flatness / (8.0 * g.elongation * mean_cube)
+        n = per_r3 / pk.sphere_radius**3
+        if n > MAX_SPHERES:
+            r_min = (per_r3 / MAX_SPHERES) ** (1.0 / 3.0)
+            raise ValueError(
+                f"packing.sphere_radius = {pk.sphere_radius * 1e3:g} mm would put about {n:.3g} spheres into a "
+                f"grain of up to {d * 1e3:g} mm (class {g.size_class.value} mm), more than the {MAX_SPHERES} "
+                f"allowed (valid range for this grain: packing.sphere_radius >= {r_min * 1e3:.3g} mm; "
+                f"or use packing.resolution = 'count')"
+            )
         return self
 
     def platen_speed(self) -> float:
@@ -261,6 +302,9 @@ def _parse_override(item: str) -> tuple[str, Any]:
         raise ConfigError(f"--set {item!r}: expected key=value, e.g. bonds.weibull_shape=1.5")
     key, raw = item.split("=", 1)
     key, raw = key.strip(), raw.strip()
+    if any(c in raw for c in "\n\r\u2028\u2029\x0b\x0c\x1c\x1d\x1e\x85"):
+        # parsed as the TOML document 'v = <raw>', the text after a line break would be more TOML and be dropped
+        raise ConfigError(f"--set {key}: the value spans several lines; give one value on one line")
     try:  # TOML literal (number, bool, quoted string); bare words stay strings
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:

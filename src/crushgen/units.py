@@ -36,7 +36,10 @@ def to_si(value: object, dimension: str) -> float:
     if isinstance(value, bool):
         raise ValueError(f"expected a number ({dimension}), got a boolean")
     if isinstance(value, (int, float)):
-        number, factor = float(value), 1.0
+        try:
+            number, factor = float(value), 1.0
+        except OverflowError:  # an integer too large for a float (TOML integers have any length)
+            raise ValueError(f"{dimension} must be a finite number, got an integer too large for a float") from None
     elif isinstance(value, str):
         match = _NUMBER_UNIT.match(value)
         if not match:
