@@ -21,7 +21,7 @@ import jinja2
 import numpy as np
 
 from .. import __version__
-from ..config import CrushConfig
+from ..config import ConfigError, CrushConfig
 from ..layout import BOND_TABLE, BOND_TYPES, DATA, DECK, MANIFEST, SCHEMA, SPHERES
 from .grain import Grain, build_grain, sphere_table
 from .micro import bond_coefficients, contact_stiffness, critical_timestep
@@ -70,20 +70,78 @@ class DeckParameters:
     ghost_cutoff: float
 
 
+#: LAMMPS reads step intervals (thermo, fix print, dump, run N) and loop counts as 32-bit integers
+INT_LIMIT = 2**31 - 1
+
+#: the configuration fields each derived deck number follows from, named in refusals
+_SOURCES = {
+    "time step": "material.effective_modulus, material.stiffness_scale, material.density, loading.density_scale "
+                 "and loading.timestep_factor",
+    "platen speed": "loading.platen_speed, or loading.quasi_static_number with bonds.weibull_scale, "
+                    "bonds.strength_scale, material.effective_modulus, material.stiffness_scale, material.density "
+                    "and loading.density_scale",
+    "steps between table rows": "loading.output_interval / (platen speed × time step): raise loading.platen_speed "
+                                "(or loading.quasi_static_number) or lower loading.output_interval",
+    "steps between dumps": "loading.dump_interval / (platen speed × time step): lower loading.dump_interval "
+                           "(0: no dumps) or raise loading.platen_speed",
+    "steps per chunk": "the platen gap / (platen speed × time step): raise loading.platen_speed "
+                       "(or loading.quasi_static_number)",
+    "chunks at most": "loading.max_travel × gap / (platen speed × time step × steps per chunk): lower "
+                      "loading.max_travel",
+    "bond coefficients": "bonds.radius_multiplier, bonds.weibull_scale, bonds.weibull_shape, bonds.strength_scale, "
+                         "bonds.cohesion_ratio, material.effective_modulus, material.stiffness_scale, "
+                         "material.stiffness_ratio and loading.bond_damping",
+    "contact stiffness": "material.effective_modulus, material.stiffness_scale and material.stiffness_ratio",
+}
+
+
+def _refuse(what: str, value: Any, valid: str) -> ConfigError:
+    return ConfigError(
+        f"the deck's {what} would be {value!r} (valid range: {valid}); it follows from {_SOURCES[what]}"
+    )
+
+
+def _positive(what: str, value: float) -> float:
+    """A float of the deck: finite and > 0, else a ConfigError naming the fields it follows from."""
+    value = float(value)
+    if not (math.isfinite(value) and value > 0.0):
+        raise _refuse(what, value, "a finite number > 0")
+    return value
+
+
+def _steps(what: str, value: float) -> int:
+    """A step count of the deck: at least 1 and at most INT_LIMIT (a ConfigError otherwise)."""
+    if not (math.isfinite(value) and value <= INT_LIMIT):
+        raise _refuse(what, float(value), f"1-{INT_LIMIT} steps")
+    return max(1, round(value))
+
+
 def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
+    """The derived numbers of the deck.
+
+    Raises
+    ------
+    ConfigError
+        When a number is not finite or a step count exceeds what LAMMPS reads (configurations
+        valid field by field whose combination is not), naming the fields it follows from.
+    """
     ld = cfg.loading
     rho = cfg.material.density * ld.density_scale
-    crit = critical_timestep(cfg.material, float(grain.radii.min()), rho)
-    dt = ld.timestep_factor * crit
-    speed = cfg.platen_speed()
-    step_travel = speed * dt
+    crit = _positive("time step", critical_timestep(cfg.material, float(grain.radii.min()), rho))
+    dt = _positive("time step", ld.timestep_factor * crit)
+    speed = _positive("platen speed", cfg.platen_speed())
+    step_travel = _positive("platen speed", speed * dt)
     r_mean, r_max = float(grain.radii.mean()), float(grain.radii.max())
     z_top0 = float((grain.positions[:, 2] + grain.radii).max() + 1e-3 * r_mean)
-    out_every = max(1, round(ld.output_interval / step_travel))
+    out_every = _steps("steps between table rows", ld.output_interval / step_travel)
     # test the stop rule every 0.25 % of the gap (in whole table intervals)
-    chunk = out_every * max(1, round(0.0025 * z_top0 / (out_every * step_travel)))
-    max_chunks = math.ceil(ld.max_travel * z_top0 / (chunk * step_travel)) + 2
+    intervals = _steps("steps per chunk", 0.0025 * z_top0 / (out_every * step_travel))
+    chunk = _steps("steps per chunk", out_every * intervals)
+    chunks = ld.max_travel * z_top0 / (chunk * step_travel)
+    max_chunks = _steps("chunks at most", math.ceil(chunks) + 2 if math.isfinite(chunks) else chunks)
     contact = contact_stiffness(cfg.material, r_mean)
+    for k in (contact.kn_pair, contact.kt_pair, contact.kn_wall, contact.kt_wall):
+        _positive("contact stiffness", k)
     skin = 0.3 * r_mean
     return DeckParameters(
         dt=dt,
@@ -104,13 +162,25 @@ def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
     )
 
 
+def _check_coefficients(coeffs) -> None:
+    values = coeffs.drop(columns="type").to_numpy(dtype=float)
+    bad = ~np.isfinite(values)
+    if bad.any():
+        row, col = np.argwhere(bad)[0]
+        raise _refuse("bond coefficients", f"{coeffs.columns[col + 1]} = {values[row, col]!r} (bond type "
+                      f"{int(coeffs['type'].iloc[row])})", "finite numbers")
+
+
 def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str, str]:
     coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+    _check_coefficients(coeffs)
     contact = contact_stiffness(cfg.material, float(grain.radii.mean()))
     ld = cfg.loading
     dump_every = 0
     if ld.dump_interval > 0:
-        dump_every = max(1, round(ld.dump_interval / (p.speed * p.dt)))
+        every = ld.dump_interval / (p.speed * p.dt)
+        # an interval beyond the run's last possible step dumps step 0 only, as that last step + 1 does
+        dump_every = _steps("steps between dumps", min(every, p.chunk * (p.max_chunks + 1) + 1))
     deck = _ENV.get_template("in.crush.j2").render(
         ghost_cutoff=p.ghost_cutoff,
         skin=p.skin,
@@ -171,30 +241,34 @@ def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
-    for name, text in files.items():
-        (tmp / name).write_text(text)
-    grain.bonds.bonds.to_csv(tmp / BOND_TABLE, index=False, float_format="%.9g")
-    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
-    grain.bonds.types.merge(coeffs, on="type").to_csv(tmp / BOND_TYPES, index=False, float_format="%.9g")
-    sphere_table(grain).to_csv(tmp / SPHERES, index=False, float_format="%.9g")
-    manifest = {
-        "schema": SCHEMA,
-        "crushgen_version": __version__,
-        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-        "digest": cfg.digest(),
-        "seed": cfg.seed,
-        "size_class": cfg.grain.size_class.value,
-        "config": cfg.model_dump(mode="json"),
-        "grain": grain.summary(),
-        "deck": asdict(p),
-        "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
-        "versions": _versions(),
-        "files": sorted([*files, BOND_TABLE, BOND_TYPES, SPHERES]),
-    }
-    (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
-    if path.exists():
-        shutil.rmtree(path)
-    os.replace(tmp, path)
+    try:
+        for name, text in files.items():
+            (tmp / name).write_text(text)
+        grain.bonds.bonds.to_csv(tmp / BOND_TABLE, index=False, float_format="%.9g")
+        coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+        grain.bonds.types.merge(coeffs, on="type").to_csv(tmp / BOND_TYPES, index=False, float_format="%.9g")
+        sphere_table(grain).to_csv(tmp / SPHERES, index=False, float_format="%.9g")
+        manifest = {
+            "schema": SCHEMA,
+            "crushgen_version": __version__,
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "digest": cfg.digest(),
+            "seed": cfg.seed,
+            "size_class": cfg.grain.size_class.value,
+            "config": cfg.model_dump(mode="json"),
+            "grain": grain.summary(),
+            "deck": asdict(p),
+            "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
+            "versions": _versions(),
+            "files": sorted([*files, BOND_TABLE, BOND_TYPES, SPHERES]),
+        }
+        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)  # a failed write (disk full, quota) leaves no litter
+        raise
     return path
 
 
@@ -217,5 +291,6 @@ def render(cfg: CrushConfig, out_root: str | Path) -> Path:
                 return path
         except (OSError, json.JSONDecodeError):
             pass
+    grain = build_grain(cfg)  # a refused configuration (ConfigError) creates no directory
     root.mkdir(parents=True, exist_ok=True)
-    return write_run_dir(build_grain(cfg), cfg, path)
+    return write_run_dir(grain, cfg, path)

@@ -3,10 +3,11 @@
 The PFC-style approach of the study: place spheres at random inside the
 boundary walls, then relax their overlaps until the assembly is in
 equilibrium.  Here the relaxation is geometric (each overlapping pair is
-pushed apart along its normal, each sphere crossing a face is pushed back
-inside) and fully vectorised over KD-tree pair lists, so 10,000 spheres pack in
-seconds.  Radii grow from 80 % to their final size during the first sweeps
-(radius expansion), which avoids jamming at a low density.
+pushed apart along its normal, each sphere crossing a face is projected back
+onto the plane of the face it crosses most) and fully vectorised over KD-tree
+pair lists, so 10,000 spheres pack in seconds.  Radii grow from 80 % to their
+final size during the first sweeps (radius expansion), which avoids jamming at
+a low density.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..config import PackingConfig, Resolution
+from ..config import ConfigError, PackingConfig, Resolution
 from .geometry import Polyhedron
 
 
@@ -46,16 +47,57 @@ def sphere_count_and_radius(cfg: PackingConfig, volume: float) -> tuple[int, flo
     return n, float(r)
 
 
+def inscribed_sphere(poly: Polyhedron) -> tuple[np.ndarray, float]:
+    """Centre and radius of the largest sphere inside ``poly`` (its Chebyshev centre, a small LP)."""
+    from scipy.optimize import linprog
+
+    a_ub = np.hstack([poly.normals, np.ones((len(poly.normals), 1))])
+    res = linprog([0.0, 0.0, 0.0, -1.0], A_ub=a_ub, b_ub=-poly.offsets, bounds=[(None, None)] * 3 + [(0.0, None)])
+    if res.status != 0:  # pragma: no cover - a hull always has an interior
+        centre = poly.vertices.mean(axis=0)
+        return centre, float(max(0.0, -poly.signed_distance(centre[None])[0]))
+    return res.x[:3], float(res.x[3])
+
+
+#: rejection rounds of _random_inside: one candidate per unplaced sphere, then batches of candidates
+_PLAIN_ROUNDS, _BATCH_ROUNDS, _BATCH = 200, 200, 8192
+
+
 def _random_inside(poly: Polyhedron, radii: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """Uniform random centres with each sphere wholly inside ``poly`` (rejection sampling)."""
+    """Uniform random centres with each sphere wholly inside ``poly`` (rejection sampling, bounded).
+
+    Raises
+    ------
+    ValueError
+        When some spheres found no place within the bounded number of tries (a grain too thin
+        for its spheres).
+    """
     lo, hi = poly.vertices.min(axis=0), poly.vertices.max(axis=0)
     out = np.empty((len(radii), 3))
     todo = np.arange(len(radii))
-    while len(todo):
+    for _ in range(_PLAIN_ROUNDS):
+        if not len(todo):
+            return out
         cand = rng.uniform(lo, hi, size=(len(todo), 3))
         ok = poly.signed_distance(cand) <= -radii[todo]
         out[todo[ok]] = cand[ok]
         todo = todo[~ok]
+    # rare: a low acceptance rate; several candidates per sphere and round, a bounded number of rounds
+    for _ in range(_BATCH_ROUNDS):
+        if not len(todo):
+            return out
+        k = max(1, _BATCH // len(todo))
+        cand = rng.uniform(lo, hi, size=(len(todo), k, 3))
+        ok = poly.signed_distance(cand.reshape(-1, 3)).reshape(len(todo), k) <= -radii[todo, None]
+        found = ok.any(axis=1)
+        first = ok.argmax(axis=1)
+        out[todo[found]] = cand[found, first[found]]
+        todo = todo[~found]
+    if len(todo):
+        raise ValueError(
+            f"{len(todo)} of {len(radii)} spheres found no place inside the grain after "
+            f"{_PLAIN_ROUNDS + _BATCH_ROUNDS} rounds of random tries"
+        )
     return out
 
 
@@ -82,22 +124,79 @@ def _push_pairs(x: np.ndarray, r: np.ndarray, tree_radius: float) -> tuple[np.nd
 
 
 def _push_walls(x: np.ndarray, r: np.ndarray, poly: Polyhedron) -> np.ndarray:
+    """Project each sphere crossing the boundary onto the plane of the face it crosses most.
+
+    One projection per sphere, not the sum of the pushes of every crossed face: at a sharp corner
+    that sum overshoots (past the opposite face, further each sweep, until the packing diverges).
+    A projection onto a half-space that holds the feasible set never moves a sphere away from it.
+    """
     s = x @ poly.normals.T + poly.offsets[None, :] + r[:, None]  # > 0: crosses face
-    s = np.clip(s, 0.0, None)
-    return -(s @ poly.normals)
+    worst = s.argmax(axis=1)
+    depth = np.maximum(s[np.arange(len(x)), worst], 0.0)
+    return -depth[:, None] * poly.normals[worst]
+
+
+#: projection sweeps at most that bring every sphere wholly inside after the relaxation
+_WALL_SWEEPS = 100
+
+
+def _project_inside(x: np.ndarray, r: np.ndarray, poly: Polyhedron, centre: np.ndarray) -> np.ndarray:
+    """Every sphere wholly inside ``poly``: projection sweeps, then (at a corner they converge slowly)
+    a move along the line to the inscribed sphere's centre, which holds every sphere."""
+    x = x.copy()
+    tol = 1e-12 * float(r.mean())
+    for _ in range(_WALL_SWEEPS):
+        push = _push_walls(x, r, poly)
+        x += push
+        if (poly.signed_distance(x) + r).max() <= tol:
+            return x
+    s = x @ poly.normals.T + poly.offsets[None, :] + r[:, None]
+    out = (s > tol).any(axis=1)
+    if out.any():
+        # x' = c + t (x - c) with the largest t in [0, 1] inside every face: n.c + o + r + t n.(x - c) <= 0
+        c_slack = -(centre @ poly.normals.T + poly.offsets)[None, :] - r[out, None]  # >= 0 when the sphere fits at c
+        toward = (x[out] - centre) @ poly.normals.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            limit = np.where(toward > 0, c_slack / toward, np.inf)
+        t = np.clip(limit.min(axis=1) * (1.0 - 1e-9), 0.0, 1.0)
+        x[out] = centre + t[:, None] * (x[out] - centre)
+    return x
+
+
+def _too_thin(cfg: PackingConfig, what: str) -> ConfigError:
+    knob = "raise packing.spheres" if cfg.resolution is Resolution.count else "lower packing.sphere_radius"
+    return ConfigError(
+        f"packing: {what}; the grain is too thin for spheres of this size: {knob}, or raise "
+        f"grain.elongation / grain.flatness"
+    )
 
 
 def pack_spheres(poly: Polyhedron, cfg: PackingConfig, rng: np.random.Generator) -> Packing:
-    """Fill ``poly`` with spheres and relax their overlaps below ``cfg.max_overlap``."""
+    """Fill ``poly`` with spheres and relax their overlaps below ``cfg.max_overlap``.
+
+    Raises
+    ------
+    ConfigError
+        When the grain would hold fewer than 50 spheres, or its spheres do not fit inside it.
+    """
     volume = poly.volume
     n, r_mean = sphere_count_and_radius(cfg, volume)
     if n < 50:
-        raise ValueError(
+        raise ConfigError(
             f"packing would hold only {n} spheres (fewer than 50): lower packing.sphere_radius "
             f"or use packing.resolution = 'count'"
         )
     final = r_mean * rng.uniform(1 - cfg.radius_spread, 1 + cfg.radius_spread, n)
-    x = _random_inside(poly, 0.8 * final, rng)
+    centre, inradius = inscribed_sphere(poly)
+    if final.max() >= inradius:
+        raise _too_thin(
+            cfg, f"the largest sphere (radius {final.max() * 1e3:.3g} mm) does not fit inside the grain "
+            f"(largest inscribed sphere: radius {inradius * 1e3:.3g} mm)"
+        )
+    try:
+        x = _random_inside(poly, 0.8 * final, rng)
+    except ValueError as exc:
+        raise _too_thin(cfg, str(exc)) from None
     grow = max(50, cfg.max_iterations // 10)
     worst = np.inf
     for it in range(1, cfg.max_iterations + 1):
@@ -107,7 +206,10 @@ def pack_spheres(poly: Polyhedron, cfg: PackingConfig, rng: np.random.Generator)
         x += _push_walls(x, r, poly)
         if it >= grow and worst < cfg.max_overlap:
             break
-    # final wall projections (a corner needs a few): no sphere may cross the boundary
-    for _ in range(5):
-        x += _push_walls(x, final, poly)
+    # final wall projections: no sphere may cross the boundary
+    x = _project_inside(x, final, poly, centre)
+    outside = float((poly.signed_distance(x) + final).max())
+    if outside > 1e-9 * r_mean:  # pragma: no cover - every sphere fits at the centre (checked above)
+        raise _too_thin(cfg, f"a sphere still crosses the boundary by {outside / r_mean:.2g} r after "
+                        f"{_WALL_SWEEPS} projection sweeps")
     return Packing(x, final, it, float(worst), volume)
