@@ -29,8 +29,28 @@ PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS D
 
 
 def _fail(message: str, code: int = 2) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)  # one line, not wrapped
     raise typer.Exit(code)
+
+
+def _os_error(exc: OSError) -> str:
+    """An OSError as one line: the file and the system's reason (PermissionError, ENOSPC, EFBIG...)."""
+    if exc.strerror and exc.filename:
+        return f"{exc.filename}: {exc.strerror}"
+    return str(exc)
+
+
+def _render(cfg: CrushConfig, out: Path) -> Path:
+    """Render the run directory of ``cfg`` under ``out``; a clean error (no traceback) when that fails."""
+    from .generator.deck import render as render_dir
+
+    try:
+        return render_dir(cfg, out)
+    except OSError as exc:  # unwritable or full output folder
+        _fail(f"cannot write {out}: {_os_error(exc)}")
+    except ValueError as exc:  # ConfigError from packing or the deck's derived numbers
+        _fail(str(exc))
+    raise AssertionError  # unreachable
 
 
 def _config(
@@ -105,10 +125,8 @@ def render(
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
-    from .generator.deck import render as render_dir
-
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
-    path = render_dir(cfg, out)
+    path = _render(cfg, out)
     manifest = json.loads((path / "crushgen.json").read_text())
     g = manifest["grain"]
     console.print(
@@ -130,10 +148,15 @@ def run(
 
     if not (run_dir / "crushgen.json").exists():
         _fail(f"{run_dir}: not a crushgen run directory (no crushgen.json)")
+    engine = _engine(lmp)
     try:
-        row = run_lammps(run_dir, _engine(lmp), ranks)
+        row = run_lammps(run_dir, engine, ranks)
     except LammpsError as exc:
         _fail(str(exc), code=4)
+    except OSError as exc:  # a missing or unreadable file, an unwritable run directory
+        _fail(_os_error(exc))
+    except ValueError as exc:  # a manifest from a newer crushgen, a corrupt manifest or table
+        _fail(str(exc))
     console.print_json(json.dumps(row)) if json_out else _print_result(row)
 
 
@@ -150,16 +173,19 @@ def crush(
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Render, run and summarise one crush: σ (MPa), F (N), d, spheres, bonds, p, Ψ, wall time."""
-    from .generator.deck import render as render_dir
     from .runs.launch import LammpsError, run_lammps
 
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
     engine = _engine(lmp)
-    path = render_dir(cfg, out)
+    path = _render(cfg, out)
     try:
         row = run_lammps(path, engine)
     except LammpsError as exc:
         _fail(str(exc), code=4)
+    except OSError as exc:
+        _fail(_os_error(exc))
+    except ValueError as exc:
+        _fail(str(exc))
     console.print_json(json.dumps(row)) if json_out else _print_result(row)
 
 

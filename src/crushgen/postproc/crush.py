@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
-from .tables import log_value, read_breaks, read_platen_table
+from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
@@ -68,8 +68,35 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
+def _breaks_agree_with_table(run_dir: Path, breaks: pd.DataFrame, table: pd.DataFrame) -> bool:
+    """The break file holds the bonds the platen table counts as broken (else a TruncatedOutput warning).
+
+    Both are written every ``out_every`` steps, so at the table's last step they agree; only the
+    last interval's breaks may be missing from the break file (a run stopped between the two
+    writes).  Any larger difference means a lost, emptied or cut break file, and damage ratios
+    computed from it would be silently wrong.
+    """
+    counted = int(table["broken"].iloc[-1])
+    recorded = int((breaks["step"] <= table["step"].iloc[-1]).sum())
+    last_interval = counted - int(table["broken"].iloc[-2]) if len(table) > 1 else counted
+    if abs(recorded - counted) <= last_interval:
+        return True
+    warnings.warn(
+        f"{run_dir}: {BREAKS} records {recorded} broken bonds up to step {int(table['step'].iloc[-1])} "
+        f"but {PLATEN_TABLE} counts {counted}: the break file is incomplete or lost, so the damage "
+        f"ratios (p, p_w, p_h, psi) and broken counts are not trustworthy",
+        TruncatedOutput,
+        stacklevel=3,
+    )
+    return False
+
+
 def summarise(run_dir: str | Path) -> dict:
-    """The result row of one crush (a halted run yields what it has, with ``complete = False``)."""
+    """The result row of one crush (a halted run yields what it has, with ``complete = False``).
+
+    A break file that disagrees with the platen table's count of broken bonds (lost, emptied,
+    cut) gives a ``TruncatedOutput`` warning and ``complete = False``, never silent damage ratios.
+    """
     run_dir = Path(run_dir)
     manifest = read_manifest(run_dir)
     table = force_displacement(run_dir)
@@ -88,6 +115,8 @@ def summarise(run_dir: str | Path) -> dict:
     complete = "CRUSHGEN_DONE" in log_text
     if not complete:
         warnings.warn(f"{run_dir}: the run did not finish; results cover the part that ran", stacklevel=2)
+    if not _breaks_agree_with_table(run_dir, breaks, table):
+        complete = False
     row = {
         "run_dir": str(run_dir),
         "digest": manifest["digest"],
