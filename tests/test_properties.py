@@ -116,6 +116,8 @@ def _leaves(model: type[BaseModel] = CrushConfig, prefix: str = "") -> list[Leaf
                 upper = (m.le, True)
         if isinstance(ann, type) and issubclass(ann, Enum):
             kind, choices = "enum", tuple(e.value for e in ann)
+        elif typing.get_origin(ann) is typing.Literal:  # a choice written as Literal["a", "b"]
+            kind, choices = "enum", typing.get_args(ann)
         else:
             kind, choices = ("int" if ann is int else "float"), ()
         default = f.default.value if isinstance(f.default, Enum) else f.default
@@ -241,7 +243,7 @@ def _out_of_range(leaf: Leaf) -> st.SearchStrategy[tuple[float, str]]:
 
 def test_exact_exclusive_bounds_are_refused():
     """The bounds themselves of exclusive limits, and the README's example."""
-    assert_refused("bonds.weibull_shape", "0", "set", "gt 0.0")
+    assert_refused("bonds.weibull_shape", "0.05", "set", "gt 0.05")
     assert_refused("grain.roughness", "0.6", "set", "lt 0.6")
     assert_refused("packing.spheres", "49", "set", "ge 50")
     assert_refused("seed", str(2**63), "set", f"lt {2**63}")
@@ -376,42 +378,24 @@ def test_absurd_resolution_is_refused(override, tmp_path):
     assert_refused(path, literal, "set", "valid range")
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (config.py, outside RunConfig): with packing.resolution='radius' the sphere count is only known at "
-    "packing time; a tiny radius is accepted and build_grain then tries to allocate ~1e9-1e10 spheres. "
-    "Fix: a CrushConfig model validator estimating n from the class's largest ellipsoid and refusing n > 200000"))
 def test_absurd_radius_resolution_is_refused_before_packing():
     # only load_config is called: the grain is never built (it would exhaust memory)
     with pytest.raises(ConfigError, match="packing.sphere_radius"):
         load_config(overrides=['grain.size_class="18-21"', 'packing.resolution="radius"', 'packing.sphere_radius="2 um"'])
 
 
-@pytest.mark.xfail(strict=True, raises=(AssertionError, OverflowError), reason=(
-    "DEFECT (units.py to_si and config.py _finite, outside my files): an integer too large for a float "
-    "(TOML allows any length) raises OverflowError, a traceback, instead of ConfigError. "
-    "Fix: catch OverflowError next to the isfinite checks and raise ValueError('must be a finite number')"))
 @pytest.mark.parametrize("path", ["bonds.weibull_scale", "material.friction"])
 def test_integer_too_large_for_a_float_is_refused(path):
     with pytest.raises(ConfigError, match=re.escape(path)):
         load_config(overrides=[f"{path}={'1' * 400}"])
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (config.py, outside RunConfig): pydantic's lax mode reads true/false as 1/0 for int fields, so "
-    "seed=true, bonds.strength_types=true or run.mpi_ranks=true are accepted as 1. "
-    "Fix: a BeforeValidator refusing bool on the int fields (as _finite does for floats)"))
 @pytest.mark.parametrize("path", ["seed", "bonds.strength_types", "bonds.radius_types", "run.mpi_ranks"])
 def test_booleans_are_refused_for_counts(path):
     with pytest.raises(ConfigError, match=re.escape(path)):
         load_config(overrides=[f"{path}=true"])  # load only: an accepted value would build a 2,500-sphere grain
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (config.py _parse_override, outside RunConfig): a --set value is parsed as the TOML document "
-    "'v = <value>', so text after a newline is parsed as more TOML and silently dropped "
-    "(--set 'bonds.weibull_shape=2\\n[bonds]\\nweibull_scale=1' sets the shape and ignores the scale). Nothing "
-    "reaches a deck, but an ignored setting is a silent error. Fix: refuse values containing a newline, or "
-    "require the parsed document to hold exactly the key v"))
 def test_set_value_spanning_lines_is_refused():
     with pytest.raises(ConfigError, match="bonds.weibull_shape"):
         load_config(overrides=["bonds.weibull_shape=2\n[bonds]\nweibull_scale=1"])
@@ -421,21 +405,25 @@ def test_set_value_spanning_lines_is_refused():
 
 #: The "sensible" domain sampled below: every field within its schema range, restricted where noted.
 #: Numbers default to two decades either side of their default (log-uniform), clipped to the schema.
-#: The restrictions keep each example fast (spheres, iterations) or steer clear of generator defects
-#: found by sampling the full schema range (see the xfail tests below and docs/guarantees.md).
+#: The restrictions keep each example fast (spheres, iterations), or keep it clear of corners of the
+#: schema where a valid configuration is refused when rendered (spheres too large for a thin grain, a
+#: deck needing more steps than LAMMPS reads: see test_schema_valid_configuration_renders_or_is_refused).
+#: The combined draw must also give a crush LAMMPS can run (lammps_can_run, in valid_trees).
 SENSIBLE: dict[str, st.SearchStrategy] = {
     "packing.resolution": st.just("count"),  # radius mode: see test_radius_resolution_renders
+    "packing.packer": st.just("crushgen"),  # liggghts, an external engine: tests/test_liggghts_packer.py
     "packing.spheres": st.integers(50, 150),  # speed
-    "packing.max_iterations": st.integers(1000, 4000),  # fewer: packing may diverge (defect, xfail below)
-    "grain.vertices": st.integers(16, 60),  # few sharp corners or many faces: packing may diverge (defect)
-    "grain.elongation": st.floats(0.6, 1.0),  # thin grains: packing may diverge or never end (defect)
+    "packing.max_iterations": st.integers(1000, 4000),  # fewer: a loosely relaxed packing
+    "grain.vertices": st.integers(16, 60),  # few vertices: thin, sharp grains whose spheres may not fit (refused)
+    "grain.elongation": st.floats(0.6, 1.0),  # thin grains: spheres may not fit (refused with a ConfigError)
     "grain.flatness": st.floats(0.6, 1.0),
     "grain.roughness": st.floats(0.05, 0.59),
     "bonds.strength_types": st.integers(1, 256),  # speed: rendering costs ~0.6 ms per bond type (4096 x 64: minutes)
     "bonds.radius_types": st.integers(1, 8),
-    "bonds.weibull_shape": st.floats(0.1, 50.0),  # t < 0.005 overflows the Weibull draw (defect)
-    "bonds.radius_multiplier": st.floats(0.01, 1.0),  # 1e-300 gives NaN stiffness (defect)
-    "loading.platen_speed": st.none() | st.floats(-4, 1).map(lambda e: 10.0**e),  # 5e-324 divides by zero (defect)
+    "bonds.weibull_shape": st.floats(0.1, 50.0),  # t near its bound 0.05: strengths up to ~1e30 Pa
+    "bonds.radius_multiplier": st.floats(0.01, 1.0),
+    # slower platens need more steps per table row than LAMMPS reads (refused with a ConfigError)
+    "loading.platen_speed": st.none() | st.floats(-4, 1).map(lambda e: 10.0**e),
     "loading.dump_interval": st.just(0.0) | st.floats(1e-5, 1e-2),
     "seed": st.integers(0, 2**63 - 1),
 }
@@ -484,7 +472,37 @@ def valid_trees(draw) -> dict:
     if draw(st.booleans(), label="fixed size"):
         lo, hi = (float(x) * 1e-3 for x in klass.split("-"))
         tree["grain"]["size"] = draw(st.floats(lo, hi))
+    assume(lammps_can_run(tree))
     return tree
+
+
+#: LAMMPS reads step intervals (thermo, fix print, dump, run N) as 32-bit integers
+LAMMPS_INT = 2**31 - 1
+
+
+def lammps_can_run(tree: dict) -> bool:
+    """The crush's step counts fit LAMMPS: steps between table rows, per stop-rule chunk (0.25 % of the
+    gap) and between dumps stay below 2^31 (LAMMPS refuses a larger one, "Integer ... out of range").
+
+    Drawn independently, the stiffness, strength, time-step and speed fields can combine into a platen
+    that moves 1e-15 m per step (a crush of 1e11 steps); render refuses those with a ConfigError
+    (test_schema_valid_configuration_renders_or_is_refused). Estimated here from the polyhedron and the
+    mean sphere radius, with a margin of 4 for the radius spread and the final shrink of the radii.
+    """
+    from crushgen.generator.geometry import make_polyhedron
+    from crushgen.generator.grain import streams
+    from crushgen.generator.micro import critical_timestep
+    from crushgen.generator.packing import sphere_count_and_radius
+
+    cfg = load_config(base=tree)
+    poly = make_polyhedron(cfg.grain, streams(cfg.seed)["geometry"])
+    _, r = sphere_count_and_radius(cfg.packing, poly.volume)
+    ld = cfg.loading
+    dt = ld.timestep_factor * critical_timestep(cfg.material, r * (1 - cfg.packing.radius_spread), cfg.material.density * ld.density_scale)
+    step_travel = cfg.platen_speed() * dt
+    gap = float(poly.extent[2])
+    longest = max(ld.output_interval, 0.0025 * gap, min(ld.dump_interval, ld.max_travel * gap))
+    return 4 * longest / step_travel < LAMMPS_INT
 
 
 def commands(text: str) -> set[str]:
@@ -560,8 +578,8 @@ def test_lammps_accepts_sampled_decks(tree, engine):
         assert f"{json.loads((run_dir / MANIFEST).read_text())['grain']['bonds']} bonds" in log
 
 
-# the generator defects found by sampling the full schema range: valid by the schema, yet render
-# crashes with a raw exception (or never ends) instead of refusing with a ConfigError
+# corners of the schema found by sampling its full range, where render used to crash with a raw
+# exception (or never end); each now renders or is refused with a ConfigError naming the fields
 
 SMALL = ['grain.size_class="6-9"', "packing.spheres=60"]
 SCHEMA_VALID_BUT_BROKEN = [
@@ -574,15 +592,16 @@ SCHEMA_VALID_BUT_BROKEN = [
                  id="packing diverges: positions ~1e127 m, cKDTree ValueError"),
     pytest.param([*SMALL, "grain.elongation=0.2000001", "grain.flatness=0.2000001"],
                  id="thin grain: packing._random_inside never ends"),
+    # the lowest values of the bounds that replaced the ones above, and a sharp grain of 8 vertices
+    pytest.param([*SMALL, "bonds.weibull_scale=1e3", "bonds.strength_scale=1e-3", "loading.quasi_static_number=1e-6"],
+                 id="weakest bonds at the slowest quasi-static speed: too many steps for LAMMPS"),
+    pytest.param([*SMALL, "bonds.weibull_shape=0.0500001"], id="weibull_shape at its bound"),
+    pytest.param([*SMALL, "bonds.radius_multiplier=1e-3"], id="radius_multiplier at its bound"),
+    pytest.param([*SMALL, "loading.platen_speed=1e-9"], id="platen_speed at its bound"),
+    pytest.param([*SMALL, "grain.vertices=8"], id="8 vertices: packing diverged"),
 ]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECTS outside my files (config.py ranges, generator/packing.py, generator/deck.py): see the report and "
-    "docs/guarantees.md. Fix: tighter lower bounds (weibull_scale >= 1e3 Pa, weibull_shape >= 0.05, "
-    "radius_multiplier >= 1e-3, platen_speed >= 1e-9 m/s), a finite-number check of the derived deck numbers "
-    "raising ConfigError, a bounded rejection loop in packing._random_inside, and a wall projection in "
-    "packing._push_walls that does not sum the pushes of every crossed face"))
 @pytest.mark.parametrize("overrides", SCHEMA_VALID_BUT_BROKEN)
 def test_schema_valid_configuration_renders_or_is_refused(overrides, tmp_path):
     code = (
@@ -615,7 +634,8 @@ def _accepted_value_is_plain(cfg: CrushConfig, leaf: Leaf) -> None:
     for key in leaf.path.split("."):
         node = getattr(node, key)
     if leaf.kind == "enum":
-        assert isinstance(node, Enum) and node.value in leaf.choices
+        value = node.value if isinstance(node, Enum) else node  # an Enum member, or a str of a Literal
+        assert isinstance(value, str) and value in leaf.choices
     else:
         assert node is None or (isinstance(node, (int, float)) and not isinstance(node, bool) and math.isfinite(node))
 

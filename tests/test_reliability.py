@@ -158,11 +158,6 @@ def test_log_of_a_run_that_hit_an_error_is_a_partial_result_with_a_warning(small
 
 
 @pytest.mark.lammps
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (postproc/crush.py, not mine): summarise trusts breaks.txt; an empty or lost break file "
-    "while platen.txt counts broken bonds gives p = p_w = p_h = 0 and broken_end = 0 without a word. "
-    "Fix in summarise: compare len(breaks) with table['broken'].iloc[-1] and warn (TruncatedOutput) or "
-    "set complete=False when they differ by more than one output interval's breaks"))
 def test_empty_break_file_of_a_run_that_broke_bonds_is_not_silent(small_crush, tmp_path):
     run_dir, row = small_crush
     assert row["broken_end"] > 0
@@ -206,9 +201,6 @@ def test_corrupt_manifest_is_a_clear_error(small_crush, tmp_path):
 
 
 @pytest.mark.lammps
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (cli.py, not mine): `crushgen run` catches only LammpsError; a manifest from a newer crushgen (a "
-    "ValueError) or a missing file ends in a Python traceback. Fix: also catch (OSError, ValueError) and _fail"))
 def test_cli_run_on_a_newer_manifest_is_a_clean_error(small_crush, tmp_path):
     from typer.testing import CliRunner
 
@@ -476,10 +468,6 @@ def test_render_into_read_only_directory_is_a_clear_error_leaving_nothing(tmp_pa
         ro.chmod(0o755)
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (cli.py, not mine): `crushgen render/crush --out DIR` on an unwritable or full DIR ends in a Python "
-    "traceback (PermissionError). Fix: wrap render_dir(...) in `except OSError as exc: _fail(f'cannot write "
-    "{out}: {exc.strerror}')`"))
 def test_cli_render_into_read_only_directory_is_a_clean_error(tmp_path):
     ro = tmp_path / "ro"
     ro.mkdir()
@@ -505,10 +493,6 @@ def test_render_hitting_the_file_size_limit_leaves_no_run_directory(render_at_fi
     assert [p for p in out.iterdir() if not p.name.startswith(".")] == []  # no (partial) run directory
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "DEFECT (generator/deck.py, not mine): write_run_dir leaves its hidden temporary directory "
-    "(.crush-...tmp-PID) behind when a write fails; harmless to later renders but litter on a full disk. "
-    "Fix: wrap the writes in try/except BaseException: shutil.rmtree(tmp, ignore_errors=True); raise"))
 def test_render_hitting_the_file_size_limit_leaves_no_temporary(render_at_file_size_limit):
     out, _ = render_at_file_size_limit
     assert list(out.iterdir()) == []
