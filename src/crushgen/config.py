@@ -96,6 +96,10 @@ class GrainConfig(Strict):
     vertices: int = Field(30, ge=8, le=500, description="random points whose convex hull is the grain")
     roughness: Ratio = Field(0.15, ge=0.0, lt=0.6, description="radial scatter of hull points (angularity)")
     seating: Seating = Field(Seating.face, description="orientation on the bottom platen")
+    seating_tilt: Ratio = Field(
+        0.0, ge=0.0, le=90.0,
+        description="face seating tilted about a random horizontal axis by up to this angle (deg): imperfect seating",
+    )
 
 
 class PackingConfig(Strict):
@@ -121,6 +125,16 @@ class BondConfig(Strict):
     strength_scale: Ratio = Field(1.0, gt=0.0, le=1e4, description="calibration factor on every bond strength")
     strength_types: int = Field(64, ge=1, le=4096, description="quantile bins of the Weibull law (bond types)")
     radius_types: int = Field(4, ge=1, le=64, description="bins of bond radius (bond types)")
+    flaw_density: Ratio = Field(
+        0.0, ge=0.0, le=1e12,
+        description="pre-existing penny cracks per m3 of grain (Poisson); bonds crossing a crack are missing",
+    )
+    flaw_radius: Length = Field(1e-3, gt=1e-5, le=0.05, description="radius of each penny crack, m")
+    correlated_fraction: Ratio = Field(
+        0.0, ge=0.0, le=1.0,
+        description="share of the bond-strength variance (normal scores) that is a spatially correlated field",
+    )
+    correlation_length: Length = Field(2e-3, gt=1e-5, le=0.1, description="correlation length of that field, m")
 
 
 class MaterialConfig(Strict):
@@ -210,13 +224,32 @@ class CrushConfig(Strict):
         return ld.quasi_static_number * sigma_ref / math.sqrt(mat.density * ld.density_scale * modulus)
 
     def physics_dict(self) -> dict[str, Any]:
-        """Parameters that change the result (not how it is launched)."""
-        return self.model_dump(mode="json", exclude={"run"})
+        """Parameters that change the result (not how it is launched).
+
+        Fields added after campaigns were run (``DIGEST_OPTIONAL``) are left out
+        while they hold their default, so existing run directories keep their names.
+        """
+        tree = self.model_dump(mode="json", exclude={"run"})
+        for dotted, default in DIGEST_OPTIONAL.items():
+            section, key = dotted.split(".")
+            if tree[section].get(key) == default:
+                del tree[section][key]
+        return tree
 
     def digest(self) -> str:
         """Stable hash of the physics parameters, used to name run directories."""
         blob = json.dumps(self.physics_dict(), sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+#: fields (and their defaults) that the digest omits at their default: the effect library's knobs
+DIGEST_OPTIONAL: dict[str, Any] = {
+    "grain.seating_tilt": 0.0,
+    "bonds.flaw_density": 0.0,
+    "bonds.flaw_radius": 1e-3,
+    "bonds.correlated_fraction": 0.0,
+    "bonds.correlation_length": 2e-3,
+}
 
 
 class ConfigError(ValueError):

@@ -23,6 +23,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..config import BondConfig
+from .strength_field import correlate
 
 
 def weibull_strength(u: np.ndarray, scale: float, shape: float) -> np.ndarray:
@@ -63,13 +64,21 @@ def quantile_bins(u: np.ndarray, k: int) -> np.ndarray:
 
 
 def build_bond_table(
-    x: np.ndarray, r: np.ndarray, pairs: np.ndarray, cfg: BondConfig, rng: np.random.Generator
+    x: np.ndarray, r: np.ndarray, pairs: np.ndarray, cfg: BondConfig, rng: np.random.Generator,
+    field_rng: np.random.Generator | None = None,
 ) -> BondTable:
-    """Draw strengths for ``pairs`` and bin them into LAMMPS bond types."""
+    """Draw strengths for ``pairs`` and bin them into LAMMPS bond types.
+
+    ``field_rng`` draws the correlated strength field (``cfg.correlated_fraction`` > 0).
+    """
     i, j = pairs[:, 0], pairs[:, 1]
     radius = cfg.radius_multiplier * np.minimum(r[i], r[j])
     length = np.linalg.norm(x[i] - x[j], axis=1)
     u = rng.random(len(pairs))
+    if cfg.correlated_fraction > 0:
+        if field_rng is None:
+            raise ValueError("bonds.correlated_fraction > 0 needs a random stream for the strength field")
+        u = correlate(u, 0.5 * (x[i] + x[j]), cfg.correlated_fraction, cfg.correlation_length, field_rng)
     scale = cfg.weibull_scale * cfg.strength_scale
     drawn = weibull_strength(u, scale, cfg.weibull_shape)
 
@@ -109,3 +118,12 @@ def build_bond_table(
         }
     )
     return BondTable(bonds, types)
+
+
+def drop_bonds(table: BondTable, missing: np.ndarray) -> BondTable:
+    """The table without the bonds flagged in ``missing`` (bond ids renumbered from 1; types kept)."""
+    if not missing.any():
+        return table
+    bonds = table.bonds.loc[~missing].reset_index(drop=True)
+    bonds["bond"] = np.arange(1, len(bonds) + 1)
+    return BondTable(bonds, table.types)

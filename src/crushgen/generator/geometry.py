@@ -58,6 +58,13 @@ def _rest_on_face(points: np.ndarray) -> np.ndarray:
     return rot.apply(points - centroid)
 
 
+def _tilt(points: np.ndarray, max_deg: float, rng: np.random.Generator) -> np.ndarray:
+    """Tilt about a random horizontal axis by an angle uniform in [0, max_deg]: a grain not seated on a face."""
+    azimuth, angle = rng.uniform(0, 2 * np.pi), np.radians(rng.uniform(0, max_deg))
+    axis = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    return Rotation.from_rotvec(angle * axis).apply(points)
+
+
 def make_polyhedron(cfg: GrainConfig, rng: np.random.Generator) -> Polyhedron:
     """Draw a grain of ``cfg.size_class`` (or of size ``cfg.size``).
 
@@ -78,6 +85,8 @@ def make_polyhedron(cfg: GrainConfig, rng: np.random.Generator) -> Polyhedron:
     if cfg.seating is Seating.face:
         pts = _rest_on_face(pts)
         pts = Rotation.from_euler("z", rng.uniform(0, 2 * np.pi)).apply(pts)
+        if cfg.seating_tilt > 0:  # drawn last, so the untilted grain is the same grain
+            pts = _tilt(pts, cfg.seating_tilt, rng)
     else:
         pts = Rotation.random(random_state=rng).apply(pts)
     pts[:, :2] -= pts[:, :2].mean(axis=0)

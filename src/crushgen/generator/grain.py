@@ -13,7 +13,8 @@ import numpy as np
 import pandas as pd
 
 from ..config import CrushConfig
-from .bonds import BondTable, build_bond_table, find_bonds, largest_cluster
+from .bonds import BondTable, build_bond_table, drop_bonds, find_bonds, largest_cluster
+from .flaws import cut_bonds
 from .geometry import Polyhedron, make_polyhedron
 from .packing import Packing, pack_spheres
 
@@ -27,6 +28,7 @@ class Grain:
     packing: Packing
     rattlers: int  # spheres dropped because no bond tied them to the grain
     radius_factor: float  # radii shrink that removed the last overlaps (<= 1)
+    cracks: int = 0  # pre-existing penny cracks drawn (bonds.flaw_density)
 
     @property
     def n_spheres(self) -> int:
@@ -60,11 +62,13 @@ class Grain:
             "packing_iterations": self.packing.iterations,
             "max_overlap": self.packing.max_overlap,
             "radius_factor": self.radius_factor,
+            "cracks": self.cracks,
         }
 
 
 def streams(seed: int) -> dict[str, np.random.Generator]:
-    names = ("geometry", "packing", "strength")
+    # appending names keeps the earlier streams: SeedSequence children are indexed
+    names = ("geometry", "packing", "strength", "flaws", "field")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(s) for n, s in zip(names, children)}
 
@@ -85,10 +89,14 @@ def build_grain(cfg: CrushConfig) -> Grain:
     # energy that the loading never put in (a cascade of spurious breaks).
     factor = contact_free_factor(x, r, pairs)
     r = r * factor
+    # cracks in the polyhedron's frame, before the grain is set on the platen
+    cut, cracks = cut_bonds(x, pairs, poly, cfg.bonds.flaw_density, cfg.bonds.flaw_radius, rng["flaws"])
     x = x.copy()
     x[:, 2] -= (x[:, 2] - r).min()  # rest on the bottom platen
-    table = build_bond_table(x, r, pairs, cfg.bonds, rng["strength"])
-    return Grain(poly, x, r, table, packing, int((~keep).sum()), factor)
+    table = build_bond_table(x, r, pairs, cfg.bonds, rng["strength"], rng["field"])
+    # strengths were drawn for every pair first, so a crack removes bonds without reshuffling the others
+    table = drop_bonds(table, cut)
+    return Grain(poly, x, r, table, packing, int((~keep).sum()), factor, cracks)
 
 
 def contact_free_factor(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> float:

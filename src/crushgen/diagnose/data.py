@@ -1,0 +1,171 @@
+"""Crushing-strength data on either side of the gap: laboratory or simulated.
+
+Researchers hold their data in one of two forms, and both are accepted:
+
+* per grain: a CSV with ``size_class`` and the strength as ``sigma_mpa``,
+  ``sigma`` (Pa) or ``peak_force_n`` with ``d_mm`` (σ = F/d²); optionally
+  ``mode`` (I, II, III) and ``d_mm``;
+* per class, as published: ``size_class, sigma0_mpa, m, n``.
+
+A crushgen sweep directory and a shipped study's Table 3 (``qiu2023``) load
+into the same object.  Uncertainty comes from resampling: grains with
+replacement within each class, or, for summaries, a parametric bootstrap that
+draws ``n`` strengths from the published Weibull law.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..config import SIZE_CLASSES
+from ..layout import read_table
+from ..studies import STUDIES, weibull_table
+
+MPA = 1e6
+MODES = ("I", "II", "III")
+GRAIN_STRENGTH_COLUMNS = ("sigma_mpa", "sigma", "peak_force_n + d_mm")
+SUMMARY_COLUMNS = ("size_class", "sigma0_mpa", "m", "n")
+
+
+@dataclass(frozen=True)
+class StrengthData:
+    """Strengths of one side of the comparison.
+
+    Exactly one of ``grains`` (columns size_class, sigma [Pa], optional mode)
+    and ``summary`` (columns size_class, sigma0 [Pa], m, n) is set.
+    """
+
+    name: str
+    source: str
+    grains: pd.DataFrame | None = None
+    summary: pd.DataFrame | None = None
+
+    @property
+    def classes(self) -> list[str]:
+        table = self.grains if self.grains is not None else self.summary
+        present = set(table["size_class"])
+        return [c for c in SIZE_CLASSES if c in present]
+
+    @property
+    def has_modes(self) -> bool:
+        return self.grains is not None and "mode" in self.grains and self.grains["mode"].notna().any()
+
+    def n(self, size: str) -> int:
+        if self.grains is not None:
+            return int((self.grains["size_class"] == size).sum())
+        return int(self.summary.loc[self.summary["size_class"] == size, "n"].iloc[0])
+
+    def strengths(self, size: str) -> np.ndarray:
+        if self.grains is None:
+            raise ValueError(f"{self.name}: only class summaries, no per-grain strengths")
+        return self.grains.loc[self.grains["size_class"] == size, "sigma"].to_numpy(float)
+
+    def modes(self, size: str) -> np.ndarray:
+        return self.grains.loc[self.grains["size_class"] == size, "mode"].to_numpy(object)
+
+    def resample(self, size: str, n_boot: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray | None]:
+        """(n_boot, n) strengths of bootstrap replicates and, for grains, the resampled indices."""
+        if self.grains is not None:
+            x = self.strengths(size)
+            idx = rng.integers(0, len(x), size=(n_boot, len(x)))
+            return x[idx], idx
+        row = self.summary.loc[self.summary["size_class"] == size].iloc[0]
+        draws = row.sigma0 * rng.weibull(row.m, size=(n_boot, int(row.n)))
+        return draws, None
+
+    def restrict(self, sizes: list[str]) -> "StrengthData":
+        keep = lambda t: None if t is None else t[t["size_class"].isin(sizes)].reset_index(drop=True)  # noqa: E731
+        return StrengthData(self.name, self.source, keep(self.grains), keep(self.summary))
+
+
+def _grains_from_frame(df: pd.DataFrame, where: str) -> pd.DataFrame:
+    if "size_class" not in df:
+        raise ValueError(f"{where}: no column 'size_class'; present: {', '.join(map(str, df.columns))}")
+    if "sigma" in df:
+        sigma = df["sigma"].astype(float)
+    elif "sigma_mpa" in df:
+        sigma = df["sigma_mpa"].astype(float) * MPA
+    elif {"peak_force_n", "d_mm"} <= set(df.columns):
+        sigma = df["peak_force_n"].astype(float) / (df["d_mm"].astype(float) * 1e-3) ** 2
+    else:
+        raise ValueError(
+            f"{where}: no strength column; give one of {', '.join(GRAIN_STRENGTH_COLUMNS)} "
+            f"(present: {', '.join(map(str, df.columns))})"
+        )
+    out = pd.DataFrame({"size_class": df["size_class"].astype(str), "sigma": sigma})
+    bad = ~out["size_class"].isin(SIZE_CLASSES)
+    if bad.any():
+        raise ValueError(
+            f"{where}: unknown size_class {out.loc[bad, 'size_class'].iloc[0]!r}; valid: {', '.join(SIZE_CLASSES)}"
+        )
+    if not (np.isfinite(out["sigma"]) & (out["sigma"] > 0)).all():
+        raise ValueError(f"{where}: every strength must be finite and positive")
+    if "mode" in df:
+        modes = df["mode"].astype("string").str.strip()
+        wrong = modes.notna() & ~modes.isin(MODES)
+        if wrong.any():
+            raise ValueError(f"{where}: mode {modes[wrong].iloc[0]!r}; valid: {', '.join(MODES)} or empty")
+        out["mode"] = modes.astype(object).where(modes.notna(), None)
+    return out
+
+
+def from_csv(path: str | Path) -> StrengthData:
+    """Per-grain or per-class laboratory data (see the module docstring for the columns)."""
+    df = pd.read_csv(path, dtype={"size_class": str})
+    where = str(path)
+    if set(SUMMARY_COLUMNS) <= set(df.columns):
+        summary = pd.DataFrame({
+            "size_class": df["size_class"], "sigma0": df["sigma0_mpa"].astype(float) * MPA,
+            "m": df["m"].astype(float), "n": df["n"].astype(int),
+        })
+        if (summary[["sigma0", "m", "n"]] <= 0).any().any():
+            raise ValueError(f"{where}: sigma0_mpa, m and n must be positive")
+        return StrengthData(Path(path).stem, f"per-class summary {where}", summary=summary)
+    return StrengthData(Path(path).stem, f"per-grain CSV {where}", grains=_grains_from_frame(df, where))
+
+
+def from_study(name: str, source: str = "experiment") -> StrengthData:
+    """A shipped study's Weibull table (its Table 3) as per-class summaries."""
+    table = weibull_table(name)
+    rows = table[table["source"] == source]
+    if rows.empty:
+        raise ValueError(f"study {name!r} has no {source!r} rows; valid: {', '.join(sorted(table['source'].unique()))}")
+    summary = pd.DataFrame({
+        "size_class": rows["size_class"], "sigma0": rows["sigma0_mpa"] * MPA, "m": rows["m"], "n": rows["n"],
+    }).reset_index(drop=True)
+    return StrengthData(name, f"{name} Table 3 ({source})", summary=summary)
+
+
+def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
+    """A crushgen campaign: the results table of a sweep directory (failure modes classified when asked)."""
+    root = Path(root)
+    path = root / "results.parquet"
+    if not path.exists():
+        raise FileNotFoundError(f"{root}: no results.parquet; not a finished crushgen sweep")
+    table = read_table(path)
+    grains = _grains_from_frame(table, str(path))
+    if "grain_index" in table:
+        grains["grain_index"] = table["grain_index"].to_numpy()
+    if modes:
+        from ..postproc.modes import classify_run
+
+        grains["mode"] = [classify_run(d)[0] for d in table["run_dir"]]
+    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains)
+
+
+def load_data(spec: str | Path, modes: bool = False) -> StrengthData:
+    """``qiu2023`` (experiment), ``qiu2023:simulation``, a CSV, or a sweep directory."""
+    text = str(spec)
+    name, _, source = text.partition(":")
+    if name in STUDIES:
+        return from_study(name, source or "experiment")
+    path = Path(text)
+    if path.is_dir():
+        return from_sweep(path, modes=modes)
+    if path.suffix == ".csv" and path.exists():
+        return from_csv(path)
+    raise ValueError(f"{text!r}: not a study ({', '.join(STUDIES)}), a CSV file or a sweep directory")

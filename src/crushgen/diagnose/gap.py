@@ -1,0 +1,107 @@
+"""The gap map: simulated minus real, per class and statistic, with its significance.
+
+Every cell is a difference of point estimates with a standard error from both
+sides' bootstrap replicates (grains resampled, or a parametric bootstrap for
+published summaries), a standardised gap z and a two-sided p-value.  The
+cells are many tests at once, so significance is judged after Holm's
+step-down correction of the family-wise error rate; "no significant gap" is
+the answer when no cell survives it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+from scipy import stats as sps
+
+from .data import StrengthData
+from .stats import FIT_STATS, statistics
+
+ALPHA = 0.05
+#: statistics on a log scale: their gap reads as a ratio
+LOG_STATS = {"ln_sigma0"}
+
+
+def holm(p: np.ndarray) -> np.ndarray:
+    """Holm-adjusted p-values (family-wise error rate)."""
+    p = np.asarray(p, float)
+    order = np.argsort(p)
+    adj = np.empty_like(p)
+    running = 0.0
+    for rank, i in enumerate(order):
+        running = max(running, min(1.0, (len(p) - rank) * p[i]))
+        adj[i] = running
+    return adj
+
+
+@dataclass
+class GapMap:
+    """The gap table and what it was computed from."""
+
+    table: pd.DataFrame
+    sim: str
+    real: str
+    n_boot: int
+    seed: int
+    sizes: list[str] = field(default_factory=list)
+
+    @property
+    def significant(self) -> pd.DataFrame:
+        return self.table[self.table["significant"]]
+
+    @property
+    def verdict(self) -> str:
+        sig = self.significant
+        if sig.empty:
+            return "no significant gap (Holm-corrected, family-wise α = 0.05)"
+        cells = ", ".join(f"{r.statistic}[{r.size_class}]" for r in sig.itertuples())
+        return f"significant gap in {len(sig)} of {len(self.table)} cells: {cells}"
+
+    def fit_vector(self, sizes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
+        """The gaps the attribution fits (location and scatter of ln σ per class), their se and keys."""
+        sizes = sizes or self.sizes
+        t = self.table.set_index(["statistic", "size_class"])
+        keys = [(s, c) for c in sizes for s in FIT_STATS]
+        return t.loc[keys, "gap"].to_numpy(float), t.loc[keys, "se"].to_numpy(float), keys
+
+
+def gap_table(sim_point, sim_reps, real_point, real_reps) -> pd.DataFrame:
+    rows = []
+    for key in sim_point:
+        if key not in real_point:
+            continue
+        stat, size = key
+        gap = sim_point[key] - real_point[key]
+        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) + np.nanvar(real_reps[key], ddof=1)))
+        z = gap / se if se > 0 else (0.0 if gap == 0 else np.inf * np.sign(gap))
+        rows.append({
+            "statistic": stat, "size_class": size, "sim": sim_point[key], "real": real_point[key],
+            "gap": gap, "se": se, "z": z, "p": float(2 * sps.norm.sf(abs(z))),
+            "ratio": float(np.exp(gap)) if stat in LOG_STATS else np.nan,
+        })
+    table = pd.DataFrame(rows)
+    if not table.empty:
+        table["p_holm"] = holm(table["p"].to_numpy())
+        table["significant"] = table["p_holm"] < ALPHA
+    return table
+
+
+def gap_map(sim: StrengthData, real: StrengthData, sizes: list[str] | None = None, n_boot: int = 1000,
+            seed: int = 0, modes: bool = False) -> GapMap:
+    """Compare ``sim`` with ``real`` on the classes both hold (or ``sizes``)."""
+    common = [c for c in sim.classes if c in real.classes]
+    sizes = sizes or common
+    missing = [c for c in sizes if c not in common]
+    if missing:
+        raise ValueError(
+            f"class(es) {', '.join(missing)} not in both data sets; common classes: {', '.join(common) or 'none'}"
+        )
+    for data in (sim, real):
+        short = [c for c in sizes if data.n(c) < 3]
+        if short:
+            raise ValueError(f"{data.name}: class {short[0]} has {data.n(short[0])} grains; at least 3 are needed")
+    sp, sr = statistics(sim, sizes, n_boot, seed, modes)
+    rp, rr = statistics(real, sizes, n_boot, seed + 1, modes)
+    return GapMap(gap_table(sp, sr, rp, rr), sim.source, real.source, n_boot, seed, list(sizes))

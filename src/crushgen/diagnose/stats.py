@@ -1,0 +1,94 @@
+"""The statistics a gap is measured in, with bootstrap replicates.
+
+Per class: ``ln_sigma0`` and ``m`` (Weibull maximum likelihood), ``mean``
+(MPa) and ``cv`` of the strengths, the log-moments ``loc`` = mean(ln σ) and
+``scatter`` = sd(ln σ) that the attribution fits (they track σ0 and 1/m but
+are far less noisy at small n), and the fractions of failure modes I-III when
+the data carry modes.  Across classes: ``alpha``, the size-effect exponent of
+σ0 ∝ d^-α over the class midpoints.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..config import SIZE_CLASSES
+from ..postproc.weibull import _mle_rows
+from .data import MODES, MPA, StrengthData
+
+CLASS_STATS = ("ln_sigma0", "m", "mean", "cv", "loc", "scatter")
+MODE_STATS = tuple(f"mode_{m}" for m in MODES)
+#: what the attribution fits: location and scatter of ln σ in every class
+FIT_STATS = ("loc", "scatter")
+EULER = 0.5772156649015329
+
+
+def midpoint(size: str) -> float:
+    lo, hi = SIZE_CLASSES[size]
+    return 0.5 * (lo + hi) * 1e-3
+
+
+def _rows(x: np.ndarray) -> dict[str, np.ndarray]:
+    """Every class statistic of each row of ``x`` (replicates × grains)."""
+    m, s0 = _mle_rows(x)
+    ln = np.log(x)
+    mean = x.mean(axis=1)
+    return {
+        "ln_sigma0": np.log(s0), "m": m, "mean": mean / MPA, "cv": x.std(axis=1, ddof=1) / mean,
+        "loc": ln.mean(axis=1), "scatter": ln.std(axis=1, ddof=1),
+    }
+
+
+def _summary_point(sigma0: float, m: float) -> dict[str, float]:
+    """The statistics implied by a Weibull law (for data given as σ0, m, n)."""
+    g1, g2 = math.gamma(1 + 1 / m), math.gamma(1 + 2 / m)
+    return {
+        "ln_sigma0": math.log(sigma0), "m": m, "mean": sigma0 * g1 / MPA, "cv": math.sqrt(g2 / g1**2 - 1),
+        "loc": math.log(sigma0) - EULER / m, "scatter": math.pi / (m * math.sqrt(6)),
+    }
+
+
+def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.Generator,
+                     modes: bool = False) -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Point values and ``n_boot`` bootstrap replicates of every statistic of one class."""
+    boot, idx = data.resample(size, n_boot, rng)
+    reps = _rows(boot)
+    if data.grains is not None:
+        point = {k: float(v[0]) for k, v in _rows(data.strengths(size)[None, :]).items()}
+    else:
+        row = data.summary.loc[data.summary["size_class"] == size].iloc[0]
+        point = _summary_point(float(row.sigma0), float(row.m))
+    if modes and data.has_modes:
+        labels = data.modes(size)
+        for mode, key in zip(MODES, MODE_STATS):
+            hit = (labels == mode).astype(float)
+            point[key] = float(hit.mean())
+            reps[key] = hit[idx].mean(axis=1)
+    return point, reps
+
+
+def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | float:
+    """α of σ0 ∝ d^-α by least squares over the classes (vectorised over replicates)."""
+    sizes = list(ln_sigma0)
+    ld = np.log([midpoint(s) for s in sizes])
+    dc = ld - ld.mean()
+    ls = np.stack([np.asarray(ln_sigma0[s], float) for s in sizes], axis=-1)
+    slope = ((ls - ls.mean(axis=-1, keepdims=True)) @ dc) / np.sum(dc**2)
+    return -slope
+
+
+def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: int = 0,
+               modes: bool = False) -> tuple[dict[tuple[str, str], float], dict[tuple[str, str], np.ndarray]]:
+    """Point values and replicates keyed by (statistic, class); ``alpha`` has class "all"."""
+    rng = np.random.default_rng(seed)
+    point, reps = {}, {}
+    for size in sizes:
+        p, r = class_statistics(data, size, n_boot, rng, modes)
+        point.update({(k, size): v for k, v in p.items()})
+        reps.update({(k, size): v for k, v in r.items()})
+    if len(sizes) >= 2:
+        point[("alpha", "all")] = float(size_exponent({s: point[("ln_sigma0", s)] for s in sizes}))
+        reps[("alpha", "all")] = size_exponent({s: reps[("ln_sigma0", s)] for s in sizes})
+    return point, reps
