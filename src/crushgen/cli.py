@@ -361,5 +361,10 @@ def show_config(
     console.print_json(cfg.model_dump_json())
 
 
+from .cli_diagnose import app as _diagnose_app  # noqa: E402 - the subcommands after the main ones
+
+app.add_typer(_diagnose_app, name="diagnose")
+
+
 def main() -> None:  # pragma: no cover
     app()

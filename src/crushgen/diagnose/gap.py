@@ -67,14 +67,22 @@ class GapMap:
         return t.loc[keys, "gap"].to_numpy(float), t.loc[keys, "se"].to_numpy(float), keys
 
 
-def gap_table(sim_point, sim_reps, real_point, real_reps) -> pd.DataFrame:
+def small_sample_factor(data: StrengthData, sizes: list[str]) -> dict[str, float]:
+    """n/(n-1) per class: the bootstrap variance of a mean-like statistic is short by (n-1)/n."""
+    factors = {s: data.n(s) / (data.n(s) - 1) for s in sizes}
+    factors["all"] = float(np.mean(list(factors.values())))
+    return factors
+
+
+def gap_table(sim_point, sim_reps, real_point, real_reps, sim_n: dict, real_n: dict) -> pd.DataFrame:
     rows = []
     for key in sim_point:
         if key not in real_point:
             continue
         stat, size = key
         gap = sim_point[key] - real_point[key]
-        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) + np.nanvar(real_reps[key], ddof=1)))
+        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) * sim_n.get(size, 1.0)
+                           + np.nanvar(real_reps[key], ddof=1) * real_n.get(size, 1.0)))
         z = gap / se if se > 0 else (0.0 if gap == 0 else np.inf * np.sign(gap))
         rows.append({
             "statistic": stat, "size_class": size, "sim": sim_point[key], "real": real_point[key],
@@ -104,4 +112,5 @@ def gap_map(sim: StrengthData, real: StrengthData, sizes: list[str] | None = Non
             raise ValueError(f"{data.name}: class {short[0]} has {data.n(short[0])} grains; at least 3 are needed")
     sp, sr = statistics(sim, sizes, n_boot, seed, modes)
     rp, rr = statistics(real, sizes, n_boot, seed + 1, modes)
-    return GapMap(gap_table(sp, sr, rp, rr), sim.source, real.source, n_boot, seed, list(sizes))
+    table = gap_table(sp, sr, rp, rr, small_sample_factor(sim, sizes), small_sample_factor(real, sizes))
+    return GapMap(table, sim.source, real.source, n_boot, seed, list(sizes))

@@ -1,9 +1,7 @@
 """The statistics a gap is measured in, with bootstrap replicates.
 
 Per class: ``ln_sigma0`` and ``m`` (Weibull maximum likelihood), ``mean``
-(MPa) and ``cv`` of the strengths, the log-moments ``loc`` = mean(ln σ) and
-``scatter`` = sd(ln σ) that the attribution fits (they track σ0 and 1/m but
-are far less noisy at small n), and the fractions of failure modes I-III when
+(MPa) and ``cv`` of the strengths, ``loc`` = mean(ln σ), and the fractions of failure modes I-III when
 the data carry modes.  Across classes: ``alpha``, the size-effect exponent of
 σ0 ∝ d^-α over the class midpoints.
 """
@@ -18,10 +16,11 @@ from ..config import SIZE_CLASSES
 from ..postproc.weibull import _mle_rows
 from .data import MODES, MPA, StrengthData
 
-CLASS_STATS = ("ln_sigma0", "m", "mean", "cv", "loc", "scatter")
+CLASS_STATS = ("ln_sigma0", "m", "mean", "cv", "loc")
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
-#: what the attribution fits: location and scatter of ln σ in every class
-FIT_STATS = ("loc", "scatter")
+#: what the attribution fits: the Weibull σ0 and m of every class (their bootstrap z is close to
+#: unit variance at 8-17 grains; the sample sd of ln σ was not: heavy tails, z variance 2.5)
+FIT_STATS = ("ln_sigma0", "m")
 EULER = 0.5772156649015329
 
 
@@ -37,7 +36,7 @@ def _rows(x: np.ndarray) -> dict[str, np.ndarray]:
     mean = x.mean(axis=1)
     return {
         "ln_sigma0": np.log(s0), "m": m, "mean": mean / MPA, "cv": x.std(axis=1, ddof=1) / mean,
-        "loc": ln.mean(axis=1), "scatter": ln.std(axis=1, ddof=1),
+        "loc": ln.mean(axis=1),
     }
 
 
@@ -46,7 +45,7 @@ def _summary_point(sigma0: float, m: float) -> dict[str, float]:
     g1, g2 = math.gamma(1 + 1 / m), math.gamma(1 + 2 / m)
     return {
         "ln_sigma0": math.log(sigma0), "m": m, "mean": sigma0 * g1 / MPA, "cv": math.sqrt(g2 / g1**2 - 1),
-        "loc": math.log(sigma0) - EULER / m, "scatter": math.pi / (m * math.sqrt(6)),
+        "loc": math.log(sigma0) - EULER / m,
     }
 
 

@@ -35,13 +35,12 @@ import numpy as np
 import pandas as pd
 from markupsafe import Markup, escape
 from matplotlib import ticker
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
 from .. import __version__
 from ..config import SIZE_CLASSES
 from ..layout import read_table
 from ..studies import load_study, weibull_table
+from .canvas import new_figure, save_png
 from .crush import force_displacement
 from .modes import MODES, classify_run
 from .weibull import MIN_STRENGTHS, DroppedValues, MPA, class_table, eq23_fit, size_effect, survival_probability
@@ -599,19 +598,6 @@ def failure_blocks(data: SweepData) -> list[dict]:
 # ---------------------------------------------------------------------- figures
 
 
-def _new_figure(width: float = 6.4, height: float = 4.6, ncols: int = 1):
-    fig = Figure(figsize=(width, height), layout="constrained")
-    FigureCanvasAgg(fig)  # an Agg canvas: no display, no pyplot state
-    axes = fig.subplots(1, ncols, squeeze=False)[0]
-    return fig, axes
-
-
-def _save(fig: Figure, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    fig.savefig(tmp, format="png", dpi=120)
-    os.replace(tmp, path)
-
-
 #: Legend to the right of the axes: with five classes it would hide the points.
 _OUTSIDE = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0)}
 
@@ -640,7 +626,7 @@ def _strengths(data: SweepData, label: str) -> np.ndarray:
 
 
 def plot_weibull(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure(width=9.0)
+    fig, (ax,) = new_figure(width=9.0)
     drawn = 0
     for label, r in stats.iterrows():
         x = _strengths(data, label)
@@ -663,11 +649,11 @@ def plot_weibull(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
         ax.legend(fontsize="small", title="weakest grain of each class\n(Ps = 1) not shown", title_fontsize="x-small",
                   **_OUTSIDE)
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def plot_survival(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure(width=9.0)
+    fig, (ax,) = new_figure(width=9.0)
     drawn = 0
     for label, r in stats.iterrows():
         x = _strengths(data, label)
@@ -690,7 +676,7 @@ def plot_survival(data: SweepData, stats: pd.DataFrame, path: Path) -> None:
     ax.set_ylim(0, 1.05)
     ax.set_title("Survival probability (Eq. 16)")
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def _plot_study_points(ax, ref: pd.DataFrame, study: str) -> None:
@@ -704,7 +690,7 @@ def _plot_study_points(ax, ref: pd.DataFrame, study: str) -> None:
 
 
 def plot_sigma0_d(stats: pd.DataFrame, summary: SizeEffectSummary, ref: pd.DataFrame, study: str, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = new_figure()
     _plot_study_points(ax, ref, study)
     ok = _fittable(stats)
     if len(ok):
@@ -731,11 +717,11 @@ def plot_sigma0_d(stats: pd.DataFrame, summary: SizeEffectSummary, ref: pd.DataF
     ax.set_title("Size effect of σ0")
     ax.legend(fontsize="small")
     ax.grid(alpha=0.3, which="both")
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def plot_modes(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = new_figure()
     res = data.results.assign(mode=modes["mode"].fillna("unclassified"))
     counts = res.groupby(["size_class", "mode"]).size().unstack(fill_value=0)
     counts = counts.reindex(index=data.classes, columns=[*MODES, "unclassified"], fill_value=0)
@@ -755,11 +741,11 @@ def plot_modes(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
     ax.set_ylabel("share of crushes (–)")
     ax.set_title("Failure modes per class")
     ax.legend(fontsize="small", loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def plot_psi_d(data: SweepData, damage: pd.DataFrame, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = new_figure()
     res = data.results
     finite = res[np.isfinite(res["psi_peak"].astype(float))]
     for label, grains in _by_class(finite, data.classes):
@@ -777,11 +763,11 @@ def plot_psi_d(data: SweepData, damage: pd.DataFrame, path: Path) -> None:
     if len(finite) or len(means):
         ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def plot_eq23(data: SweepData, eq23: Eq23Summary, path: Path) -> None:
-    fig, (ax,) = _new_figure()
+    fig, (ax,) = new_figure()
     res = data.results
     finite = res[np.isfinite(res["psi_peak"].astype(float))]
     for label, grains in _by_class(finite, data.classes):
@@ -801,7 +787,7 @@ def plot_eq23(data: SweepData, eq23: Eq23Summary, path: Path) -> None:
     if len(finite):
         ax.legend(fontsize="small")
     ax.grid(alpha=0.3)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 def example_runs(data: SweepData, modes: pd.DataFrame) -> dict[str, pd.Series]:
@@ -826,7 +812,7 @@ def _plot_curve(ax, row: pd.Series) -> None:
 
 
 def plot_force(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
-    fig, axes = _new_figure(width=11, height=3.8, ncols=3)
+    fig, axes = new_figure(width=11, height=3.8, ncols=3)
     picks = example_runs(data, modes)
     for ax, mode in zip(axes, MODES):
         if mode in picks:
@@ -837,7 +823,7 @@ def plot_force(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
         ax.set_xlabel("platen travel (mm)")
         ax.set_ylabel("top-platen force F (kN)")
         ax.grid(alpha=0.3)
-    _save(fig, path)
+    save_png(fig, path)
 
 
 # ---------------------------------------------------------------------- rendering

@@ -1,0 +1,159 @@
+"""``crushgen diagnose``: gap map, attribution, confirmation and benchmark of the sim-to-real gap."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from .config import SIZE_CLASSES, ConfigError
+
+app = typer.Typer(no_args_is_help=True, help="Where simulation and laboratory disagree, why, and how far it shrinks.")
+console = Console()
+err = Console(stderr=True)
+
+SIM_HELP = "simulated campaign: a crushgen sweep directory"
+REAL_HELP = "laboratory data: qiu2023 (Table 3, experiment), a per-grain or per-class CSV, or another sweep directory"
+OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance)"
+
+
+def _fail(message: str) -> None:
+    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    raise typer.Exit(2)
+
+
+def _list(text: Optional[str], valid=None, what: str = "value") -> Optional[list[str]]:
+    if text is None:
+        return None
+    items = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [t for t in items if valid is not None and t not in valid]
+    if bad:
+        _fail(f"unknown {what} {', '.join(bad)}; valid: {', '.join(valid)}")
+    return items
+
+
+def _effects(text: Optional[str]) -> Optional[list[str]]:
+    from .diagnose.effects import EFFECTS
+
+    return _list(text, list(EFFECTS), "effect")
+
+
+def _show(df, title: str) -> None:
+    t = Table(title=title)
+    for c in df.columns:
+        t.add_column(str(c))
+    for row in df.itertuples(index=False):
+        t.add_row(*[f"{v:.3g}" if isinstance(v, float) else str(v) for v in row])
+    console.print(t)
+
+
+def _guard(fn, *args, **kw):
+    try:
+        return fn(*args, **kw)
+    except (ConfigError, ValueError, FileNotFoundError, RuntimeError) as exc:
+        _fail(str(exc))
+
+
+@app.command()
+def effects() -> None:
+    """List the effect library: name, what θ means, its probes and range."""
+    from .diagnose.effects import EFFECTS
+
+    t = Table(title="effect library")
+    for c in ("effect", "θ", "probes", "range", "size-dependent", "what it changes"):
+        t.add_column(c)
+    for e in EFFECTS.values():
+        t.add_row(e.name, e.unit, ", ".join(f"{p:g}" for p in e.probes), f"{e.bounds[0]:g} to {e.bounds[1]:g}",
+                  "yes" if e.size_dependent else "no", e.summary)
+    console.print(t)
+
+
+@app.command()
+def gap(
+    sim: Path = typer.Argument(..., help=SIM_HELP),
+    real: str = typer.Argument(..., help=REAL_HELP),
+    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP),
+    sizes: Optional[str] = typer.Option(None, help="classes to compare (default: those both hold)"),
+    boot: int = typer.Option(1000, min=100, max=100_000, help="bootstrap replicates per side"),
+    seed: int = typer.Option(0, min=0, help="seed of the bootstrap"),
+    modes: bool = typer.Option(False, help="also compare failure-mode fractions (data need a mode column)"),
+) -> None:
+    """Gap map: simulated minus real per class and statistic, with Holm-corrected significance."""
+    from .diagnose.stages import run_gap
+
+    result = _guard(run_gap, sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
+    _show(result.table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]], "gap map")
+    console.print(f"[bold]{result.verdict}[/]  →  {out / 'gap.csv'}, {out / 'gap.png'}")
+
+
+@app.command()
+def explain(
+    sim: Path = typer.Argument(..., help=SIM_HELP),
+    real: str = typer.Argument(..., help=REAL_HELP),
+    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP),
+    effects: Optional[str] = typer.Option(None, help="effects to try, comma-separated (default: the whole library)"),
+    grains: int = typer.Option(8, min=3, max=10_000, help="grains per class of every signature sweep"),
+    fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on (default: all); the rest are held out"),
+    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers (one serial LAMMPS each)"),
+    probes: str = typer.Option("all", help="all: every probe of each effect; first: only its first (cheaper)"),
+) -> None:
+    """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
+    from .diagnose.stages import run_explain
+
+    if probes not in ("all", "first"):
+        _fail(f"--probes {probes!r}; valid: all, first")
+    result = _guard(run_explain, sim, real, out, _effects(effects), grains,
+                    _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes)
+    _show(result.table(), "attribution (best first)")
+    console.print(f"[bold]verdict: {result.verdict}[/]  " + " ".join(result.notes))
+
+
+@app.command()
+def confirm(
+    sim: Path = typer.Argument(..., help=SIM_HELP),
+    real: str = typer.Argument(..., help=REAL_HELP),
+    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP + " (must hold explanation.json)"),
+    grains: Optional[int] = typer.Option(None, min=3, max=10_000, help="grains per class (default: the campaign's)"),
+    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
+) -> None:
+    """Re-simulate with the chosen effect at its fitted θ (new seeds) and measure the remaining gap."""
+    from .diagnose.report import write_diagnosis
+    from .diagnose.stages import run_confirm
+
+    result = _guard(run_confirm, sim, real, out, grains, workers)
+    _show(result.summary, "remaining share of the gap (after / before)")
+    console.print(f"report: {write_diagnosis(out)}")
+
+
+@app.command()
+def report(out: Path = typer.Argument(..., help="a diagnosis directory")) -> None:
+    """Write diagnosis.md from the stages found in a diagnosis directory."""
+    from .diagnose.report import write_diagnosis
+
+    console.print(str(_guard(write_diagnosis, out)))
+
+
+@app.command()
+def benchmark(
+    out: Path = typer.Option(Path("diagnose-benchmark"), help="benchmark directory (resumable)"),
+    cases: int = typer.Option(24, min=1, max=10_000, help="synthetic laboratories"),
+    grains: int = typer.Option(8, min=3, max=10_000, help="grains per class everywhere"),
+    sizes: str = typer.Option("6-9,12-15,18-21", help="classes of every campaign"),
+    effects: Optional[str] = typer.Option(None, help="effects in play (default: the whole library)"),
+    seed: int = typer.Option(1, min=0, help="seed of the baseline and of the cases' draws"),
+    profile: Optional[str] = typer.Option("qiu2023-basalt-quick", help="parameter profile of every campaign"),
+    set_: list[str] = typer.Option(["packing.spheres=150"], "--set", help="configuration overrides"),
+    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
+) -> None:
+    """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
+    from .diagnose.benchmark import BenchmarkPlan, confusion, metrics, run_benchmark
+
+    plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
+                         seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects))
+    scored = _guard(run_benchmark, out, plan, workers)
+    console.print(json.dumps(metrics(scored), indent=2))
+    _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

@@ -1,0 +1,180 @@
+"""Validation on withheld effects: synthetic laboratories whose cause only the scorer knows.
+
+Each case is a fresh campaign (new seeds) with one of: an effect of the
+library switched on at a random strength, no effect (a null case: sampling
+noise only), or a cause outside the library (a weaker lithology mixed into the
+sample: a share of the grains much weaker, which no effect models).  The
+diagnosis of a case reads only ``cases/<id>/lab.csv`` (size_class, sigma_mpa:
+the form a laboratory gives) plus the baseline and its signatures; what was
+done to the case lives under ``truth/`` and only :func:`score` reads it.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..runs.sweep import SweepSpec, run_sweep
+from .data import from_csv, from_sweep
+from .effects import EFFECTS, get_effects
+from .explain import NULL, UNEXPLAINED, explain
+from .gap import gap_map
+from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
+
+OUTSIDE = "outside"
+LAB_COLUMNS = ["size_class", "sigma_mpa"]
+#: the out-of-library cause: this share of the grains is of a rock this much weaker
+MIXTURE_SHARE, MIXTURE_FACTOR = 0.3, 0.45
+
+
+@dataclass
+class BenchmarkPlan:
+    sizes: list[str]
+    grains: int = 8  # per class, in the baseline, the signatures and every case
+    cases: int = 24
+    seed: int = 1
+    overrides: list[str] = field(default_factory=list)
+    profile: str | None = None
+    effects: list[str] | None = None
+    p_null: float = 0.2
+    p_outside: float = 0.15
+    #: explicit cases instead of random draws: dicts with truth ("null", "outside" or an effect) and theta
+    fixed: list[dict] | None = None
+
+
+def plan_cases(plan: BenchmarkPlan) -> list[dict]:
+    """The cases' hidden definitions (what :func:`score` compares against)."""
+    rng = np.random.default_rng([plan.seed, 7])
+    names = [e.name for e in get_effects(plan.effects)]
+    if plan.fixed is not None:
+        return [{"case": f"case{i:03d}", "seed": 10_000 + 97 * i + plan.seed, "effect": None, "theta": None, **c,
+                 **({"effect": c["truth"]} if c["truth"] in EFFECTS else {})} for i, c in enumerate(plan.fixed)]
+    cases = []
+    for i in range(plan.cases):
+        u = rng.random()
+        case = {"case": f"case{i:03d}", "seed": 10_000 + 97 * i + plan.seed, "effect": None, "theta": None}
+        if u < plan.p_null:
+            case["truth"] = "null"
+        elif u < plan.p_null + plan.p_outside:
+            case["truth"] = OUTSIDE
+        else:
+            effect = EFFECTS[names[int(rng.integers(len(names)))]]
+            probe = float(rng.choice(effect.probes))  # a side of the effect that was probed
+            case.update(truth=effect.name, effect=effect.name, theta=probe * float(rng.uniform(0.5, 1.0)))
+        cases.append(case)
+    return cases
+
+
+def _lab_table(results: pd.DataFrame, case: dict) -> pd.DataFrame:
+    lab = pd.DataFrame({"size_class": results["size_class"], "sigma_mpa": results["sigma"] / 1e6})
+    if case["truth"] == OUTSIDE:
+        rng = np.random.default_rng(case["seed"])
+        weak = rng.random(len(lab)) < MIXTURE_SHARE
+        lab.loc[weak, "sigma_mpa"] *= MIXTURE_FACTOR
+    # shuffled within the file so that row order carries nothing
+    return lab.sample(frac=1.0, random_state=case["seed"] % 2**32).reset_index(drop=True)[LAB_COLUMNS]
+
+
+def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, **sweep_kw) -> Path:
+    """Crush the case's campaign (under truth/) and write the laboratory CSV the diagnosis sees."""
+    sims = root / "truth" / "sims" / case["case"]
+    if case["effect"]:
+        case_spec = effect_spec(spec, EFFECTS[case["effect"]], case["theta"], seed=case["seed"])
+    else:
+        case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"]})
+    results = run_sweep(sims, case_spec, workers=workers, **sweep_kw)
+    lab = root / "cases" / case["case"] / "lab.csv"
+    lab.parent.mkdir(parents=True, exist_ok=True)
+    _lab_table(results, case).to_csv(lab, index=False)
+    return lab
+
+
+def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path) -> dict:
+    """The diagnosis of one laboratory file: what a user would run, from the CSV alone."""
+    real = from_csv(lab_csv)
+    gap = gap_map(from_sweep(baseline_dir), real)
+    result = explain(gap, pd.read_parquet(signatures))
+    ranking = result.ranking
+    if result.verdict == NULL:
+        call = "null"
+    elif result.verdict == UNEXPLAINED:
+        call = OUTSIDE
+    else:
+        call = result.verdict
+    alternative = next((r for r in ranking if r != call), None)
+    theta = dict(zip(result.chosen.effects, result.chosen.theta)) if result.chosen else {}
+    return {"call": call, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
+            "null_p": result.null.p_residual, "ranking": ranking}
+
+
+def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **sweep_kw) -> pd.DataFrame:
+    """Baseline, signatures, cases and their diagnoses (resumable); returns the scored cases."""
+    root = Path(root)
+    root.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    spec = SweepSpec.with_profile(plan.profile, sizes=plan.sizes, grains=plan.grains, seed=plan.seed,
+                                  overrides=list(plan.overrides))
+    baseline = root / "baseline"
+    run_sweep(baseline, spec, workers=workers, **sweep_kw)
+    measure_signatures(baseline, get_effects(plan.effects), root / "signatures", grains=plan.grains,
+                       workers=workers, **sweep_kw)
+    cases = plan_cases(plan)
+    truth = root / "truth"
+    truth.mkdir(exist_ok=True)
+    (truth / "labels.json").write_text(json.dumps(cases, indent=2))
+    calls = {}
+    for case in cases:
+        lab = make_case(root, load_spec(baseline), case, workers=workers, **sweep_kw)
+        calls[case["case"]] = diagnose_case(lab, baseline, root / "signatures" / SIGNATURES)
+    (root / "diagnoses.json").write_text(json.dumps(calls, indent=2))
+    scored = score(root)
+    crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
+    meta = {"plan": asdict(plan), "wall_time_s": time.monotonic() - t0, "crushes": crushes}
+    (root / "benchmark.json").write_text(json.dumps(meta, indent=2))
+    return scored
+
+
+def score(root: str | Path) -> pd.DataFrame:
+    """Join the diagnoses with the hidden labels: one row per case."""
+    root = Path(root)
+    labels = json.loads((root / "truth" / "labels.json").read_text())
+    calls = json.loads((root / "diagnoses.json").read_text())
+    rows = []
+    for case in labels:
+        d = calls[case["case"]]
+        truth = case["truth"]
+        est = d["theta"].get(truth) if case["effect"] else None
+        rows.append({
+            "case": case["case"], "truth": truth, "theta_true": case["theta"], "call": d["call"],
+            "top1": d["call"] == truth, "top2": truth in d["top2"] or truth in d["call"].split("+"),
+            "theta_fit": est, "theta_error": None if est is None else est - case["theta"],
+        })
+    return pd.DataFrame(rows)
+
+
+def metrics(scored: pd.DataFrame) -> dict:
+    """Accuracy, false alarms, out-of-library calls and θ recovery of scored cases."""
+    by = lambda kind: scored[scored["truth"] == kind]  # noqa: E731
+    effect_cases = scored[~scored["truth"].isin(["null", OUTSIDE])]
+    hit = effect_cases[effect_cases["top1"]]
+    rel = (hit["theta_error"].abs() / hit["theta_true"].abs()) if len(hit) else pd.Series(dtype=float)
+    return {
+        "cases": len(scored),
+        "top1": float(scored["top1"].mean()),
+        "top2": float(scored["top2"].mean()),
+        "top1_effect_cases": float(effect_cases["top1"].mean()) if len(effect_cases) else None,
+        "false_alarm_rate": float((by("null")["call"] != "null").mean()) if len(by("null")) else None,
+        "null_cases": len(by("null")),
+        "outside_called_unexplained": float((by(OUTSIDE)["call"] == OUTSIDE).mean()) if len(by(OUTSIDE)) else None,
+        "outside_cases": len(by(OUTSIDE)),
+        "theta_rel_error_median": float(rel.median()) if len(rel) else None,
+    }
+
+
+def confusion(scored: pd.DataFrame) -> pd.DataFrame:
+    return pd.crosstab(scored["truth"], scored["call"], dropna=False)

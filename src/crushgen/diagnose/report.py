@@ -1,0 +1,65 @@
+"""diagnosis.md: what the stages in one directory found, each number with its source."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+
+def _md(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
+    cols = list(df.columns)
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for row in df.itertuples(index=False):
+        cells = [format(v, floatfmt) if isinstance(v, float) else str(v) for v in row]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _provenance(record: dict) -> str:
+    p = record["provenance"]
+    c = p["campaign"]
+    return (f"Simulation `{p['simulation']}` (sizes {', '.join(c['sizes'])}, {c['grains']} grains per class, "
+            f"sweep seed {c['seed']}, profile {c['profile']}, overrides {c['overrides'] or 'none'}; "
+            f"engine {', '.join(p['engine'])}; crushgen {p['crushgen']}); data: {p['real']}.")
+
+
+def write_diagnosis(out: str | Path) -> Path:
+    """Compose ``out/diagnosis.md`` from the stages found in ``out``."""
+    out = Path(out)
+    parts = ["# Sim-to-real gap diagnosis", ""]
+    gap_json = out / "gap.json"
+    if not gap_json.exists():
+        raise FileNotFoundError(f"{out}: no gap.json; run `crushgen diagnose gap` (or explain) into it first")
+    g = json.loads(gap_json.read_text())
+    table = pd.read_csv(out / "gap.csv", dtype={"size_class": str})
+    parts += ["## Where the gap lies", "", _provenance(g), "",
+              f"Verdict: **{g['verdict']}** ({g['correction']}; {g['n_boot']} bootstrap replicates, seed {g['seed']}).",
+              "", "![gap map](gap.png)", "",
+              _md(table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]]), ""]
+    ex = out / "explanation.json"
+    if ex.exists():
+        e = json.loads(ex.read_text())
+        parts += ["## Which effect explains it", "",
+                  f"Fitted on classes {', '.join(e['fit_sizes'])}: statistics {', '.join('/'.join(k) for k in e['statistics'])}; "
+                  f"signatures from {e['signature_grains']} grains per class with common random numbers "
+                  f"(`{e['provenance']['signatures']}`). Null model χ² = {e['null_chi2']:.2f} (p = {e['null_p']:.3g}).",
+                  "", f"Verdict: **{e['verdict']}**." + (" " + " ".join(e["notes"]) if e["notes"] else ""), ""]
+        if e["chosen"]:
+            c = e["chosen"]
+            parts += [f"Chosen: {' + '.join(c['effects'])} at θ = {', '.join(f'{t:.3g}' for t in c['theta'])}, "
+                      f"removing {100 * c['explained']:.0f} % of the standardised squared gap.", ""]
+        parts += ["![signatures](signatures.png)", "", _md(pd.read_csv(out / "explanation.csv")), ""]
+    co = out / "confirmation.json"
+    if co.exists():
+        c = json.loads(co.read_text())
+        parts += ["## How far the gap shrinks (measured on a fresh campaign)", "",
+                  f"{' + '.join(c['effects'])} at θ = {', '.join(f'{t:.3g}' for t in c['theta'])}; fresh campaign "
+                  f"`{c['provenance']['confirm_campaign']}` (sweep seed {c['provenance']['confirm_spec']['seed']}). "
+                  "Remaining share = Σ(gap after / se)² / Σ(gap before / se)², 95 % bootstrap interval.", "",
+                  _md(pd.DataFrame(c["summary"])), "",
+                  _md(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
+    path = out / "diagnosis.md"
+    path.write_text("\n".join(parts))
+    return path

@@ -1,0 +1,100 @@
+"""Signatures: how each effect moves every class's statistics, measured with common random numbers.
+
+For every probe θ of an effect, the baseline campaign is run again on its own
+first ``grains`` grains (same seeds, so the same shapes, packings and bond
+draws) with the effect switched on.  The signature is the paired difference
+of each fit statistic, effect minus baseline, with a paired bootstrap over
+grains for its standard error: the noise of the grains cancels, the effect
+remains.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..config import load_config
+from ..runs.sweep import SPEC, SweepSpec, read_results, run_sweep
+from .effects import Effect
+from .stats import FIT_STATS, _rows
+
+SIGNATURES = "signatures.parquet"
+
+
+def load_spec(sweep_dir: str | Path) -> SweepSpec:
+    """The definition of the campaign in ``sweep_dir``."""
+    path = Path(sweep_dir) / SPEC
+    if not path.exists():
+        raise FileNotFoundError(f"{sweep_dir}: no {SPEC}; not a crushgen sweep directory")
+    return SweepSpec(**json.loads(path.read_text()))
+
+
+def base_config(spec: SweepSpec):
+    """The configuration every grain of ``spec`` shares (class and seed aside)."""
+    return load_config(spec.config_file, spec.overrides, base=spec.base)
+
+
+def effect_spec(spec: SweepSpec, effect: Effect, theta: float, grains: int | None = None,
+                seed: int | None = None) -> SweepSpec:
+    """``spec`` with ``effect`` at ``theta`` (and optionally fewer grains or other seeds)."""
+    extra = effect.settings(theta, base_config(spec))
+    return replace(spec, overrides=[*spec.overrides, *extra], grains=grains or spec.grains,
+                   seed=spec.seed if seed is None else seed)
+
+
+def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng) -> dict[str, tuple[float, float]]:
+    """Paired difference (probe - base) of each fit statistic in ``size`` and its bootstrap se."""
+    b = base[base["size_class"] == size].set_index("grain_index")["sigma"]
+    p = probe[probe["size_class"] == size].set_index("grain_index")["sigma"]
+    common = b.index.intersection(p.index)
+    if len(common) < 3:
+        raise RuntimeError(f"class {size}: only {len(common)} grains crushed in both baseline and probe")
+    xb, xp = b.loc[common].to_numpy(float), p.loc[common].to_numpy(float)
+    idx = rng.integers(0, len(common), size=(n_boot, len(common)))
+    point_b, point_p = _rows(xb[None, :]), _rows(xp[None, :])
+    reps_b, reps_p = _rows(xb[idx]), _rows(xp[idx])
+    inflate = np.sqrt(len(common) / (len(common) - 1))  # the bootstrap's small-sample shortfall, as in the gap map
+    return {s: (float(point_p[s][0] - point_b[s][0]), float(np.std(reps_p[s] - reps_b[s], ddof=1)) * inflate)
+            for s in FIT_STATS}
+
+
+def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: str | Path, grains: int = 8,
+                       workers: int = 2, n_boot: int = 500, seed: int = 0, probes: str = "all",
+                       **sweep_kw) -> pd.DataFrame:
+    """Run (or resume) the probes of ``effects`` on the baseline's first ``grains`` grains.
+
+    ``probes="first"`` measures only each effect's first probe (half the cost for
+    two-sided effects; the other side is then a linear extrapolation).
+
+    Returns one row per effect, probe θ, class and statistic: ``delta`` (probe
+    minus baseline) and its ``se``; the table is also written to
+    ``root/signatures.parquet``.
+    """
+    root = Path(root)
+    spec = load_spec(baseline_dir)
+    grains = min(grains, spec.grains)
+    baseline = read_results(baseline_dir)
+    baseline = baseline[baseline["grain_index"] < grains]
+    rng = np.random.default_rng(seed)
+    if probes not in ("all", "first"):
+        raise ValueError(f"probes={probes!r}; valid: all, first")
+    rows = []
+    for effect in effects:
+        for theta in effect.probes if probes == "all" else effect.probes[:1]:
+            sweep_dir = root / "probes" / f"{effect.name}@{theta:g}"
+            probe = run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
+            for size in spec.sizes:
+                for stat, (delta, se) in _paired(baseline, probe, size, n_boot, rng).items():
+                    rows.append({"effect": effect.name, "theta": theta, "size_class": size, "statistic": stat,
+                                 "delta": delta, "se": se, "grains": grains, "sweep_dir": str(sweep_dir)})
+    table = pd.DataFrame(rows)
+    root.mkdir(parents=True, exist_ok=True)
+    table.to_parquet(root / SIGNATURES, index=False)
+    (root / "signatures.json").write_text(json.dumps(
+        {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
+         "baseline_spec": asdict(spec)}, indent=2))
+    return table

@@ -1,0 +1,102 @@
+"""The diagnosis as files: each stage writes its tables, figure and a provenance record into one directory.
+
+``OUT/gap.csv, gap.png, gap.json``            where the simulation and the data disagree
+``OUT/signatures/`` and ``signatures.png``     the effects' measured signatures (resumable sweeps)
+``OUT/explanation.csv, explanation.json``     the attribution and its verdict
+``OUT/confirm/``, ``confirmation.csv/json``   the fresh campaign with the chosen effect, gap measured again
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict
+from pathlib import Path
+
+import pandas as pd
+
+from .. import __version__
+from ..layout import read_table
+from .confirm import confirm
+from .data import StrengthData, from_sweep, load_data
+from .effects import get_effects
+from .explain import explain
+from .figures import gap_figure, signature_figure
+from .gap import gap_map
+from .signatures import SIGNATURES, load_spec, measure_signatures
+
+
+def provenance(sim_dir: str | Path, real: StrengthData, **extra) -> dict:
+    """Where the numbers come from: both data sets, the campaign's seeds and parameters, the engine."""
+    table = read_table(Path(sim_dir) / "results.parquet")
+    engines = sorted(set(table.get("engine_version", pd.Series(["?"])).astype(str)))
+    return {"crushgen": __version__, "simulation": str(sim_dir), "campaign": asdict(load_spec(sim_dir)),
+            "engine": engines, "real": real.source, **extra}
+
+
+def _write_json(path: Path, record: dict) -> None:
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2, default=str))
+    tmp.replace(path)
+
+
+def run_gap(sim_dir: str | Path, real_spec: str, out: str | Path, sizes: list[str] | None = None,
+            n_boot: int = 1000, seed: int = 0, modes: bool = False):
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    real = load_data(real_spec)
+    gap = gap_map(from_sweep(sim_dir, modes=modes and real.has_modes), real, sizes, n_boot, seed, modes)
+    gap.table.to_csv(out / "gap.csv", index=False)
+    gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
+    _write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
+                                   "correction": "Holm, family-wise alpha 0.05",
+                                   "provenance": provenance(sim_dir, real, real_spec=real_spec)})
+    return gap
+
+
+def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: list[str] | None = None,
+                grains: int = 8, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
+                probes: str = "all", **sweep_kw):
+    out = Path(out)
+    gap = run_gap(sim_dir, real_spec, out, n_boot=n_boot)
+    chosen = get_effects(effects)
+    signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
+                                    probes=probes, **sweep_kw)
+    signature_figure(signatures, out / "signatures.png")
+    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes)
+    result.table().to_csv(out / "explanation.csv", index=False)
+    record = {
+        "verdict": result.verdict, "notes": result.notes, "fit_sizes": result.sizes,
+        "chosen": None if result.chosen is None else {"effects": result.chosen.effects, "theta": result.chosen.theta,
+                                                      "ci95": result.chosen.ci, "explained": result.chosen.explained},
+        "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "statistics": [list(k) for k in result.keys],
+        "signature_grains": grains, "probes": probes,
+        "provenance": provenance(sim_dir, load_data(real_spec), real_spec=real_spec, signatures=str(out / "signatures")),
+    }
+    _write_json(out / "explanation.json", record)
+    return result
+
+
+def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: int | None = None, workers: int = 2,
+                **sweep_kw):
+    out = Path(out)
+    path = out / "explanation.json"
+    if not path.exists():
+        raise FileNotFoundError(f"{out}: no explanation.json; run `crushgen diagnose explain` into it first")
+    record = json.loads(path.read_text())
+    if record["chosen"] is None:
+        raise ValueError(f"{path}: verdict {record['verdict']!r}; there is no effect to confirm")
+    real = load_data(real_spec)
+    result = confirm(sim_dir, real, tuple(record["chosen"]["effects"]), tuple(record["chosen"]["theta"]), out,
+                     record["fit_sizes"], grains=grains, workers=workers, **sweep_kw)
+    result.table.to_csv(out / "confirmation.csv", index=False)
+    _write_json(out / "confirmation.json", {
+        "effects": result.effects, "theta": result.theta, "fit_sizes": result.fit_sizes,
+        "summary": result.summary.to_dict("records"),
+        "provenance": provenance(sim_dir, real, real_spec=real_spec, confirm_campaign=result.sweep_dir,
+                                 confirm_spec=asdict(load_spec(result.sweep_dir))),
+    })
+    return result
+
+
+def signatures_of(out: str | Path) -> pd.DataFrame:
+    return pd.read_parquet(Path(out) / "signatures" / SIGNATURES)

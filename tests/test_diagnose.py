@@ -1,0 +1,80 @@
+"""The diagnosis on real, small LAMMPS campaigns: an injected effect is found, a null case is called null,
+the shrinkage is measured on a fresh campaign, and the scorer's labels never reach the diagnosis."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import pandas as pd
+import pytest
+
+from crushgen.diagnose.benchmark import LAB_COLUMNS, BenchmarkPlan, diagnose_case, metrics, run_benchmark
+from crushgen.diagnose.signatures import SIGNATURES
+from crushgen.diagnose.stages import run_confirm, run_explain
+from crushgen.diagnose.report import write_diagnosis
+
+pytestmark = pytest.mark.lammps
+
+#: tiny strong grains; two classes; effects with distinct signatures
+TINY = ["packing.spheres=120", "bonds.strength_scale=20"]
+SIZES = ["6-9", "18-21"]
+EFFECTS = ["porosity", "platen_friction", "rate"]
+INJECTED = 0.12  # solid fraction removed in the "laboratory"
+
+
+@pytest.fixture(scope="module")
+def bench(tmp_path_factory):
+    root = tmp_path_factory.mktemp("diagnose_bench")
+    plan = BenchmarkPlan(sizes=SIZES, grains=8, seed=3, overrides=TINY, effects=EFFECTS,
+                         fixed=[{"truth": "porosity", "theta": INJECTED}, {"truth": "null"}])
+    scored = run_benchmark(root, plan, workers=2)
+    return root, scored.set_index("truth")
+
+
+def test_injected_effect_is_found_with_its_strength(bench):
+    _, scored = bench
+    case = scored.loc["porosity"]
+    assert case["call"] == "porosity"
+    assert case["theta_fit"] == pytest.approx(INJECTED, abs=0.05)
+
+
+def test_null_case_is_called_null(bench):
+    _, scored = bench
+    assert scored.loc["null", "call"] == "null"
+    m = metrics(scored.reset_index())
+    assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
+
+
+def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):
+    root, _ = bench
+    calls = json.loads((root / "diagnoses.json").read_text())
+    for case in ("case000", "case001"):
+        lab = root / "cases" / case / "lab.csv"
+        assert list(pd.read_csv(lab).columns) == LAB_COLUMNS
+        # the hidden labels and the case campaigns moved out of reach: the very same diagnosis
+        hidden = tmp_path / f"hidden-{case}"
+        shutil.move(root / "truth", hidden)
+        try:
+            again = diagnose_case(lab, root / "baseline", root / "signatures" / SIGNATURES)
+        finally:
+            shutil.move(hidden, root / "truth")
+        assert again == calls[case]
+    assert not {"truth", "theta_true", "seed"} & {k for c in calls.values() for k in c}
+
+
+def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench, tmp_path):
+    root, _ = bench
+    out = tmp_path / "diag"
+    lab = root / "cases" / "case000" / "lab.csv"
+    result = run_explain(root / "baseline", str(lab), out, effects=EFFECTS, grains=8, fit_sizes=["18-21"])
+    assert result.verdict == "porosity"
+    assert (out / "gap.png").stat().st_size > 0 and (out / "signatures.png").stat().st_size > 0
+    confirmation = run_confirm(root / "baseline", str(lab), out, workers=2)
+    held = confirmation.summary.set_index("classes").loc["held out"]
+    # measured on a fresh campaign: most of the standardised squared gap of the held-out class is gone
+    assert held["remaining_share"] < 0.5, confirmation.table
+    record = json.loads((out / "confirmation.json").read_text())
+    assert record["provenance"]["confirm_spec"]["seed"] != json.loads((root / "baseline" / "sweep.json").read_text())["seed"]
+    text = write_diagnosis(out).read_text()
+    assert "held out" in text and "porosity" in text

@@ -1,0 +1,163 @@
+"""Diagnosis without LAMMPS: data loaders, statistics, gap map, attribution on known signatures, effects."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from crushgen.config import load_config
+from crushgen.diagnose.data import StrengthData, from_csv, from_study
+from crushgen.diagnose.effects import EFFECTS, Effect, get_effects, register
+from crushgen.diagnose.explain import NULL, UNEXPLAINED, explain
+from crushgen.diagnose.gap import gap_map, holm
+from crushgen.diagnose.stats import FIT_STATS, size_exponent
+
+SIZES = ["6-9", "12-15", "18-21"]
+
+
+def weibull_grains(sigma0: dict, m: float, n: int, seed: int) -> StrengthData:
+    rng = np.random.default_rng(seed)
+    rows = [(s, sigma0[s] * rng.weibull(m)) for s in sigma0 for _ in range(n)]
+    return StrengthData("synthetic", f"Weibull seed {seed}", grains=pd.DataFrame(rows, columns=["size_class", "sigma"]))
+
+
+def test_holm_matches_the_step_down_rule():
+    p = np.array([0.01, 0.04, 0.03, 0.005])
+    # sorted 0.005, 0.01, 0.03, 0.04 -> x4, x3, x2, x1 then running maximum
+    assert holm(p).tolist() == pytest.approx([0.03, 0.06, 0.06, 0.02])
+
+
+def test_same_population_gives_no_significant_gap():
+    law = {s: 30e6 for s in SIZES}
+    g = gap_map(weibull_grains(law, 3.0, 35, 1), weibull_grains(law, 3.0, 35, 2), n_boot=400)
+    assert not g.table["significant"].any(), g.table[g.table["significant"]]
+    assert g.verdict.startswith("no significant gap")
+
+
+def test_shifted_class_is_where_the_gap_lies():
+    real = {s: 30e6 for s in SIZES}
+    sim = {**real, "18-21": 45e6}
+    g = gap_map(weibull_grains(sim, 3.0, 35, 1), weibull_grains(real, 3.0, 35, 2), n_boot=400)
+    sig = g.significant
+    assert ("ln_sigma0", "18-21") in set(zip(sig["statistic"], sig["size_class"]))
+    assert set(sig["size_class"]) <= {"18-21", "all"}
+    row = g.table.set_index(["statistic", "size_class"]).loc[("ln_sigma0", "18-21")]
+    assert row["ratio"] == pytest.approx(1.5, rel=0.2)
+
+
+def test_published_summaries_carry_a_parametric_uncertainty():
+    exp, sim = from_study("qiu2023", "experiment"), from_study("qiu2023", "simulation")
+    g = gap_map(sim, exp, n_boot=400)
+    assert g.verdict.startswith("no significant gap")  # the study's own model agrees with its laboratory
+    se = g.table.set_index(["statistic", "size_class"]).loc[("ln_sigma0", "9-12"), "se"]
+    # asymptotic se of ln σ0 for n = 35, m ≈ 3: sqrt(1.109/35)/3 per side, times sqrt(2)
+    assert se == pytest.approx(np.sqrt(2 * 1.109 / 35) / 3.0, rel=0.25)
+
+
+def test_size_exponent_of_a_power_law_is_recovered():
+    from crushgen.diagnose.stats import midpoint
+
+    ln_s0 = {s: np.log(30e6) - 0.5 * np.log(midpoint(s) / 0.01) for s in SIZES}
+    assert size_exponent(ln_s0) == pytest.approx(0.5)
+
+
+def test_csv_forms_and_their_errors(tmp_path):
+    grains = tmp_path / "lab.csv"
+    grains.write_text("size_class,peak_force_n,d_mm,mode\n6-9,1500,7.5,I\n6-9,1800,7.9,\n9-12,2500,10.1,III\n")
+    data = from_csv(grains)
+    assert data.grains["sigma"].iloc[0] == pytest.approx(1500 / 7.5e-3**2)
+    assert data.has_modes and data.classes == ["6-9", "9-12"]
+    summary = tmp_path / "summary.csv"
+    summary.write_text("size_class,sigma0_mpa,m,n\n6-9,36.9,3.09,35\n")
+    assert from_csv(summary).summary["sigma0"].iloc[0] == pytest.approx(36.9e6)
+    bad = tmp_path / "bad.csv"
+    bad.write_text("size_class,strength\n6-9,30\n")
+    with pytest.raises(ValueError, match="sigma_mpa.*present: size_class, strength"):
+        from_csv(bad)
+    wrong = tmp_path / "wrong.csv"
+    wrong.write_text("size_class,sigma_mpa\n5-8,30\n")
+    with pytest.raises(ValueError, match="unknown size_class '5-8'; valid: 6-9"):
+        from_csv(wrong)
+
+
+def test_every_effect_changes_the_configuration_and_its_digest():
+    base = load_config(overrides=["packing.spheres=400"], profile="qiu2023-basalt-quick")
+    for effect in get_effects():
+        for theta in effect.probes:
+            cfg = load_config(overrides=["packing.spheres=400", *effect.settings(theta, base)],
+                              profile="qiu2023-basalt-quick")
+            assert cfg.digest() != base.digest(), effect.name
+        assert effect.settings(0.0, base) == []
+        with pytest.raises(ValueError, match=f"effect {effect.name}: θ = .* outside its range"):
+            effect.settings(effect.bounds[1] + 1.0, base)
+
+
+def test_registry_refuses_duplicates_and_baseline_probes():
+    with pytest.raises(ValueError, match="registered twice"):
+        register(EFFECTS["flaws"])
+    with pytest.raises(ValueError, match="probes must be non-zero"):
+        register(Effect("x", "", "", (0.0,), (0, 1), lambda t, b: []))
+    with pytest.raises(ValueError, match="unknown effect.*valid: cohesion"):
+        get_effects(["no_such"])
+
+
+# ------------------------------------------------------------------ attribution on known signatures
+
+def known_signatures(keys) -> pd.DataFrame:
+    """Three effects with distinct, exactly known linear signatures on (loc, scatter) of three classes."""
+    patterns = {
+        "flaws": lambda stat, size: -0.03 * (1 + SIZES.index(size)) if stat == "ln_sigma0" else 0.0,  # per crack/cm³
+        "cohesion": lambda stat, size: 0.2 if stat == "ln_sigma0" else 0.0,  # per log2 factor, uniform
+        "correlation": lambda stat, size: -1.5 if stat == "m" else 0.0,
+    }
+    rows = []
+    for effect, f in patterns.items():
+        for theta in EFFECTS[effect].probes:
+            rows += [{"effect": effect, "theta": theta, "statistic": s, "size_class": c, "delta": f(s, c) * theta,
+                      "se": 0.01} for s, c in keys]
+    return pd.DataFrame(rows)
+
+
+def gap_with(vector: dict, se: float = 0.03):
+    keys = [(s, c) for c in SIZES for s in FIT_STATS]
+    law = {s: 30e6 for s in SIZES}
+    g = gap_map(weibull_grains(law, 3.0, 20, 1), weibull_grains(law, 3.0, 20, 2), n_boot=200)
+    t = g.table.set_index(["statistic", "size_class"])
+    for k in keys:
+        t.loc[k, "gap"] = vector.get(k, 0.0)
+        t.loc[k, "se"] = se
+    g.table = t.reset_index()
+    return g, keys
+
+
+def test_injected_flaw_signature_is_found_with_its_strength():
+    _, keys = gap_with({})
+    # the simulation lacks 6 cracks/cm³ that the laboratory grains have: sim − real = −Δ_flaws(6)
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES})
+    result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
+    assert result.verdict == "flaws"
+    assert result.chosen.theta[0] == pytest.approx(6.0, abs=0.3)
+    lo, hi = result.chosen.ci[0]
+    assert lo < 6.0 < hi
+    assert result.ranking[0] == "flaws"
+
+
+def test_gap_within_noise_is_called_null():
+    g, keys = gap_with({("ln_sigma0", "6-9"): 0.02, ("m", "12-15"): -0.03})
+    assert explain(g, known_signatures(keys), effects=["flaws", "cohesion"]).verdict == NULL
+
+
+def test_gap_no_effect_can_produce_is_called_unexplained():
+    # the middle class alone weaker in the laboratory: no signature has that shape
+    g, keys = gap_with({("ln_sigma0", "12-15"): 0.5, ("m", "6-9"): -0.4})
+    result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
+    assert result.verdict == UNEXPLAINED
+    assert result.chosen is None and result.notes
+
+
+def test_pair_is_tried_when_no_single_effect_suffices():
+    g, keys = gap_with({**{("ln_sigma0", c): -0.2 * 1.0 for c in SIZES}, **{("m", c): 1.5 * 0.7 for c in SIZES}})
+    result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
+    assert set(result.verdict.split("+")) == {"cohesion", "correlation"}
+    assert dict(zip(result.chosen.effects, result.chosen.theta)) == pytest.approx({"cohesion": 1.0, "correlation": 0.7}, abs=0.1)

@@ -1,0 +1,65 @@
+"""The generator knobs behind the effect library: cracks, correlated strength, seating tilt."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from crushgen.config import load_config
+from crushgen.generator.grain import build_grain
+from crushgen.generator.strength_field import correlate, gaussian_field
+
+BASE = ["packing.spheres=400", "seed=5"]
+
+
+def grain(*extra, size="9-12"):
+    return build_grain(load_config(overrides=[*BASE, f'grain.size_class="{size}"', *extra]))
+
+
+def test_default_knobs_keep_the_grain_and_its_digest():
+    plain = load_config(overrides=BASE)
+    explicit = load_config(overrides=[*BASE, "bonds.flaw_density=0", "bonds.correlated_fraction=0",
+                                      "grain.seating_tilt=0"])
+    assert explicit.digest() == plain.digest()
+
+
+def test_cracks_remove_bonds_and_only_bonds():
+    g0, g1 = grain(), grain("bonds.flaw_density=2e7", "bonds.flaw_radius=2e-3")
+    assert g1.cracks > 0 and g1.n_bonds < g0.n_bonds
+    assert np.array_equal(g0.positions, g1.positions)  # same spheres
+    # the surviving bonds keep their own strength draws (common random numbers)
+    key = ["id1", "id2"]
+    merged = g1.bonds.bonds.merge(g0.bonds.bonds, on=key, suffixes=("", "_0"))
+    assert len(merged) == g1.n_bonds
+    assert np.array_equal(merged["u"], merged["u_0"])
+
+
+def test_crack_count_grows_with_grain_volume():
+    counts = {s: np.mean([build_grain(load_config(overrides=[
+        "packing.spheres=150", f"seed={k}", f'grain.size_class="{s}"', "bonds.flaw_density=1e7"])).cracks
+        for k in range(6)]) for s in ("6-9", "18-21")}
+    # Poisson mean = density × volume; volume ∝ d³, so the large class holds many times more
+    assert counts["18-21"] > 5 * max(counts["6-9"], 0.5)
+
+
+def test_correlated_strength_keeps_the_weibull_marginal_and_correlates_neighbours():
+    rng = np.random.default_rng(0)
+    # the marginal over many correlation lengths of space (one grain alone is one correlated sample)
+    wide = rng.uniform(0, 0.3, size=(4000, 3))
+    v = correlate(rng.random(4000), wide, 0.8, 3e-3, np.random.default_rng(1))
+    assert stats.kstest(v, "uniform").pvalue > 0.01  # so the Weibull law of δ is kept
+    pts = rng.uniform(0, 0.02, size=(4000, 3))
+    z = stats.norm.ppf(correlate(rng.random(4000), pts, 0.8, 3e-3, np.random.default_rng(2)))
+    near = np.linalg.norm(pts[:2000] - pts[2000:], axis=1) < 1e-3
+    assert np.corrcoef(z[:2000][near], z[2000:][near])[0, 1] > 0.4
+    far = np.linalg.norm(pts[:2000] - pts[2000:], axis=1) > 15e-3
+    assert abs(np.corrcoef(z[:2000][far], z[2000:][far])[0, 1]) < 0.3
+    f = gaussian_field(wide, 3e-3, np.random.default_rng(3))
+    assert f.std() == pytest.approx(1.0, abs=0.1)
+
+
+def test_seating_tilt_changes_the_orientation_not_the_shape():
+    g0, g1 = grain(), grain("grain.seating_tilt=40")
+    assert g1.polyhedron.volume == pytest.approx(g0.polyhedron.volume, rel=1e-9)
+    assert g1.height != pytest.approx(g0.height, rel=1e-3)
