@@ -137,3 +137,17 @@ def test_sweep_killed_with_sigkill_resumes_without_loss(tmp_path, kill_after_row
     # nothing that had finished before the kill was crushed again
     assert {k: after[k] for k in finished} == finished
     assert json.loads((root / "sweep.json").read_text())["grains"] == grains
+
+
+def test_sweep_of_an_older_grain_generator_is_not_extended(tmp_path):
+    """A sweep.json from before the generation marker holds other packings for the same seeds: refused."""
+    from dataclasses import asdict
+
+    spec = tiny_spec()
+    old = {k: v for k, v in asdict(spec).items() if k != "generation"}
+    (tmp_path / "sweep.json").write_text(json.dumps(old))
+    with pytest.raises(ConfigError, match="generation-1 grains; this crushgen makes generation"):
+        run_sweep(tmp_path, spec, workers=1)
+    assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
+    with pytest.raises(ConfigError, match="grains are of generator generation 1"):
+        SweepSpec.from_json(json.dumps(old)).validate()

@@ -29,7 +29,7 @@ from typing import Any, Callable, Iterator
 import numpy as np
 import pandas as pd
 
-from ..config import SIZE_CLASSES, ConfigError, CrushConfig, load_config
+from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_config
 from ..layout import RESULT, read_table
 
 RESULTS = "results.parquet"
@@ -55,6 +55,13 @@ class SweepSpec:
     #: a calibrated profile's configuration (copied in, so the sweep stays the same if the profile changes)
     profile: str | None = None
     base: dict = field(default_factory=dict)
+    #: grain generator that made (or makes) this campaign; a sweep.json without it is generation 1
+    generation: int = GENERATION
+
+    @classmethod
+    def from_json(cls, text: str) -> "SweepSpec":
+        """A spec as written to sweep.json (older files lack ``generation``: they are generation 1)."""
+        return cls(**{"generation": 1, **json.loads(text)})
 
     @classmethod
     def with_profile(cls, profile: str | None, **kw) -> "SweepSpec":
@@ -66,6 +73,12 @@ class SweepSpec:
         return cls(profile=str(profile), base=_read_toml(path), **kw)
 
     def validate(self) -> None:
+        if self.generation != GENERATION:
+            raise ConfigError(
+                f"this campaign's grains are of generator generation {self.generation}; this crushgen makes "
+                f"generation {GENERATION} grains (other packings for the same seeds), so it cannot add to it: "
+                "start a new sweep directory"
+            )
         bad = [s for s in self.sizes if s not in SIZE_CLASSES]
         if bad:
             raise ConfigError(f"sizes: unknown sieve class(es) {', '.join(bad)}; valid: {', '.join(SIZE_CLASSES)}")
@@ -216,7 +229,12 @@ def run_sweep(
     with sweep_lock(root):
         spec_path = root / SPEC
         if spec_path.exists():
-            old = json.loads(spec_path.read_text())
+            old = asdict(SweepSpec.from_json(spec_path.read_text()))
+            if old["generation"] != spec.generation:
+                raise ConfigError(
+                    f"{root} holds generation-{old['generation']} grains; this crushgen makes generation "
+                    f"{spec.generation} (other packings for the same seeds): use another --out"
+                )
             if old != asdict(spec):
                 raise ConfigError(
                     f"{root} holds a sweep with another definition ({spec_path}); use another --out "
