@@ -63,19 +63,19 @@ def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):
     assert not {"truth", "theta_true", "seed"} & {k for c in calls.values() for k in c}
 
 
-def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench, tmp_path):
+def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     root, _ = bench
-    out = tmp_path / "diag"
     lab = root / "cases" / "case000" / "lab.csv"
-    result = run_explain(root / "baseline", str(lab), out, effects=EFFECTS, grains=8, fit_sizes=["18-21"],
+    # into the benchmark's directory: the signature sweeps there are resumed, not crushed again
+    result = run_explain(root / "baseline", str(lab), root, effects=EFFECTS, grains=8, fit_sizes=["18-21"],
                          probes="first")
     assert result.verdict == "porosity"
-    assert (out / "gap.png").stat().st_size > 0 and (out / "signatures.png").stat().st_size > 0
-    confirmation = run_confirm(root / "baseline", str(lab), out, workers=2)
+    assert (root / "gap.png").stat().st_size > 0 and (root / "signatures.png").stat().st_size > 0
+    confirmation = run_confirm(root / "baseline", str(lab), root, workers=2)
     held = confirmation.summary.set_index("classes").loc["held out"]
     # measured on a fresh campaign: most of the standardised squared gap of the held-out class is gone
     assert held["remaining_share"] < 0.5, confirmation.table
-    record = json.loads((out / "confirmation.json").read_text())
+    record = json.loads((root / "confirmation.json").read_text())
     assert record["provenance"]["confirm_spec"]["seed"] != json.loads((root / "baseline" / "sweep.json").read_text())["seed"]
-    text = write_diagnosis(out).read_text()
+    text = write_diagnosis(root).read_text()
     assert "held out" in text and "porosity" in text

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -161,3 +164,41 @@ def test_pair_is_tried_when_no_single_effect_suffices():
     result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
     assert set(result.verdict.split("+")) == {"cohesion", "correlation"}
     assert dict(zip(result.chosen.effects, result.chosen.theta)) == pytest.approx({"cohesion": 1.0, "correlation": 0.7}, abs=0.1)
+
+
+# ------------------------------------------------------------------ the command line on the shipped campaign
+
+CAMPAIGN = Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-400x35"
+
+
+def test_gap_command_finds_the_missing_size_effect_of_the_fixed_count_campaign(tmp_path):
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+
+    out = tmp_path / "diag"
+    res = CliRunner().invoke(app, ["diagnose", "gap", str(CAMPAIGN), "qiu2023", "--out", str(out), "--boot", "400"])
+    assert res.exit_code == 0, res.output
+    table = pd.read_csv(out / "gap.csv", dtype={"size_class": str}).set_index(["statistic", "size_class"])
+    # 400 spheres in every grain: no size effect in the simulation, α = 0.47 in the laboratory
+    alpha = table.loc[("alpha", "all")]
+    assert bool(alpha["significant"]) and alpha["sim"] < 0.1 < 0.4 < alpha["real"]
+    record = json.loads((out / "gap.json").read_text())
+    assert record["provenance"]["campaign"]["seed"] == 1 and record["provenance"]["engine"]
+    assert (out / "gap.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args, message", [
+    (["gap", str(CAMPAIGN), "qiu2023", "--sizes", "6-9,5-8"], "unknown size class 5-8; valid: 6-9"),
+    (["explain", str(CAMPAIGN), "qiu2023", "--effects", "flaws,gravity"], "unknown effect gravity; valid: cohesion"),
+    (["explain", str(CAMPAIGN), "qiu2023", "--probes", "some"], "--probes 'some'; valid: all, first"),
+    (["gap", str(CAMPAIGN), "nowhere.csv"], "not a study (qiu2023), a CSV file or a sweep directory"),
+])
+def test_diagnose_bad_input_is_one_clear_line(args, message, tmp_path):
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+
+    res = CliRunner().invoke(app, ["diagnose", *args, "--out", str(tmp_path / "d")])
+    assert res.exit_code == 2 and message in res.output.replace("\n", " "), res.output
+    assert "Traceback" not in res.output

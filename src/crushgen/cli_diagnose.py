@@ -19,7 +19,7 @@ err = Console(stderr=True)
 SIM_HELP = "simulated campaign: a crushgen sweep directory"
 REAL_HELP = "laboratory data: qiu2023 (Table 3, experiment), a per-grain or per-class CSV, or another sweep directory"
 PROBES_HELP = "all: every probe of each effect; first: only its first (cheaper)"
-OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance)"
+OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance); default SIM/diagnosis"
 
 
 def _fail(message: str) -> None:
@@ -77,7 +77,7 @@ def effects() -> None:
 def gap(
     sim: Path = typer.Argument(..., help=SIM_HELP),
     real: str = typer.Argument(..., help=REAL_HELP),
-    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP),
+    out: Optional[Path] = typer.Option(None, help=OUT_HELP),
     sizes: Optional[str] = typer.Option(None, help="classes to compare (default: those both hold)"),
     boot: int = typer.Option(1000, min=100, max=100_000, help="bootstrap replicates per side"),
     seed: int = typer.Option(0, min=0, help="seed of the bootstrap"),
@@ -86,6 +86,7 @@ def gap(
     """Gap map: simulated minus real per class and statistic, with Holm-corrected significance."""
     from .diagnose.stages import run_gap
 
+    out = out or sim / "diagnosis"
     result = _guard(run_gap, sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
     _show(result.table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]], "gap map")
     console.print(f"[bold]{result.verdict}[/]  →  {out / 'gap.csv'}, {out / 'gap.png'}")
@@ -95,7 +96,7 @@ def gap(
 def explain(
     sim: Path = typer.Argument(..., help=SIM_HELP),
     real: str = typer.Argument(..., help=REAL_HELP),
-    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP),
+    out: Optional[Path] = typer.Option(None, help=OUT_HELP),
     effects: Optional[str] = typer.Option(None, help="effects to try, comma-separated (default: the whole library)"),
     grains: int = typer.Option(8, min=3, max=10_000, help="grains per class of every signature sweep"),
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on (default: all); the rest are held out"),
@@ -105,6 +106,7 @@ def explain(
     """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
     from .diagnose.stages import run_explain
 
+    out = out or sim / "diagnosis"
     if probes not in ("all", "first"):
         _fail(f"--probes {probes!r}; valid: all, first")
     result = _guard(run_explain, sim, real, out, _effects(effects), grains,
@@ -117,7 +119,7 @@ def explain(
 def confirm(
     sim: Path = typer.Argument(..., help=SIM_HELP),
     real: str = typer.Argument(..., help=REAL_HELP),
-    out: Path = typer.Option(Path("diagnosis"), help=OUT_HELP + " (must hold explanation.json)"),
+    out: Optional[Path] = typer.Option(None, help=OUT_HELP + " (must hold explanation.json)"),
     grains: Optional[int] = typer.Option(None, min=3, max=10_000, help="grains per class (default: the campaign's)"),
     workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
 ) -> None:
@@ -125,6 +127,7 @@ def confirm(
     from .diagnose.report import write_diagnosis
     from .diagnose.stages import run_confirm
 
+    out = out or sim / "diagnosis"
     result = _guard(run_confirm, sim, real, out, grains, workers)
     _show(result.summary, "remaining share of the gap (after / before)")
     console.print(f"report: {write_diagnosis(out)}")

@@ -928,6 +928,26 @@ def _robustness_notes(stats: pd.DataFrame) -> list[str]:
     return [f"Class {c}: {r['note']}." for c, r in stats.iterrows() if r["note"]]
 
 
+def diagnosis_blocks(root: Path, out: Path) -> list[dict]:
+    """The verdicts of a `crushgen diagnose` written into ``root/diagnosis`` (none if it was not run)."""
+    diag = root / "diagnosis"
+    if not (diag / "gap.json").exists():
+        return []
+    read = lambda name: json.loads((diag / name).read_text()) if (diag / name).exists() else None  # noqa: E731
+    gap, ex, co = read("gap.json"), read("explanation.json"), read("confirmation.json")
+    items = [f"Where: {gap['verdict']} (against {gap['provenance']['real']})."]
+    if ex:
+        chosen = ex["chosen"]
+        which = (f"{' + '.join(chosen['effects'])} at θ = {', '.join(f'{t:.3g}' for t in chosen['theta'])}"
+                 if chosen else "no effect chosen")
+        items.append(f"Why: {ex['verdict']}; {which} (fitted on {', '.join(ex['fit_sizes'])}).")
+    if co:
+        items += [f"How far ({r['classes']}: {r['sizes']}): remaining share of the gap {fmt(r['remaining_share'])} "
+                  f"({fmt(r['ci_lo'])}-{fmt(r['ci_hi'])})" for r in co["summary"]]
+    link = os.path.relpath(diag / "diagnosis.md", out)
+    return [heading("Sim-to-real gap (crushgen diagnose)"), bullets(items), para(f"Details: {link}")]
+
+
 def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None, study: str = "qiu2023",
                  n_boot: int = 2000, seed: int = 0) -> Path:
     """Write the HTML and Markdown report of a sweep, with its figures.
@@ -978,6 +998,7 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None, study
         *mode_blocks(data, modes),
         *damage_blocks(damage, eq23, study),
         *failure_blocks(data),
+        *diagnosis_blocks(data.root, out),
     ]
     title = f"Crushing sweep {data.root.name}: Weibull size effect against {study}"
     _write_text(out / "report.md", render_markdown(title, blocks))
