@@ -127,3 +127,15 @@ def test_result_json_is_complete(small_crush):
         assert key in saved
     assert saved["engine"]["version"]
     assert (run_dir / BREAKS).exists()
+
+
+def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
+    """A coarse grain whose first contact sphere is knocked away: the old stop rule ended it at 1 MPa
+    with no bond broken (seed found by the diagnosis' benchmark); the crush must go on until it breaks."""
+    from crushgen.config import load_config
+
+    cfg = load_config(overrides=["seed=7685702204746748236", 'grain.size_class="6-9"', "packing.spheres=120",
+                                 "bonds.strength_scale=20"])
+    row = run_lammps(render(cfg, tmp_path), engine)
+    assert row["broken_peak"] >= cfg.loading.stop_broken * row["bonds"]
+    assert row["sigma"] > 5e6, row["sigma"]

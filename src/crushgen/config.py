@@ -185,6 +185,11 @@ class LoadingConfig(Strict):
     timestep_factor: Ratio = Field(0.1, ge=1e-3, le=0.5, description="dt = factor × sqrt(m_min / k_max)")
     stop_drop: Ratio = Field(0.3, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
     stop_travel: Ratio = Field(0.03, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
+    stop_broken: Ratio = Field(
+        0.02, ge=0.0, le=0.5,
+        description="... and at least this share of the bonds broken: a grain that rolls or seats under the "
+        "platen, with its first contact sphere knocked away, is not crushed yet",
+    )
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
     output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
     dump_interval: Length = Field(0.0, ge=0.0, le=1e-2, description="platen travel between dumps, m (0: no dumps)")
@@ -290,7 +295,9 @@ class CrushConfig(Strict):
 #: Version of the grain generator's output: bumped whenever the same configuration and seed
 #: would give another grain (packing, bonding or strength drawing changed), so that run
 #: directories and sweeps made by an older generator are never mistaken for current ones.
-#: 1: up to crushgen commit f48862b; 2: projection packing (a32da5d).
+#: 1: up to crushgen commit f48862b; 2: projection packing (a32da5d) and a stop rule that waits
+#: for broken bonds (generation-1 campaigns hold a few "crushes" stopped by a seating transient
+#: at under 1 MPa with no bond broken).
 GENERATION = 2
 
 #: fields (and their defaults) that the digest omits at their default: the effect library's knobs

@@ -84,7 +84,8 @@ def chi2_of(gap: np.ndarray, se: np.ndarray, sigs: list[Signature], thetas) -> f
 
 
 def aicc(chi2: float, params: int, k: int) -> float:
-    corr = 2 * params * (params + 1) / (k - params - 1) if k - params - 1 > 0 else np.inf
+    """AICc of a model with ``params`` fitted θ on ``k`` statistics (plain AIC where AICc is undefined, k ≤ p + 1)."""
+    corr = 2 * params * (params + 1) / (k - params - 1) if k - params - 1 > 0 else 0.0
     return chi2 + 2 * params + corr
 
 

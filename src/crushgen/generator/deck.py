@@ -203,6 +203,7 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
         max_travel=p.max_travel,
         stop_travel=p.stop_travel,
         stop_drop=ld.stop_drop,
+        stop_broken=int(np.ceil(ld.stop_broken * grain.n_bonds)),
         chunk=p.chunk,
         max_chunks=p.max_chunks,
     )
