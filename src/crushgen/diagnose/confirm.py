@@ -5,7 +5,8 @@ neither the baseline's nor the signatures' grains) is run with the effect at θ
 on every class, and the gap to the real data is measured again, not predicted.
 The held-out classes show whether the shrinkage is physics or fitting.  The
 remaining share of the gap is the ratio of the standardised squared gaps,
-after / before, with a bootstrap interval over grains of all three data sets.
+after / before, with a bootstrap interval over grains of all three data sets, next to the χ² test of
+the gap before (a share of a gap that was only noise means nothing).
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import stats as sps
 
 from ..runs.sweep import run_sweep
 from .data import StrengthData, from_sweep
@@ -75,6 +77,9 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
         point = remaining_share(bp, ap, rp, keys, se)
         reps = remaining_share(br, ar, rr, keys, se)
         lo, hi = np.nanpercentile(reps, [2.5, 97.5])
+        # a share of a gap that was noise to begin with means nothing: say whether there was one
+        chi2_before = float(sum(((bp[k] - rp[k]) / e) ** 2 for k, e in zip(keys, se)))
         summary.append({"classes": name, "sizes": ", ".join(group), "remaining_share": float(point),
-                        "ci_lo": float(lo), "ci_hi": float(hi)})
+                        "ci_lo": float(lo), "ci_hi": float(hi), "chi2_before": chi2_before,
+                        "p_before": float(sps.chi2.sf(chi2_before, len(keys)))})
     return Confirmation(tuple(effects), tuple(theta), str(sweep_dir), list(fit_sizes), table, pd.DataFrame(summary))
