@@ -9,7 +9,8 @@ import shutil
 import pandas as pd
 import pytest
 
-from crushgen.diagnose.benchmark import LAB_COLUMNS, BenchmarkPlan, diagnose_case, metrics, run_benchmark
+from crushgen.diagnose.benchmark import (LAB_COLUMNS, BenchmarkPlan, diagnose_case, metrics, run_benchmark,
+                                         write_benchmark_report)
 from crushgen.diagnose.signatures import SIGNATURES
 from crushgen.diagnose.stages import run_confirm, run_explain
 from crushgen.diagnose.report import write_diagnosis
@@ -40,10 +41,12 @@ def test_injected_effect_is_found_with_its_strength(bench):
 
 
 def test_null_case_is_called_null(bench):
-    _, scored = bench
+    root, scored = bench
     assert scored.loc["null", "call"] == "null"
     m = metrics(scored.reset_index())
     assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
+    text = write_benchmark_report(root).read_text()
+    assert "| false_alarm_rate | 0.00 |" in text and "| case001 | null |" in text
 
 
 def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):

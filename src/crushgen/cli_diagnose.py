@@ -155,10 +155,11 @@ def benchmark(
     probes: str = typer.Option("all", help=PROBES_HELP),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
-    from .diagnose.benchmark import BenchmarkPlan, confusion, metrics, run_benchmark
+    from .diagnose.benchmark import BenchmarkPlan, confusion, metrics, run_benchmark, write_benchmark_report
 
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes)
     scored = _guard(run_benchmark, out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")
+    console.print(f"report: {write_benchmark_report(out)}")

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..runs.sweep import SweepSpec, run_sweep
+from ..runs.sweep import SweepSpec, read_results, run_sweep
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, UNEXPLAINED, explain
@@ -135,7 +135,8 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     (root / "diagnoses.json").write_text(json.dumps(calls, indent=2))
     scored = score(root)
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
-    meta = {"plan": asdict(plan), "wall_time_s": time.monotonic() - t0, "crushes": crushes}
+    engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
+    meta = {"plan": asdict(plan), "wall_time_s": time.monotonic() - t0, "crushes": crushes, "engine": engines}
     (root / "benchmark.json").write_text(json.dumps(meta, indent=2))
     return scored
 
@@ -179,3 +180,33 @@ def metrics(scored: pd.DataFrame) -> dict:
 
 def confusion(scored: pd.DataFrame) -> pd.DataFrame:
     return pd.crosstab(scored["truth"], scored["call"], dropna=False)
+
+
+def write_benchmark_report(root: str | Path) -> Path:
+    """``root/benchmark.md``: figures of merit, confusion matrix, every case, cost and provenance."""
+    root = Path(root)
+    scored = score(root)
+    meta = json.loads((root / "benchmark.json").read_text())
+    m = metrics(scored)
+    plan = meta["plan"]
+    fmt = lambda v: "n/a" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))  # noqa: E731
+    conf = confusion(scored)
+    lines = [
+        "# Diagnosis benchmark on withheld effects", "",
+        f"Plan: classes {', '.join(plan['sizes'])}, {plan['grains']} grains per class in the baseline, every "
+        f"signature and every case; {plan['cases'] if plan['fixed'] is None else len(plan['fixed'])} cases; "
+        f"profile {plan['profile']}, overrides {plan['overrides']}; probes {plan['probes']}; seed {plan['seed']}; "
+        f"effects {', '.join(plan['effects'] or ['all'])}. Cost: {meta['crushes']} crushes, "
+        f"{meta['wall_time_s'] / 60:.0f} min wall time. Engine: {', '.join(meta.get('engine', ['?']))}.", "",
+        "| figure | value |", "|---|---|",
+        *[f"| {k} | {fmt(v)} |" for k, v in m.items()], "",
+        "Confusion matrix (rows: truth, columns: the diagnosis' call):", "",
+        "| truth \\ call | " + " | ".join(map(str, conf.columns)) + " |", "|---|" + "---|" * len(conf.columns),
+        *[f"| {t} | " + " | ".join(str(v) for v in row) + " |" for t, row in zip(conf.index, conf.to_numpy())], "",
+        "| case | truth | θ true | call | θ fitted | top-2 hit |", "|---|---|---|---|---|---|",
+        *[f"| {r.case} | {r.truth} | {fmt(r.theta_true)} | {r.call} | {fmt(r.theta_fit)} | {r.top2} |"
+          for r in scored.itertuples()], "",
+    ]
+    path = root / "benchmark.md"
+    path.write_text("\n".join(lines))
+    return path
