@@ -202,3 +202,19 @@ def test_diagnose_bad_input_is_one_clear_line(args, message, tmp_path):
     res = CliRunner().invoke(app, ["diagnose", *args, "--out", str(tmp_path / "d")])
     assert res.exit_code == 2 and message in res.output.replace("\n", " "), res.output
     assert "Traceback" not in res.output
+
+
+def test_failure_mode_fractions_enter_the_gap_map_when_both_sides_have_modes():
+    def with_modes(share_I: float, seed: int) -> StrengthData:
+        data = weibull_grains({s: 30e6 for s in SIZES}, 3.0, 40, seed)
+        rng = np.random.default_rng(seed)
+        modes = np.where(rng.random(len(data.grains)) < share_I, "I", "III")
+        return StrengthData(data.name, data.source, grains=data.grains.assign(mode=modes))
+
+    g = gap_map(with_modes(0.8, 1), with_modes(0.2, 2), n_boot=400, modes=True)
+    t = g.table.set_index(["statistic", "size_class"])
+    assert {("mode_I", s) for s in SIZES} <= set(t.index)
+    assert all(t.loc[("mode_I", s), "significant"] for s in SIZES)
+    assert not any(t.loc[("ln_sigma0", s), "significant"] for s in SIZES)
+    without = gap_map(with_modes(0.8, 1), weibull_grains({s: 30e6 for s in SIZES}, 3.0, 40, 2), n_boot=200, modes=True)
+    assert "mode_I" not in set(without.table["statistic"])  # one side without modes: not compared
