@@ -1,0 +1,756 @@
+"""Performance of a crush (issue 8): cost vs resolution, overhead, step economy, parallel split, tuning, peer.
+
+    benchmarks/run --quick          # 250/500/1000 spheres, about 10-15 min on an idle 2-core machine
+    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests
+
+Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``: strength scale
+14.5, I = 0.01) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
+runs in a fresh Python process (spawned), so ``getrusage(RUSAGE_CHILDREN)`` there is that one
+LAMMPS's peak memory and CPU time.  CPU time of a serial LAMMPS is the contention-robust cost:
+on a machine shared with other jobs, wall times are inflated but their *ratios* within one run,
+and the CPU seconds, still mean something.
+
+Sections (all in ``benchmarks/results/performance.json`` and ``.md``):
+
+1. scaling: steps to the peak, steps run, wall and CPU time, atom-steps/s, peak RSS per sphere
+   count, and the fitted exponent of time vs spheres;
+2. overhead: crushgen end to end (generate+pack, render, LAMMPS, parse) vs the bare binary on
+   the same deck; packing time at the largest resolution;
+3. step economy: steps run / steps to the peak with the automatic stop;
+4. parallel: 2 MPI ranks per crush vs 2 concurrent serial crushes, same grains;
+5. tuning: neighbour skin, atom sorting, output interval, each a ratio vs the default deck;
+6. peer: YADE JCFpm on the same aggregate (``benchmarks/yade_peer.py``), when ``yade`` is installed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import multiprocessing as mp
+import os
+import platform
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+PROFILE = "qiu2023-basalt-quick"
+SIZE = "9-12"
+INPUTS = ("in.crush", "grain.data", "crushgen.json", "bonds.csv", "bond_types.csv", "spheres.csv")
+CAMPAIGN = 5 * 35  # crushes in a full campaign
+
+# ---------------------------------------------------------------------------------------------
+# work done in fresh processes
+
+
+def _children() -> tuple[float, int]:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime, ru.ru_maxrss  # s, KiB
+
+
+def _config(spheres: int, seed: int):
+    from crushgen.config import load_config
+
+    return load_config(profile=PROFILE, overrides=[f'grain.size_class="{SIZE}"', f"seed={seed}",
+                                                   f"packing.spheres={spheres}"])
+
+
+def generate(spec: dict) -> dict:
+    """Generate (geometry, packing, bonds) and render one grain; time each phase."""
+    import crushgen.generator.grain as G
+    from crushgen.generator.deck import run_dir_name, write_run_dir
+
+    packing_time = []
+    original = G.pack_spheres
+
+    def timed(*a, **k):
+        t = time.perf_counter()
+        try:
+            return original(*a, **k)
+        finally:
+            packing_time.append(time.perf_counter() - t)
+
+    G.pack_spheres = timed
+    cfg = _config(spec["spheres"], spec["seed"])
+    t0, c0 = time.perf_counter(), time.process_time()
+    grain = G.build_grain(cfg)
+    t1, c1 = time.perf_counter(), time.process_time()
+    path = Path(spec["out"]) / (run_dir_name(cfg) + spec.get("suffix", ""))
+    write_run_dir(grain, cfg, path)
+    t2 = time.perf_counter()
+    return {
+        "run_dir": str(path),
+        "spheres": int(grain.n_spheres),
+        "bonds": int(grain.n_bonds),
+        "t_config": 0.0,
+        "t_generate": t1 - t0,
+        "cpu_generate": c1 - c0,
+        "t_pack": sum(packing_time),
+        "t_bond": (t1 - t0) - sum(packing_time),
+        "t_render": t2 - t1,
+        "python_maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+    }
+
+
+def edit_deck(run_dir: str, edits: list[list[str]]) -> None:
+    deck = Path(run_dir) / "in.crush"
+    text = deck.read_text()
+    for pattern, repl in edits:
+        new = re.sub(pattern, repl, text, count=1, flags=re.M)
+        if new == text:
+            raise RuntimeError(f"deck edit {pattern!r} matched nothing")
+        text = new
+    deck.write_text(text)
+
+
+def crush(spec: dict) -> dict:
+    """crushgen end to end on one grain (or only the launch when ``spec['run_dir']`` exists)."""
+    from crushgen.postproc.crush import summarise
+    from crushgen.runs.launch import run_lammps
+
+    t_start = time.perf_counter()
+    info = {} if spec.get("run_dir") else generate(spec)
+    run_dir = spec.get("run_dir") or info["run_dir"]
+    if spec.get("edits"):
+        edit_deck(run_dir, spec["edits"])
+    cpu0, _ = _children()
+    t0 = time.perf_counter()
+    row = run_lammps(run_dir, engine=spec["engine"], ranks=spec.get("ranks", 1))
+    t1 = time.perf_counter()
+    cpu1, maxrss = _children()
+    summarise(run_dir)  # what run_lammps did after LAMMPS exited, timed alone
+    t_parse = time.perf_counter() - t1
+    lmp = row["wall_time"]
+    info.update({
+        "run_dir": run_dir,
+        "label": spec.get("label", ""),
+        "seed": spec.get("seed"),
+        "ranks": spec.get("ranks", 1),
+        "spheres": row["spheres"],
+        "bonds": row["bonds"],
+        "peak_force": row["peak_force"],
+        "travel_at_peak": row["travel_at_peak"],
+        "final_travel": row["final_travel"],
+        "step_at_peak": row["step_at_peak"],
+        "steps": row["steps"],
+        "t_lammps": lmp,
+        "t_parse": t_parse,
+        "t_launch": max(0.0, (t1 - t0) - lmp - t_parse),
+        "t_run_lammps": t1 - t0,
+        "t_total": time.perf_counter() - t_start - t_parse,  # the second summarise is not part of it
+        "cpu_lammps": cpu1 - cpu0,
+        "lammps_maxrss_mb": maxrss / 1024,
+        "atom_steps_per_s": row["spheres"] * row["steps"] / lmp,
+        "atom_steps_per_cpu_s": row["spheres"] * row["steps"] / (cpu1 - cpu0),
+        "s_per_1000_steps": 1000 * lmp / row["steps"],
+        "started": t_start,
+        "finished": time.perf_counter(),
+    })
+    return info
+
+
+def bare(spec: dict) -> dict:
+    """``lmp -in in.crush`` on a copy of a rendered deck, nothing else."""
+    src, dst = Path(spec["run_dir"]), Path(spec["dst"])
+    if dst.exists():
+        shutil.rmtree(dst)
+    dst.mkdir(parents=True)
+    for name in INPUTS:
+        shutil.copy2(src / name, dst / name)
+    engine = spec["engine"]
+    t0 = time.perf_counter()
+    with open(dst / "screen.txt", "w") as out:
+        proc = subprocess.run([str(engine.path), "-in", "in.crush"], cwd=dst, env=engine.environment(),
+                              stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    wall = time.perf_counter() - t0
+    cpu, maxrss = _children()
+    log = (dst / "log.lammps").read_text(errors="replace")
+    done = re.search(r"^CRUSHGEN_DONE peak [-0-9.eE+]+", log, flags=re.M) is not None
+    from crushgen.postproc.crush import force_displacement
+
+    table = force_displacement(dst)
+    return {"run_dir": str(dst), "returncode": proc.returncode, "t_bare": wall, "cpu_bare": cpu,
+            "maxrss_mb": maxrss / 1024, "done": done, "peak_force": float(table["F_top"].max()),
+            "steps": int(table["step"].iloc[-1])}
+
+
+def _pool(workers: int) -> ProcessPoolExecutor:
+    return ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn"), max_tasks_per_child=1)
+
+
+def one(fn, spec: dict) -> dict:
+    with _pool(1) as pool:
+        return pool.submit(fn, spec).result()
+
+
+# ---------------------------------------------------------------------------------------------
+# analysis helpers
+
+
+def fit_exponent(n, t) -> float | None:
+    n, t = np.asarray(n, float), np.asarray(t, float)
+    if len(n) < 2:
+        return None
+    return float(np.polyfit(np.log(n), np.log(t), 1)[0])
+
+
+def power_law(n, t, at: float) -> float:
+    slope, icpt = np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(t, float)), 1)
+    return float(np.exp(icpt + slope * np.log(at)))
+
+
+def solve_power_law(n, t, target: float) -> float:
+    slope, icpt = np.polyfit(np.log(np.asarray(n, float)), np.log(np.asarray(t, float)), 1)
+    return float(np.exp((np.log(target) - icpt) / slope))
+
+
+def code_version() -> dict:
+    import crushgen
+
+    src = Path(crushgen.__file__).resolve().parent
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
+        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", str(src)], cwd=HERE).returncode != 0
+    except OSError:
+        head, dirty = "", None
+    return {"crushgen": str(src), "git_head": head, "imported_from_this_tree": str(src).startswith(str(HERE.parent)),
+            "tree_src_modified": dirty}
+
+
+def load_average() -> list[float]:
+    try:
+        return [float(x) for x in Path("/proc/loadavg").read_text().split()[:3]]
+    except OSError:
+        return []
+
+
+def other_lammps() -> int:
+    """LAMMPS processes on the machine not started by this benchmark (a contention indicator)."""
+    mine = os.getpid()
+    count = 0
+    for p in Path("/proc").iterdir():
+        if not p.name.isdigit():
+            continue
+        try:
+            cmd = (p / "cmdline").read_bytes().split(b"\0")
+            status = (p / "status").read_text()
+        except OSError:
+            continue
+        if cmd and cmd[0].endswith(b"lmp") and b"-in" in cmd:
+            ppid = int(re.search(r"PPid:\s+(\d+)", status).group(1))
+            # ours descend from a spawned worker of this process; count only the others
+            try:
+                grand = int(re.search(r"PPid:\s+(\d+)", Path(f"/proc/{ppid}/status").read_text()).group(1))
+            except (OSError, AttributeError):
+                grand = -1
+            if mine not in (ppid, grand):
+                count += 1
+    return count
+
+
+#: (stop_drop, stop_travel, stop_broken): crushgen's rule before 2bb6391, its rule since (2 % of the bonds broken), others
+STOP_RULES = [(0.3, 0.03, 0.0), (0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.7, 0.01, 0.02)]
+
+
+def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
+    """Where other stop rules would have ended each recorded crush (the trajectory up to a stop does not
+    depend on the rule, so replaying the platen table at the deck's chunk ends is exact up to the end of
+    the recorded table; a rule that would have run longer than the crush did is reported as such)."""
+    from crushgen.postproc.crush import force_displacement
+
+    rows = []
+    for d in run_dirs:
+        try:
+            table = force_displacement(d)
+            manifest = json.loads((Path(d) / "crushgen.json").read_text())
+        except (OSError, ValueError):
+            continue
+        deck, n_bonds = manifest["deck"], manifest["grain"]["bonds"]
+        step, travel, F = table["step"].to_numpy(), table["travel"].to_numpy(), table["F_top"].to_numpy()
+        broken = table["broken"].to_numpy()
+        gap, chunk, max_travel = deck["gap0"], deck["chunk"], deck["max_travel"]
+        i_peak = int(F.argmax())
+        for drop, past, need in rules:
+            peak = peak_travel = 0.0
+            stop, beyond = len(step) - 1, True
+            for i in np.flatnonzero(step % chunk == 0):
+                if step[i] == 0:
+                    continue
+                if F[i] > peak:
+                    peak, peak_travel = F[i], travel[i]
+                if travel[i] > max_travel or (travel[i] - peak_travel > past * gap and F[i] < drop * peak
+                                              and broken[i] >= math.ceil(need * n_bonds)):
+                    stop, beyond = i, False
+                    break
+            rows.append({"run_dir": d, "rule": [drop, past, need], "steps": int(step[stop]), "beyond_table": beyond,
+                         "ratio": float(step[stop] / max(1, step[i_peak])),
+                         "peak_kept": bool(F[: stop + 1].max() >= F[i_peak]),
+                         "peak_ratio": float(F[: stop + 1].max() / F[i_peak])})
+    summary = []
+    for rule in rules:
+        rs = [r for r in rows if tuple(r["rule"]) == rule]
+        if rs:
+            summary.append({"stop_drop": rule[0], "stop_travel": rule[1], "stop_broken": rule[2], "runs": len(rs),
+                            "mean_ratio": float(np.mean([r["ratio"] for r in rs])),
+                            "max_ratio": float(np.max([r["ratio"] for r in rs])),
+                            "beyond_table": sum(r["beyond_table"] for r in rs),
+                            "peak_kept": sum(r["peak_kept"] for r in rs),
+                            "worst_peak_ratio": float(np.min([r["peak_ratio"] for r in rs]))})
+    return {"rules": summary, "per_run": rows}
+
+
+# ---------------------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="small resolutions; under 15 min on an idle 2-core machine")
+    ap.add_argument("--sizes", help="comma-separated sphere counts for the scaling (overrides the mode)")
+    ap.add_argument("--out", default="runs/performance", help="scratch directory (emptied first)")
+    ap.add_argument("--results", default=str(HERE / "results"))
+    ap.add_argument("--no-yade", action="store_true", help="skip the YADE peer")
+    ap.add_argument("--yade-timeout", type=float, default=None, help="seconds per YADE run")
+    ap.add_argument("--smoke", action="store_true", help=argparse.SUPPRESS)  # tiny grains: tests the script
+    ap.add_argument("--skip", default="", help="comma-separated sections to skip: overhead,parallel,tuning,yade")
+    ap.add_argument("--report-only", action="store_true",
+                    help="rewrite performance.md from performance.json (replaying stop rules on its run directories)")
+    a = ap.parse_args(argv)
+    if a.report_only:
+        return rewrite(Path(a.results))
+
+    from crushgen.runs.engine import find_engine
+
+    quick = a.quick
+    sizes = [int(s) for s in a.sizes.split(",")] if a.sizes else ([250, 500, 1000] if quick else [500, 1000, 2500, 5000, 10000])
+    overhead_n = 1000 if quick else 2500
+    parallel_n = 1000 if quick else 2500
+    tuning_n = 500 if quick else 1000
+    tuning_seeds = [1, 2, 3] if quick else [1, 2, 3, 4, 5]
+    if a.smoke:
+        sizes, overhead_n, parallel_n, tuning_n, tuning_seeds = [200, 300], 300, 200, 200, [1, 2]
+    skip = set(filter(None, a.skip.split(",")))
+    out = Path(a.out).resolve()
+    if out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    engine = find_engine()
+    t_begin = time.time()
+    report: dict = {
+        "mode": "quick" if quick else "full",
+        "profile": PROFILE,
+        "size_class": SIZE,
+        "engine": engine.describe(),
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0]},
+        "contention": {"load_average_start": load_average(), "other_lammps_start": other_lammps()},
+        "code": code_version(),
+    }
+
+    def log(msg: str) -> None:
+        print(f"[{time.time() - t_begin:7.1f} s] {msg}", flush=True)
+
+    # 1. scaling (one crush at a time) -----------------------------------------------------------
+    scaling = []
+    for n in sizes:
+        log(f"scaling: {n} spheres")
+        scaling.append(one(crush, {"spheres": n, "seed": 1, "out": str(out / "scaling"), "engine": engine,
+                                   "label": f"scaling-{n}"}))
+        r = scaling[-1]
+        log(f"  {r['steps']} steps, peak at {r['step_at_peak']}, LAMMPS {r['t_lammps']:.1f} s (cpu {r['cpu_lammps']:.1f} s)")
+    ns = [r["spheres"] for r in scaling]
+    report["scaling"] = {
+        "runs": scaling,
+        "exponent_wall": fit_exponent(ns, [r["t_lammps"] for r in scaling]),
+        "exponent_cpu": fit_exponent(ns, [r["cpu_lammps"] for r in scaling]),
+        "exponent_total": fit_exponent(ns, [r["t_total"] for r in scaling]),
+        "exponent_steps": fit_exponent(ns, [r["steps"] for r in scaling]),
+        "exponent_cost_per_step": fit_exponent(ns, [r["cpu_lammps"] / r["steps"] for r in scaling]),
+        "exponent_pack": fit_exponent(ns, [r["t_pack"] for r in scaling]),
+    }
+
+    # 2. overhead --------------------------------------------------------------------------------
+    if "overhead" not in skip:
+        base = next((r for r in scaling if r["spheres"] == overhead_n or abs(r["spheres"] - overhead_n) < 5), None)
+        if base is None:
+            log(f"overhead: crushgen end to end at {overhead_n} spheres")
+            base = one(crush, {"spheres": overhead_n, "seed": 1, "out": str(out / "overhead"), "engine": engine})
+        log(f"overhead: crushgen's launch+parse and bare lmp on copies of the same deck ({base['spheres']} spheres), "
+            "side by side (same machine load)")
+        paired = out / "overhead-crushgen"
+        paired.mkdir(parents=True)
+        for name in INPUTS:
+            shutil.copy2(Path(base["run_dir"]) / name, paired / name)
+        with _pool(2) as pool:
+            fut_c = pool.submit(crush, {"run_dir": str(paired), "engine": engine, "label": "overhead"})
+            fut_b = pool.submit(bare, {"run_dir": base["run_dir"], "dst": str(out / "bare"), "engine": engine})
+            c, b = fut_c.result(), fut_b.result()
+        phases = {k: base[k] for k in ("t_generate", "t_pack", "t_bond", "t_render", "t_launch", "t_lammps", "t_parse")}
+        python = base["cpu_generate"] + base["t_render"] + c["t_parse"] + c["t_launch"]
+        oh = {
+            "spheres": base["spheres"],
+            "crushgen": phases,
+            "crushgen_total": base["t_total"],
+            "paired_crushgen": {k: c[k] for k in ("t_launch", "t_lammps", "t_parse", "cpu_lammps", "steps", "peak_force")},
+            "bare": b,
+            # run side by side: the launcher's own cost, free of the load changing between runs
+            "ratio_lammps_paired_wall": (c["t_lammps"] + c["t_launch"] + c["t_parse"]) / b["t_bare"],
+            "ratio_lammps_paired_cpu": c["cpu_lammps"] / b["cpu_bare"],
+            # end to end: CPU of the Python phases + crushgen's LAMMPS, against the bare LAMMPS's CPU
+            "ratio_cpu": (python + c["cpu_lammps"]) / b["cpu_bare"],
+            # the same with wall times of the sequential scaling run (inflated by the other jobs' load)
+            "ratio_wall_sequential": base["t_total"] / b["t_bare"],
+            "python_share": (base["t_total"] - base["t_lammps"]) / base["t_total"],
+            "python_cpu": python,
+            "bare_identical": b["steps"] == base["steps"] and abs(b["peak_force"] - base["peak_force"]) <= 1e-9 * base["peak_force"],
+        }
+        if quick:
+            log("overhead: generate + render at 2500 spheres (no crush)")
+            g = one(generate, {"spheres": 2500, "seed": 1, "out": str(out / "pack2500")})
+            est = power_law(ns, [r["cpu_lammps"] for r in scaling], g["spheres"])
+            py = g["cpu_generate"] + g["t_render"] + c["t_parse"] * 2.5 + c["t_launch"]
+            oh["at_2500_estimated"] = {"generate_render": g, "lammps_cpu_estimated": est,
+                                       "ratio_estimated": (est + py) / est}
+        report["overhead"] = oh
+        big = max(scaling, key=lambda r: r["spheres"])
+        report["packing_largest"] = {"spheres": big["spheres"], "t_pack": big["t_pack"], "t_bond": big["t_bond"],
+                                     "t_generate": big["t_generate"], "t_lammps": big["t_lammps"],
+                                     "share": big["t_generate"] / big["t_total"]}
+
+    # 3. step economy ----------------------------------------------------------------------------
+    report["step_economy"] = {
+        "per_run": [{"spheres": r["spheres"], "step_at_peak": r["step_at_peak"], "steps": r["steps"],
+                     "ratio": r["steps"] / max(1, r["step_at_peak"]),
+                     "travel_at_peak_mm": 1e3 * r["travel_at_peak"], "final_travel_mm": 1e3 * r["final_travel"],
+                     # the platen moves at constant speed: steps ∝ travel, and the rule runs ≥ stop_travel·gap past the peak
+                     "floor": 1 + 0.03 * json.loads((Path(r["run_dir"]) / "crushgen.json").read_text())["deck"]["gap0"]
+                     / r["travel_at_peak"]}
+                    for r in scaling],
+    }
+    qs = HERE / "results" / "quasi_static.json"
+    if qs.exists():
+        q = json.loads(qs.read_text())
+        report["step_economy"]["quasi_static_benchmark"] = {
+            "mean_ratio": q.get("mean_ratio"), "grains": q.get("grains"), "overrides": q.get("overrides"),
+            "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
+                          for g in q.get("per_grain", [])]}
+
+    # 4. parallel split --------------------------------------------------------------------------
+    if "parallel" not in skip:
+        seeds = [2, 3]
+        log(f"parallel: rendering seeds {seeds} at {parallel_n} spheres")
+        dirs = {s: one(generate, {"spheres": parallel_n, "seed": s, "out": str(out / "parallel-src")}) for s in seeds}
+
+        def copy(seed: int, tag: str) -> str:
+            dst = out / "parallel" / f"{tag}-seed{seed}"
+            dst.mkdir(parents=True)
+            for name in INPUTS:
+                shutil.copy2(Path(dirs[seed]["run_dir"]) / name, dst / name)
+            return str(dst)
+
+        log("parallel: A = 2 MPI ranks per crush, one crush after the other")
+        t0 = time.perf_counter()
+        mpi_runs = [one(crush, {"run_dir": copy(s, "mpi2"), "engine": engine, "ranks": 2, "seed": s}) for s in seeds]
+        t_mpi = time.perf_counter() - t0
+        log(f"  {t_mpi:.1f} s for {len(seeds)} crushes")
+        log("parallel: B = 2 concurrent serial crushes")
+        t0 = time.perf_counter()
+        with _pool(2) as pool:
+            ser_runs = list(pool.map(crush, [{"run_dir": copy(s, "serial"), "engine": engine, "ranks": 1, "seed": s}
+                                             for s in seeds]))
+        t_ser = time.perf_counter() - t0
+        log(f"  {t_ser:.1f} s for {len(seeds)} crushes")
+        steps_mpi = sum(r["steps"] for r in mpi_runs)
+        steps_ser = sum(r["steps"] for r in ser_runs)
+        report["parallel"] = {
+            "spheres": parallel_n,
+            "seeds": seeds,
+            "mpi2_sequential": {"elapsed": t_mpi, "crushes_per_hour": 3600 * len(seeds) / t_mpi,
+                                "steps_per_s": steps_mpi / t_mpi, "runs": mpi_runs},
+            "serial_concurrent": {"elapsed": t_ser, "crushes_per_hour": 3600 * len(seeds) / t_ser,
+                                  "steps_per_s": steps_ser / t_ser, "runs": ser_runs},
+            # crushes are chaotic: the same grain takes other step counts with 2 ranks, so compare steps/s too
+            "throughput_ratio_serial_over_mpi": (len(seeds) / t_ser) / (len(seeds) / t_mpi),
+            "step_throughput_ratio_serial_over_mpi": (steps_ser / t_ser) / (steps_mpi / t_mpi),
+            "mpi_speedup_per_crush": float(np.mean([s["s_per_1000_steps"] for s in ser_runs])
+                                           / np.mean([m["s_per_1000_steps"] for m in mpi_runs])),
+        }
+        p = report["parallel"]
+        p["faster"] = "serial_concurrent" if p["step_throughput_ratio_serial_over_mpi"] > 1 else "mpi2_sequential"
+        p["sweep_default"] = ("run_sweep: LocalCluster(n_workers=--workers 2, threads_per_worker=1), each worker one "
+                              "run_lammps with ranks = run.mpi_ranks = 1 (config default): 2 concurrent serial crushes")
+
+    # 5. tuning ----------------------------------------------------------------------------------
+    if "tuning" not in skip:
+        variants = {
+            "default": [],
+            "skin x0.5": [[r"^(neighbor\s+)(\S+)", lambda m: f"{m.group(1)}{float(m.group(2)) * 0.5:.6g}"]],
+            "skin x2": [[r"^(neighbor\s+)(\S+)", lambda m: f"{m.group(1)}{float(m.group(2)) * 2:.6g}"]],
+            "sort off": [[r"^(read_data.*)$", r"\1\natom_modify     sort 0 0.0"]],
+            "output x5": [[r"^(fix\s+platen_table all print )(\d+)", lambda m: f"{m.group(1)}{int(m.group(2)) * 5}"],
+                          [r"^(dump\s+breaks all local )(\d+)", lambda m: f"{m.group(1)}{int(m.group(2)) * 5}"],
+                          [r"^(bond_style\s+bpm/rotational store/local brk )(\d+)",
+                           lambda m: f"{m.group(1)}{int(m.group(2)) * 5}"]],
+        }
+        log(f"tuning: rendering seeds {tuning_seeds} at {tuning_n} spheres")
+        src = {s: one(generate, {"spheres": tuning_n, "seed": s, "out": str(out / "tuning-src")}) for s in tuning_seeds}
+        specs = []
+        for s in tuning_seeds:  # grain-major: every variant of a grain runs close in time
+            for name, edits in variants.items():
+                dst = out / "tuning" / f"seed{s}-{name.replace(' ', '_')}"
+                dst.mkdir(parents=True)
+                for f in INPUTS:
+                    shutil.copy2(Path(src[s]["run_dir"]) / f, dst / f)
+                text = (dst / "in.crush").read_text()
+                for pattern, repl in edits:
+                    new = re.sub(pattern, repl, text, count=1, flags=re.M)
+                    if new == text:
+                        raise RuntimeError(f"tuning edit {pattern} matched nothing")
+                    text = new
+                (dst / "in.crush").write_text(text)
+                specs.append({"run_dir": str(dst), "engine": engine, "seed": s, "label": name})
+        log(f"tuning: {len(specs)} crushes, 2 at a time")
+        with _pool(2) as pool:
+            runs = list(pool.map(crush, specs))
+        table = {}
+        for name in variants:
+            rs = [r for r in runs if r["label"] == name]
+            table[name] = {
+                "peak_force_mean": float(np.mean([r["peak_force"] for r in rs])),
+                "s_per_1000_steps_mean": float(np.mean([r["s_per_1000_steps"] for r in rs])),
+                "cpu_per_1000_steps_mean": float(np.mean([1000 * r["cpu_lammps"] / r["steps"] for r in rs])),
+                "wall_mean": float(np.mean([r["t_lammps"] for r in rs])),
+                "steps_mean": float(np.mean([r["steps"] for r in rs])),
+            }
+        d = table["default"]
+        ref = {r["seed"]: r for r in runs if r["label"] == "default"}
+        for name, row in table.items():
+            rs = [r for r in runs if r["label"] == name]
+            per_grain = [(1000 * r["cpu_lammps"] / r["steps"]) / (1000 * ref[r["seed"]]["cpu_lammps"] / ref[r["seed"]]["steps"])
+                         for r in rs]
+            force = [r["peak_force"] / ref[r["seed"]]["peak_force"] for r in rs]
+            row["cost_per_step_ratio"] = float(np.mean(per_grain))
+            row["cost_per_step_ratio_per_grain"] = per_grain
+            row["wall_per_step_ratio"] = row["s_per_1000_steps_mean"] / d["s_per_1000_steps_mean"]
+            row["peak_force_ratio"] = row["peak_force_mean"] / d["peak_force_mean"]
+            row["peak_force_ratio_per_grain"] = force
+        report["tuning"] = {"spheres": tuning_n, "seeds": tuning_seeds, "variants": table, "runs": runs}
+
+    # 6. peer ------------------------------------------------------------------------------------
+    if "yade" not in skip and not a.no_yade:
+        peer = next((r for r in scaling if r["spheres"] >= 900), scaling[-1])
+        peer_dir = peer["run_dir"]
+        if shutil.which("yade"):
+            log(f"peer: YADE JCFpm on {peer_dir}")
+            cmd = [sys.executable, str(HERE / "yade_peer.py"), peer_dir, "--out", str(out / "yade"), "--calibrate",
+                   "--lammps-cpu", str(peer["cpu_lammps"])]
+            cmd += ["--timeout", str(a.yade_timeout or (300 if quick else 1800))]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            try:
+                report["yade"] = json.loads((out / "yade" / "yade_peer.json").read_text())
+            except OSError:
+                report["yade"] = {"error": f"yade_peer.py exited {proc.returncode}", "stderr": proc.stderr[-3000:]}
+        else:
+            report["yade"] = {"error": "yade is not installed (Debian: apt-get install yade)"}
+
+    report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
+    report["contention"].update({"load_average_end": load_average(), "other_lammps_end": other_lammps()})
+    report["elapsed"] = time.time() - t_begin
+    report["estimates"] = estimates(report)
+    res = Path(a.results)
+    res.mkdir(parents=True, exist_ok=True)
+    (res / "performance.json").write_text(json.dumps(report, indent=2, default=str))
+    md = markdown(report)
+    (res / "performance.md").write_text(md)
+    print(md)
+    return report
+
+
+def crush_dirs(report: dict) -> list[str]:
+    dirs = [x["run_dir"] for x in report["scaling"]["runs"]]
+    dirs += [x["run_dir"] for x in report.get("tuning", {}).get("runs", []) if x["label"] != "output x5"]
+    for k in ("mpi2_sequential", "serial_concurrent"):
+        dirs += [x["run_dir"] for x in report.get("parallel", {}).get(k, {}).get("runs", [])]
+    return dirs
+
+
+def rewrite(results: Path) -> dict:
+    report = json.loads((results / "performance.json").read_text())
+    report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
+    for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
+        gap = json.loads((Path(run["run_dir"]) / "crushgen.json").read_text())["deck"]["gap0"]
+        x["floor"] = 1 + 0.03 * gap / run["travel_at_peak"]
+    report["estimates"] = estimates(report)
+    (results / "performance.json").write_text(json.dumps(report, indent=2, default=str))
+    md = markdown(report)
+    (results / "performance.md").write_text(md)
+    print(md)
+    return report
+
+
+def estimates(r: dict) -> dict:
+    """Campaign time from the per-crush CPU cost (a serial crush's uncontended wall time) and the split."""
+    runs = r["scaling"]["runs"]
+    ns = [x["spheres"] for x in runs]
+    cpu = [x["cpu_lammps"] + x["cpu_generate"] + x["t_render"] + x["t_parse"] for x in runs]
+    per_crush_2500 = power_law(ns, cpu, 2500)
+    measured = next((c for n, c in zip(ns, cpu) if abs(n - 2500) < 10), None)
+    if measured is not None:
+        per_crush_2500 = measured
+    workers = 2
+    if "parallel" in r and r["parallel"]["faster"] == "mpi2_sequential":
+        per_crush_2500 /= r["parallel"]["mpi_speedup_per_crush"]
+        workers = 1
+    campaign = CAMPAIGN * per_crush_2500 / workers
+    target = 3600 * workers / CAMPAIGN  # seconds per crush that fit 175 crushes in one hour
+    n_hour = solve_power_law(ns, cpu, target)
+    return {
+        "per_crush_2500_s": per_crush_2500,
+        "per_crush_2500_source": "measured" if measured is not None else "power-law fit of the scaling runs (CPU s)",
+        "concurrent_crushes": workers,
+        "campaign_2500_h": campaign / 3600,
+        "campaign_2500_h_at_I_0.0025": 4 * campaign / 3600,
+        "per_crush_budget_for_1h_s": target,
+        "spheres_for_1h": n_hour,
+    }
+
+
+def _f(x, fmt=".3g"):
+    return "n/a" if x is None else format(x, fmt)
+
+
+def markdown(r: dict) -> str:
+    L = []
+    c = r["contention"]
+    L += [f"# Performance ({r['mode']} mode)", "",
+          f"Engine: LAMMPS {r['engine']['version']} ({r['engine']['origin']}), {r['machine']['cpus']} CPUs, "
+          f"profile `{r['profile']}` (strength scale 14.5, I = 0.01), {r['size_class']} mm grains. "
+          f"Run time {r['elapsed'] / 60:.1f} min. Code: crushgen from `{r.get('code', {}).get('crushgen')}` (repository HEAD "
+          f"{r.get('code', {}).get('git_head', '')[:7]}).", "",
+          f"**Contention**: load average {c.get('load_average_start')} at the start and {c.get('load_average_end')} at "
+          f"the end; other LAMMPS processes on the machine: {c.get('other_lammps_start')} at the start, "
+          f"{c.get('other_lammps_end')} at the end. Wall times are then inflated; read ratios within this run and the "
+          "CPU seconds (for a serial LAMMPS, its CPU time is its wall time on an idle core).", ""]
+    s = r["scaling"]
+    L += ["## 1. Cost per crush vs resolution (seed 1, same grain shape)", "",
+          "| spheres | bonds | steps to peak | steps run | LAMMPS wall (s) | LAMMPS CPU (s) | atom-steps/s (wall) | "
+          "atom-steps/CPU-s | s/1000 steps (CPU) | pack (s) | bond+geometry (s) | render (s) | end to end (s) | peak RSS LAMMPS (MB) | peak F (N) |",
+          "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for x in s["runs"]:
+        L.append(f"| {x['spheres']} | {x['bonds']} | {x['step_at_peak']} | {x['steps']} | {x['t_lammps']:.1f} | {x['cpu_lammps']:.1f} "
+                 f"| {x['atom_steps_per_s']:.3g} | {x['atom_steps_per_cpu_s']:.3g} | {1000 * x['cpu_lammps'] / x['steps']:.3f} "
+                 f"| {x['t_pack']:.1f} | {x['t_bond']:.2f} | {x['t_render']:.2f} | {x['t_total']:.1f} | {x['lammps_maxrss_mb']:.0f} | {x['peak_force']:.0f} |")
+    L += ["", f"Fitted growth exponents (time ∝ spheres^k): LAMMPS wall k = {_f(s['exponent_wall'])}, CPU k = "
+          f"{_f(s['exponent_cpu'])}, end to end k = {_f(s['exponent_total'])}; steps k = {_f(s['exponent_steps'])} "
+          f"(dt ∝ r ∝ N^-1/3 gives 1/3), CPU per step k = {_f(s['exponent_cost_per_step'])}; packing k = {_f(s['exponent_pack'])}.", ""]
+    if "overhead" in r:
+        o = r["overhead"]
+        ph = o["crushgen"]
+        L += [f"## 2. Overhead: crushgen end to end vs bare `lmp -in in.crush` ({o['spheres']} spheres, same deck)", "",
+              "| phase | s |", "|---|---|"]
+        for k in ("t_pack", "t_bond", "t_render", "t_launch", "t_lammps", "t_parse"):
+            L.append(f"| {k[2:]} | {ph[k]:.2f} |")
+        b, pc = o["bare"], o["paired_crushgen"]
+        L += [f"| **crushgen total** | {o['crushgen_total']:.1f} |", "",
+              f"Side by side on copies of that deck (two processes at once, same load): crushgen's `run_lammps` "
+              f"{pc['t_lammps'] + pc['t_launch'] + pc['t_parse']:.1f} s wall / {pc['cpu_lammps']:.1f} s CPU, bare "
+              f"`lmp -in in.crush` {b['t_bare']:.1f} s wall / {b['cpu_bare']:.1f} s CPU (same {b['steps']} steps and peak "
+              f"{b['peak_force']:.1f} N as crushgen's run: {o['bare_identical']}).", "",
+              f"**Ratio crushgen end to end / bare: {o['ratio_cpu']:.3f}** (CPU: Python phases {o['python_cpu']:.1f} s + "
+              f"crushgen's LAMMPS, against the bare LAMMPS); launcher alone {o['ratio_lammps_paired_wall']:.3f} (wall, side by "
+              f"side), {o['ratio_lammps_paired_cpu']:.3f} (CPU). Sequential wall times give {o['ratio_wall_sequential']:.3f}, "
+              f"which mostly measures how the other jobs' load changed between the runs. The Python phases are "
+              f"{100 * o['python_share']:.1f} % of the end-to-end wall time. Goal ≤ 1.05 at 2,500 spheres."]
+        if "at_2500_estimated" in o:
+            e = o["at_2500_estimated"]
+            g = e["generate_render"]
+            L += ["", f"At 2,500 spheres (quick mode: grain generated and rendered, LAMMPS time from the power-law fit of the "
+                  f"CPU times): pack {g['t_pack']:.1f} s, bonds+geometry {g['t_bond']:.2f} s, render {g['t_render']:.2f} s, "
+                  f"LAMMPS ≈ {e['lammps_cpu_estimated']:.0f} s → estimated ratio **{e['ratio_estimated']:.3f}**."]
+        p = r["packing_largest"]
+        L += ["", f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
+              f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush).", ""]
+    e = r["step_economy"]
+    L += ["## 3. Step economy (automatic stop: force < 30 % of the peak, 3 % of the gap past it, 2 % of the bonds broken)", "",
+          "| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + 0.03·gap/travel at peak | travel at peak (mm) | final travel (mm) |",
+          "|---|---|---|---|---|---|---|"]
+    for x in e["per_run"]:
+        L.append(f"| {x['spheres']} | {x['step_at_peak']} | {x['steps']} | {x['ratio']:.2f} | {x.get('floor', float('nan')):.2f} "
+                 f"| {x['travel_at_peak_mm']:.3f} | {x['final_travel_mm']:.3f} |")
+    L += ["", "Goal: ratio ≤ 1.3."]
+    if e.get("replay", {}).get("rules"):
+        L += ["", "Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
+              "crush's trajectory before its stop does not depend on the rule, so this is exact):", "",
+              "| stop when F < x·peak | and travel past peak > y·gap | and broken bonds ≥ z | crushes | mean steps/steps-to-peak | worst | "
+              "peak kept | worst peak ratio |", "|---|---|---|---|---|---|---|---|"]
+        for x in e["replay"]["rules"]:
+            L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%} | {x['runs']} | {x['mean_ratio']:.2f} "
+                     f"| {x['max_ratio']:.2f} | {x['peak_kept']}/{x['runs']} | {x['worst_peak_ratio']:.3f} |"
+                     + (f" ({x['beyond_table']} would run past the recorded end)" if x["beyond_table"] else ""))
+        L.append("")
+        L.append("Second row: crushgen's default since 2bb6391 (`loading.stop_broken` = 2 %; the decks measured here, whose "
+                 "replayed step counts reproduce the runs'); first row: the rule before it. No rule with a 3 % travel margin "
+                 "can reach 1.3 when the peak comes at ≈ 7-10 % of the gap (column 'floor' above).")
+    if "quasi_static_benchmark" in e:
+        q = e["quasi_static_benchmark"]
+        L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, {q['overrides']}) found peak "
+              f"forces at the default I = 0.01 a mean {q['mean_ratio']:.2f}× those at a 4× slower platen, which needs "
+              + ", ".join(f"{g['steps_slow']} instead of {g['steps']}" for g in q["per_grain"])
+              + " steps: the step count is set by the quasi-static requirement, not by the stop rule."]
+    L.append("")
+    if "parallel" in r:
+        p = r["parallel"]
+        L += [f"## 4. Parallel use: 2 MPI ranks per crush vs 2 concurrent serial crushes ({p['spheres']} spheres, seeds {p['seeds']})", "",
+              "| split | elapsed (s) | crushes/hour | steps/s (all crushes) | steps per crush |", "|---|---|---|---|---|"]
+        for k, name in (("mpi2_sequential", "2 ranks, one crush at a time"), ("serial_concurrent", "2 serial crushes at once")):
+            x = p[k]
+            L.append(f"| {name} | {x['elapsed']:.1f} | {x['crushes_per_hour']:.1f} | {x['steps_per_s']:.0f} | "
+                     + ", ".join(str(y["steps"]) for y in x["runs"]) + " |")
+        L += ["", f"Serial-concurrent / MPI throughput: {p['throughput_ratio_serial_over_mpi']:.2f} in crushes, "
+              f"{p['step_throughput_ratio_serial_over_mpi']:.2f} in steps (crushes are chaotic: 2 ranks change the step "
+              f"count of the same grain). One 2-rank crush is {p['mpi_speedup_per_crush']:.2f}× faster per step than a serial crush "
+              f"running beside another. Faster: **{p['faster']}**. `run_sweep`'s default: {p['sweep_default']}"
+              + (" — already the faster split." if p["faster"] == "serial_concurrent" else " — not the faster split here."), "",
+              "Under other jobs' load an MPI rank that waits for its partner loses its core to them, so this run penalises "
+              "MPI more than an idle machine would. Measured idle (`../shared/notes/lammps-bpm-facts.md`): 2 ranks are "
+              "1.43-1.66× faster per crush than 1, so two concurrent serial crushes should still give 2/1.66-2/1.43 = "
+              "1.2-1.4× the throughput (≈ 26 MB per rank: two serial runs barely compete for cache).", ""]
+    if "tuning" in r:
+        t = r["tuning"]
+        L += [f"## 5. LAMMPS tuning ({t['spheres']} spheres, seeds {t['seeds']}, complete crushes, 2 at a time)", "",
+              "| variant | CPU per step vs default (mean of per-grain ratios) | per grain | wall per step vs default | "
+              "mean peak F (N) | peak F vs default |", "|---|---|---|---|---|---|"]
+        for name, x in t["variants"].items():
+            L.append(f"| {name} | {x['cost_per_step_ratio']:.3f} | {', '.join(f'{v:.2f}' for v in x['cost_per_step_ratio_per_grain'])} "
+                     f"| {x['wall_per_step_ratio']:.3f} | {x['peak_force_mean']:.0f} | {x['peak_force_ratio']:.3f} |")
+        L += ["", "Default deck: `neighbor 0.3·r_mean bin`, `neigh_modify every 1 delay 0 check yes`, LAMMPS's default "
+              "atom sorting (every 1000 steps), platen table/break dump every 2 µm of travel, thermo once per chunk "
+              "(0.25 % of the gap). 'output x5' writes the platen table 5× less often, which also samples the peak "
+              "more coarsely.", ""]
+    if "yade" in r:
+        y = r["yade"]
+        L += ["## 6. Peer: YADE JCFpm on the same aggregate", ""]
+        if "error" in y:
+            L += [f"Not measured: {y['error']}", ""]
+        else:
+            L += y.get("markdown", [])
+            L.append("")
+    es = r["estimates"]
+    L += ["## Goals", "",
+          f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
+          f"({es['per_crush_2500_source']}; CPU s of LAMMPS + Python phases, i.e. idle-machine wall time), "
+          f"{es['concurrent_crushes']} at a time → **≈ {es['campaign_2500_h']:.2f} h** at I = 0.01 "
+          f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps). Goal ≤ 1 h.",
+          f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
+          f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law).", ""]
+    return "\n".join(L) + "\n"
+
+
+if __name__ == "__main__":
+    main()
