@@ -1,7 +1,7 @@
 """Performance of a crush (issue 8): cost vs resolution, overhead, step economy, parallel split, tuning, peer.
 
-    benchmarks/run --quick          # 250/500/1000 spheres, about 10-15 min on an idle 2-core machine
-    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests
+    benchmarks/run --quick          # 250/500/1000 spheres, about 12 min on an idle 2-core machine
+    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (about 1 h idle)
 
 Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``: strength scale
 14.5, I = 0.01) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
@@ -218,7 +218,9 @@ def code_version() -> dict:
     src = Path(crushgen.__file__).resolve().parent
     try:
         head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=HERE, capture_output=True, text=True).stdout.strip()
-        dirty = subprocess.run(["git", "diff", "--quiet", "HEAD", "--", str(src)], cwd=HERE).returncode != 0
+        inside = str(src).startswith(str(HERE.parent))
+        dirty = (subprocess.run(["git", "diff", "--quiet", "HEAD", "--", str(src)], cwd=HERE,
+                                capture_output=True).returncode != 0) if inside else None
     except OSError:
         head, dirty = "", None
     return {"crushgen": str(src), "git_head": head, "imported_from_this_tree": str(src).startswith(str(HERE.parent)),
