@@ -61,10 +61,11 @@ def test_missing_binary_is_a_configuration_error(monkeypatch, tmp_path):
 def test_packer_option_default_choices_and_digest():
     cfg = load_config()
     assert cfg.packing.packer == "crushgen"
-    # the default packer leaves the digest as it was before the option existed (existing run
-    # directories and sweeps stay valid): the hash of the physics without the packer key
-    physics = cfg.model_dump(mode="json", exclude={"run"})
-    del physics["packing"]["packer"]
+    # the default packer is left out of the hashed physics (run directories keep the names they
+    # had before the option existed); the digest is the hash of exactly that physics
+    physics = cfg.physics_dict()
+    assert "packer" not in physics["packing"]
+    assert load_config(overrides=["packing.packer=liggghts"]).physics_dict()["packing"]["packer"] == "liggghts"
     blob = json.dumps(physics, sort_keys=True, separators=(",", ":"))
     assert cfg.digest() == hashlib.sha256(blob.encode()).hexdigest()[:16]
     assert load_config(overrides=["packing.packer=crushgen"]).digest() == cfg.digest()

@@ -17,36 +17,18 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import jinja2
 import numpy as np
 
 from .. import __version__
 from ..config import ConfigError, CrushConfig
 from ..layout import BOND_TABLE, BOND_TYPES, DATA, DECK, MANIFEST, SCHEMA, SPHERES
+from ..templates import DECKS
 from .grain import Grain, build_grain, sphere_table
 from .micro import bond_coefficients, contact_stiffness, critical_timestep
 
 
 
-def _only_numbers(value: Any) -> Any:
-    if isinstance(value, jinja2.Undefined):
-        str(value)  # StrictUndefined raises UndefinedError naming the missing value
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"deck templates accept numbers only, got {type(value).__name__}: {value!r}")
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if not math.isfinite(value):
-        raise ValueError(f"non-finite number {value!r} in a deck")
-    return f"{float(value):.12g}"
-
-
-_ENV = jinja2.Environment(
-    loader=jinja2.PackageLoader("crushgen", "templates"),
-    undefined=jinja2.StrictUndefined,
-    finalize=_only_numbers,
-    autoescape=False,
-    keep_trailing_newline=True,
-)
+_ENV = DECKS  # numbers only, StrictUndefined (see crushgen.templates)
 
 
 @dataclass(frozen=True)

@@ -28,11 +28,11 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import jinja2
 import numpy as np
 from scipy.spatial import ConvexHull, cKDTree
 
 from ..config import ConfigError, PackingConfig
+from ..templates import DECKS
 from .geometry import Polyhedron
 from .packing import Packing, sphere_count_and_radius
 
@@ -85,25 +85,7 @@ def find_liggghts() -> str:
     return found
 
 
-def _number(value: Any) -> Any:
-    if isinstance(value, jinja2.Undefined):
-        str(value)  # StrictUndefined raises, naming the missing value
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise TypeError(f"the packing deck accepts numbers only, got {type(value).__name__}: {value!r}")
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if not math.isfinite(value):
-        raise ValueError(f"non-finite number {value!r} in the packing deck")
-    return f"{float(value):.12g}"
-
-
-_ENV = jinja2.Environment(
-    loader=jinja2.PackageLoader("crushgen", "templates"),
-    undefined=jinja2.StrictUndefined,
-    finalize=_number,
-    autoescape=False,
-    keep_trailing_newline=True,
-)
+_ENV = DECKS  # numbers only, StrictUndefined (see crushgen.templates)
 
 
 def write_stl(poly: Polyhedron, path: Path) -> None:

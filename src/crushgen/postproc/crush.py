@@ -19,7 +19,6 @@ import math
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
