@@ -186,6 +186,7 @@ def test_gap_command_finds_the_missing_size_effect_of_the_fixed_count_campaign(t
     record = json.loads((out / "gap.json").read_text())
     assert record["provenance"]["campaign"]["seed"] == 1 and record["provenance"]["engine"]
     assert (out / "gap.png").stat().st_size > 10_000
+    assert "Where the gap lies" in (out / "diagnosis.md").read_text()
 
 
 @pytest.mark.parametrize("args, message", [

@@ -89,7 +89,9 @@ def gap(
     out = out or sim / "diagnosis"
     result = _guard(run_gap, sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
     _show(result.table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]], "gap map")
-    console.print(f"[bold]{result.verdict}[/]  →  {out / 'gap.csv'}, {out / 'gap.png'}")
+    from .diagnose.report import write_diagnosis
+
+    console.print(f"[bold]{result.verdict}[/]  →  {out / 'gap.csv'}, {out / 'gap.png'}, {write_diagnosis(out)}")
 
 
 @app.command()
@@ -112,7 +114,9 @@ def explain(
     result = _guard(run_explain, sim, real, out, _effects(effects), grains,
                     _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes)
     _show(result.table(), "attribution (best first)")
-    console.print(f"[bold]verdict: {result.verdict}[/]  " + " ".join(result.notes))
+    from .diagnose.report import write_diagnosis
+
+    console.print(f"[bold]verdict: {result.verdict}[/]  " + " ".join(result.notes) + f"  →  {write_diagnosis(out)}")
 
 
 @app.command()
