@@ -32,3 +32,12 @@ def weibull_table(name: str = "qiu2023") -> pd.DataFrame:
         for size, v in table.items()
     ]
     return pd.DataFrame(rows)
+
+
+def weibull_rows(name: str, source: str) -> pd.DataFrame:
+    """The rows of ``name``'s Weibull table from one ``source`` (experiment or simulation)."""
+    table = weibull_table(name)
+    rows = table[table["source"] == source]
+    if rows.empty:
+        raise ValueError(f"study {name!r} has no {source!r} rows; valid: {', '.join(sorted(table['source'].unique()))}")
+    return rows.reset_index(drop=True)

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import SIZE_CLASSES
-from ..studies import STUDIES, weibull_table
+from ..studies import STUDIES, weibull_rows
 
 #: asymptotic variance factors of the Weibull MLE (shape m, scale σ0)
 VAR_LN_SCALE = 1.109
@@ -87,10 +87,7 @@ def from_results(table: pd.DataFrame, name: str = "synthetic", strength: str = "
 
 def from_study(name: str, source: str = "experiment") -> Target:
     """A shipped study's Table 3 (``source`` = experiment or simulation)."""
-    table = weibull_table(name)
-    rows = table[table["source"] == source]
-    if rows.empty:
-        raise ValueError(f"study {name!r} has no {source!r} rows; valid: {', '.join(sorted(table['source'].unique()))}")
+    rows = weibull_rows(name, source)
     classes = {
         r.size_class: ClassStats(n=int(r.n), sigma0=float(r.sigma0_mpa) * 1e6, m=float(r.m)) for r in rows.itertuples()
     }

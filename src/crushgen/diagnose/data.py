@@ -23,7 +23,7 @@ import pandas as pd
 
 from ..config import SIZE_CLASSES
 from ..layout import read_table
-from ..studies import STUDIES, weibull_table
+from ..studies import STUDIES, weibull_rows
 
 MPA = 1e6
 MODES = ("I", "II", "III")
@@ -130,13 +130,10 @@ def from_csv(path: str | Path) -> StrengthData:
 
 def from_study(name: str, source: str = "experiment") -> StrengthData:
     """A shipped study's Weibull table (its Table 3) as per-class summaries."""
-    table = weibull_table(name)
-    rows = table[table["source"] == source]
-    if rows.empty:
-        raise ValueError(f"study {name!r} has no {source!r} rows; valid: {', '.join(sorted(table['source'].unique()))}")
+    rows = weibull_rows(name, source)
     summary = pd.DataFrame({
         "size_class": rows["size_class"], "sigma0": rows["sigma0_mpa"] * MPA, "m": rows["m"], "n": rows["n"],
-    }).reset_index(drop=True)
+    })
     return StrengthData(name, f"{name} Table 3 ({source})", summary=summary)
 
 
