@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..config import SIZE_CLASSES
-from ..postproc.weibull import _mle_rows
+from ..postproc.weibull import _mle_rows, _slopes
 from .data import MODES, MPA, StrengthData
 
 CLASS_STATS = ("ln_sigma0", "m", "mean", "cv", "loc")
@@ -72,10 +72,9 @@ def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | floa
     """α of σ0 ∝ d^-α by least squares over the classes (vectorised over replicates)."""
     sizes = list(ln_sigma0)
     ld = np.log([midpoint(s) for s in sizes])
-    dc = ld - ld.mean()
     ls = np.stack([np.asarray(ln_sigma0[s], float) for s in sizes], axis=-1)
-    slope = ((ls - ls.mean(axis=-1, keepdims=True)) @ dc) / np.sum(dc**2)
-    return -slope
+    alpha = -_slopes(ld, np.atleast_2d(ls))  # the size-effect fit's own slope, one per replicate
+    return alpha if ls.ndim > 1 else float(alpha[0])
 
 
 def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: int = 0,
