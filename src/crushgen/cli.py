@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from .cli_common import console, fail
 from .config import SIZE_CLASSES, ConfigError, CrushConfig, load_config, shipped_profiles
 
 app = typer.Typer(
@@ -18,8 +18,6 @@ app = typer.Typer(
     help="DEM crushing of single rock grains (LAMMPS BPM) with Weibull bond strength. All quantities in SI units "
     "unless a unit is written (e.g. --set bonds.weibull_scale='8.1 MPa').",
 )
-console = Console()
-err = Console(stderr=True)
 
 SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
 SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
@@ -28,9 +26,7 @@ LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's,
 PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS DEM, apt-get install liggghts); same as --set packing.packer=NAME"
 
 
-def _fail(message: str, code: int = 2) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)  # one line, not wrapped
-    raise typer.Exit(code)
+_fail = fail
 
 
 def _os_error(exc: OSError) -> str:

@@ -7,14 +7,12 @@ from pathlib import Path
 from typing import Optional
 
 import typer
-from rich.console import Console
 from rich.table import Table
 
+from .cli_common import console, fail
 from .config import SIZE_CLASSES, ConfigError
 
 app = typer.Typer(no_args_is_help=True, help="Where simulation and laboratory disagree, why, and how far it shrinks.")
-console = Console()
-err = Console(stderr=True)
 
 SIM_HELP = "simulated campaign: a crushgen sweep directory"
 REAL_HELP = "laboratory data: qiu2023 (Table 3, experiment), a per-grain or per-class CSV, or another sweep directory"
@@ -22,9 +20,7 @@ PROBES_HELP = "all: every probe of each effect; first: only its first (cheaper)"
 OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance); default SIM/diagnosis"
 
 
-def _fail(message: str) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
-    raise typer.Exit(2)
+_fail = fail
 
 
 def _list(text: Optional[str], valid=None, what: str = "value") -> Optional[list[str]]:
