@@ -8,6 +8,7 @@ on files copied from a cluster.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 MANIFEST = "crushgen.json"
@@ -43,6 +44,13 @@ def read_manifest(run_dir: str | Path) -> dict:
             f"({manifest.get('crushgen_version')}); this one reads schema {SCHEMA}"
         )
     return manifest
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """Write ``text`` through a temporary file renamed over ``path``: a reader sees the old or the new file."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_text(text, encoding="utf-8")
+    os.replace(tmp, path)
 
 
 def read_table(path: str | Path):

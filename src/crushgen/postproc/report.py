@@ -38,7 +38,7 @@ from matplotlib import ticker
 
 from .. import __version__
 from ..config import SIZE_CLASSES
-from ..layout import read_table
+from ..layout import read_table, write_text_atomic
 from ..studies import load_study, weibull_table
 from .canvas import new_figure, save_png
 from .crush import force_displacement
@@ -896,19 +896,11 @@ def render_markdown(title: str, blocks: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
-
-
 def _write_grains(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
     keep = [c for c in ("size_class", "grain_index", "seed", "digest", "run_dir") if c in data.results.columns]
     grains = data.results[keep].assign(sigma_mpa=data.results["sigma"] / MPA, psi_peak=data.results["psi_peak"],
                                        mode=modes["mode"], mode_note=modes["mode_note"])
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    grains.to_csv(tmp, index=False)
-    os.replace(tmp, path)
+    write_text_atomic(path, grains.to_csv(index=False))
 
 
 # ------------------------------------------------------------------------- driver
@@ -1001,7 +993,7 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None, study
         *diagnosis_blocks(data.root, out),
     ]
     title = f"Crushing sweep {data.root.name}: Weibull size effect against {study}"
-    _write_text(out / "report.md", render_markdown(title, blocks))
+    write_text_atomic(out / "report.md", render_markdown(title, blocks))
     index = out / "index.html"
-    _write_text(index, render_html(title, blocks))
+    write_text_atomic(index, render_html(title, blocks))
     return index
