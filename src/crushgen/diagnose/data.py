@@ -23,6 +23,7 @@ import pandas as pd
 
 from ..config import SIZE_CLASSES
 from ..layout import read_table
+from ..runs.sweep import RESULTS
 from ..studies import STUDIES, weibull_rows
 
 MPA = 1e6
@@ -140,9 +141,9 @@ def from_study(name: str, source: str = "experiment") -> StrengthData:
 def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     """A crushgen campaign: the results table of a sweep directory (failure modes classified when asked)."""
     root = Path(root)
-    path = root / "results.parquet"
+    path = root / RESULTS
     if not path.exists():
-        raise FileNotFoundError(f"{root}: no results.parquet; not a finished crushgen sweep")
+        raise FileNotFoundError(f"{root}: no {RESULTS}; not a finished crushgen sweep")
     table = read_table(path)
     grains = _grains_from_frame(table, str(path))
     if "grain_index" in table:

@@ -15,49 +15,52 @@ from pathlib import Path
 import pandas as pd
 
 from .. import __version__
-from ..layout import read_table
+from ..layout import read_table, write_text_atomic
+from ..runs.sweep import RESULTS
 from .confirm import confirm
 from .data import StrengthData, from_sweep, load_data
 from .effects import get_effects
 from .explain import explain
 from .figures import gap_figure, signature_figure
 from .gap import gap_map
-from .signatures import SIGNATURES, load_spec, measure_signatures
+from .signatures import load_spec, measure_signatures
 
 
 def provenance(sim_dir: str | Path, real: StrengthData, **extra) -> dict:
     """Where the numbers come from: both data sets, the campaign's seeds and parameters, the engine."""
-    table = read_table(Path(sim_dir) / "results.parquet")
+    table = read_table(Path(sim_dir) / RESULTS)
     engines = sorted(set(table.get("engine_version", pd.Series(["?"])).astype(str)))
     return {"crushgen": __version__, "simulation": str(sim_dir), "campaign": asdict(load_spec(sim_dir)),
             "engine": engines, "real": real.source, **extra}
 
 
 def _write_json(path: Path, record: dict) -> None:
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(record, indent=2, default=str))
-    tmp.replace(path)
+    write_text_atomic(path, json.dumps(record, indent=2, default=str))
 
 
 def run_gap(sim_dir: str | Path, real_spec: str, out: str | Path, sizes: list[str] | None = None,
             n_boot: int = 1000, seed: int = 0, modes: bool = False):
-    out = Path(out)
+    return _gap_stage(sim_dir, load_data(real_spec), real_spec, Path(out), sizes, n_boot, seed, modes)[0]
+
+
+def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=None, n_boot: int = 1000,
+               seed: int = 0, modes: bool = False) -> tuple:
+    """The gap map written into ``out``; returns it with its provenance (reused by the later stages)."""
     out.mkdir(parents=True, exist_ok=True)
-    real = load_data(real_spec)
     gap = gap_map(from_sweep(sim_dir, modes=modes and real.has_modes), real, sizes, n_boot, seed, modes)
     gap.table.to_csv(out / "gap.csv", index=False)
     gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
+    origin = provenance(sim_dir, real, real_spec=real_spec)
     _write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
-                                   "correction": "Holm, family-wise alpha 0.05",
-                                   "provenance": provenance(sim_dir, real, real_spec=real_spec)})
-    return gap
+                                   "correction": "Holm, family-wise alpha 0.05", "provenance": origin})
+    return gap, origin
 
 
 def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: list[str] | None = None,
                 grains: int = 8, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
                 probes: str = "all", **sweep_kw):
     out = Path(out)
-    gap = run_gap(sim_dir, real_spec, out, n_boot=n_boot)
+    gap, origin = _gap_stage(sim_dir, load_data(real_spec), real_spec, out, n_boot=n_boot)
     chosen = get_effects(effects)
     signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
                                     probes=probes, **sweep_kw)
@@ -70,7 +73,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
                                                       "ci95": result.chosen.ci, "explained": result.chosen.explained},
         "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "statistics": [list(k) for k in result.keys],
         "signature_grains": grains, "probes": probes,
-        "provenance": provenance(sim_dir, load_data(real_spec), real_spec=real_spec, signatures=str(out / "signatures")),
+        "provenance": {**origin, "signatures": str(out / "signatures")},
     }
     _write_json(out / "explanation.json", record)
     return result
@@ -96,7 +99,3 @@ def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: in
                                  confirm_spec=asdict(load_spec(result.sweep_dir))),
     })
     return result
-
-
-def signatures_of(out: str | Path) -> pd.DataFrame:
-    return pd.read_parquet(Path(out) / "signatures" / SIGNATURES)
