@@ -24,6 +24,7 @@ from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, UNEXPLAINED, explain
 from .gap import gap_map
+from .report import markdown_table
 from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
 
 OUTSIDE = "outside"
@@ -182,6 +183,11 @@ def confusion(scored: pd.DataFrame) -> pd.DataFrame:
     return pd.crosstab(scored["truth"], scored["call"], dropna=False)
 
 
+def _na(value):
+    """A figure that could not be computed (None) reads "n/a" in the report."""
+    return "n/a" if value is None else value
+
+
 def write_benchmark_report(root: str | Path) -> Path:
     """``root/benchmark.md``: figures of merit, confusion matrix, every case, cost and provenance."""
     root = Path(root)
@@ -189,8 +195,10 @@ def write_benchmark_report(root: str | Path) -> Path:
     meta = json.loads((root / "benchmark.json").read_text())
     m = metrics(scored)
     plan = meta["plan"]
-    fmt = lambda v: "n/a" if v is None else (f"{v:.2f}" if isinstance(v, float) else str(v))  # noqa: E731
     conf = confusion(scored)
+    figures = pd.DataFrame(list(m.items()), columns=["figure", "value"], dtype=object).map(_na)
+    cases = scored[["case", "truth", "theta_true", "call", "theta_fit", "top2"]].set_axis(
+        ["case", "truth", "θ true", "call", "θ fitted", "top-2 hit"], axis=1).map(_na)
     lines = [
         "# Diagnosis benchmark on withheld effects", "",
         f"Plan: classes {', '.join(plan['sizes'])}, {plan['grains']} grains per class in the baseline, every "
@@ -198,14 +206,10 @@ def write_benchmark_report(root: str | Path) -> Path:
         f"profile {plan['profile']}, overrides {plan['overrides']}; probes {plan['probes']}; seed {plan['seed']}; "
         f"effects {', '.join(plan['effects'] or ['all'])}. Cost: {meta['crushes']} crushes, "
         f"{meta['wall_time_s'] / 60:.0f} min wall time. Engine: {', '.join(meta.get('engine', ['?']))}.", "",
-        "| figure | value |", "|---|---|",
-        *[f"| {k} | {fmt(v)} |" for k, v in m.items()], "",
+        markdown_table(figures, ".2f"), "",
         "Confusion matrix (rows: truth, columns: the diagnosis' call):", "",
-        "| truth \\ call | " + " | ".join(map(str, conf.columns)) + " |", "|---|" + "---|" * len(conf.columns),
-        *[f"| {t} | " + " | ".join(str(v) for v in row) + " |" for t, row in zip(conf.index, conf.to_numpy())], "",
-        "| case | truth | θ true | call | θ fitted | top-2 hit |", "|---|---|---|---|---|---|",
-        *[f"| {r.case} | {r.truth} | {fmt(r.theta_true)} | {r.call} | {fmt(r.theta_fit)} | {r.top2} |"
-          for r in scored.itertuples()], "",
+        markdown_table(conf.rename_axis(None, axis=1).reset_index().rename(columns={"truth": "truth \\ call"})), "",
+        markdown_table(cases, ".2f"), "",
     ]
     path = root / "benchmark.md"
     path.write_text("\n".join(lines))

@@ -8,13 +8,19 @@ from pathlib import Path
 import pandas as pd
 
 
-def _md(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
+def markdown_table(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
+    """``df`` as a Markdown table, floats in ``floatfmt``."""
     cols = list(df.columns)
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for row in df.itertuples(index=False):
         cells = [format(v, floatfmt) if isinstance(v, float) else str(v) for v in row]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
+
+
+def _effect_at(record: dict) -> str:
+    """"flaws + porosity at θ = 8, 0.1" from a record's effects and theta."""
+    return f"{' + '.join(record['effects'])} at θ = {', '.join(f'{t:.3g}' for t in record['theta'])}"
 
 
 def _provenance(record: dict) -> str:
@@ -37,7 +43,7 @@ def write_diagnosis(out: str | Path) -> Path:
     parts += ["## Where the gap lies", "", _provenance(g), "",
               f"Verdict: **{g['verdict']}** ({g['correction']}; {g['n_boot']} bootstrap replicates, seed {g['seed']}).",
               "", "![gap map](gap.png)", "",
-              _md(table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]]), ""]
+              markdown_table(table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]]), ""]
     ex = out / "explanation.json"
     if ex.exists():
         e = json.loads(ex.read_text())
@@ -48,18 +54,18 @@ def write_diagnosis(out: str | Path) -> Path:
                   "", f"Verdict: **{e['verdict']}**." + (" " + " ".join(e["notes"]) if e["notes"] else ""), ""]
         if e["chosen"]:
             c = e["chosen"]
-            parts += [f"Chosen: {' + '.join(c['effects'])} at θ = {', '.join(f'{t:.3g}' for t in c['theta'])}, "
+            parts += [f"Chosen: {_effect_at(c)}, "
                       f"removing {100 * c['explained']:.0f} % of the standardised squared gap.", ""]
-        parts += ["![signatures](signatures.png)", "", _md(pd.read_csv(out / "explanation.csv")), ""]
+        parts += ["![signatures](signatures.png)", "", markdown_table(pd.read_csv(out / "explanation.csv")), ""]
     co = out / "confirmation.json"
     if co.exists():
         c = json.loads(co.read_text())
         parts += ["## How far the gap shrinks (measured on a fresh campaign)", "",
-                  f"{' + '.join(c['effects'])} at θ = {', '.join(f'{t:.3g}' for t in c['theta'])}; fresh campaign "
+                  f"{_effect_at(c)}; fresh campaign "
                   f"`{c['provenance']['confirm_campaign']}` (sweep seed {c['provenance']['confirm_spec']['seed']}). "
                   "Remaining share = Σ(gap after / se)² / Σ(gap before / se)², 95 % bootstrap interval.", "",
-                  _md(pd.DataFrame(c["summary"])), "",
-                  _md(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
+                  markdown_table(pd.DataFrame(c["summary"])), "",
+                  markdown_table(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
     path = out / "diagnosis.md"
     path.write_text("\n".join(parts))
     return path
