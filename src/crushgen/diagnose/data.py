@@ -78,10 +78,6 @@ class StrengthData:
         draws = row.sigma0 * rng.weibull(row.m, size=(n_boot, int(row.n)))
         return draws, None
 
-    def restrict(self, sizes: list[str]) -> "StrengthData":
-        keep = lambda t: None if t is None else t[t["size_class"].isin(sizes)].reset_index(drop=True)  # noqa: E731
-        return StrengthData(self.name, self.source, keep(self.grains), keep(self.summary))
-
 
 def _grains_from_frame(df: pd.DataFrame, where: str) -> pd.DataFrame:
     if "size_class" not in df:

@@ -16,7 +16,6 @@ from ..config import SIZE_CLASSES
 from ..postproc.weibull import _mle_rows, _slopes
 from .data import MODES, MPA, StrengthData
 
-CLASS_STATS = ("ln_sigma0", "m", "mean", "cv", "loc")
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
 #: what the attribution fits: the Weibull σ0 and m of every class (their bootstrap z is close to
 #: unit variance at 8-17 grains; the sample sd of ln σ was not: heavy tails, z variance 2.5)
