@@ -169,6 +169,46 @@ def test_empty_break_file_of_a_run_that_broke_bonds_is_not_silent(small_crush, t
     assert caught or part["complete"] is False, f"broken_end = {part['broken_end']} reported silently"
 
 
+
+@pytest.mark.lammps
+def test_bonds_of_a_fragment_that_left_the_box_are_not_a_lost_break_file(small_crush, tmp_path):
+    # Knocked-off fragments fly on until they leave the fixed box and LAMMPS deletes them ('lost
+    # ignore'); a two-sphere fragment's bond drops out of the platen table's count without a break
+    # record.  Simulate one: the record of a bond between two otherwise unbonded spheres removed,
+    # the log's atom count two lower.  A cut tail of the break file must still be flagged.
+    run_dir, row = small_crush
+    assert row["broken_end"] > 20 and row["complete"] is True
+    breaks = read_breaks(run_dir / BREAKS)
+    bonds = pd.read_csv(run_dir / "bonds.csv")
+    intact = bonds[~bonds.set_index(["id1", "id2"]).index.isin(breaks.set_index(["id1", "id2"]).index)]
+    bonded = set(intact["id1"]) | set(intact["id2"])
+    pair = next(i for i, b in breaks.iterrows() if b["id1"] not in bonded and b["id2"] not in bonded)
+    lines = (run_dir / BREAKS).read_text().splitlines(keepends=True)
+    for name, kept in (("fragment", [ln for k, ln in enumerate(lines) if k != _line_of(lines, breaks.loc[pair])]),
+                       ("cut", lines[: len(lines) // 2])):
+        copy = damaged_copy(run_dir, tmp_path / name)
+        (copy / BREAKS).write_text("".join(kept))
+        if name == "fragment":
+            log = (copy / LOG).read_text()
+            last = list(re.finditer(r"with (\d+) atoms", log))[-1]
+            fewer = f"with {int(last.group(1)) - 2} atoms"
+            (copy / LOG).write_text(log[: last.start()] + fewer + log[last.end() :])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            part = summarise(copy)
+        flagged = [w for w in caught if issubclass(w.category, TruncatedOutput)]
+        if name == "fragment":
+            assert part["complete"] is True and part["lost_spheres"] == row["lost_spheres"] + 2 and not flagged
+        else:
+            assert part["complete"] is False and flagged, "a cut break file went unnoticed"
+
+
+def _line_of(lines: list[str], record: pd.Series) -> int:
+    """Index of the break-file line holding ``record`` (either atom order)."""
+    ids = {int(record["id1"]), int(record["id2"])}
+    return next(k for k, ln in enumerate(lines) if {int(w) for w in ln.split()[:2]} == ids)
+
+
 @pytest.mark.lammps
 def test_empty_break_file_reads_as_no_breaks(tmp_path):
     (tmp_path / BREAKS).write_text("")

@@ -16,9 +16,11 @@
 from __future__ import annotations
 
 import math
+import re
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
@@ -67,23 +69,43 @@ def _finite_or_none(x: float) -> float | None:
     return float(x) if math.isfinite(x) else None
 
 
-def _breaks_agree_with_table(run_dir: Path, breaks: pd.DataFrame, table: pd.DataFrame) -> bool:
+def lost_spheres(log_text: str, spheres: int) -> int:
+    """Spheres LAMMPS dropped from the box (``thermo_modify lost ignore``), from its last "Loop time" line.
+
+    Spheres and small fragments knocked off the grain fly on (nothing damps a free sphere) until
+    they leave the fixed box and are deleted; the bonds a fragment still held vanish from the
+    count of intact bonds without being recorded as breaks.
+    """
+    counts = re.findall(r"^Loop time of .* with (\d+) atoms", log_text, flags=re.MULTILINE)
+    return spheres - int(counts[-1]) if counts else 0
+
+
+def _bonds_that_can_leave(bonds: pd.DataFrame, lost: int) -> int:
+    """The most bonds ``lost`` deleted spheres can take with them: their ``lost`` largest bond counts."""
+    degree = np.bincount(np.concatenate([bonds["id1"].to_numpy(), bonds["id2"].to_numpy()]))
+    return int(np.sort(degree)[::-1][: max(lost, 0)].sum())
+
+
+def _breaks_agree_with_table(
+    run_dir: Path, breaks: pd.DataFrame, table: pd.DataFrame, bonds: pd.DataFrame, lost: int
+) -> bool:
     """The break file holds the bonds the platen table counts as broken (else a TruncatedOutput warning).
 
-    Both are written every ``out_every`` steps, so at the table's last step they agree; only the
-    last interval's breaks may be missing from the break file (a run stopped between the two
-    writes).  Any larger difference means a lost, emptied or cut break file, and damage ratios
-    computed from it would be silently wrong.
+    Both are written every ``out_every`` steps, so at the table's last step they agree except for
+    the last interval's breaks (a run stopped between the two writes) and the bonds taken by
+    spheres that flew out of the box (``lost``; the table counts their bonds as gone).  Any
+    larger difference means a lost, emptied or cut break file, and damage ratios computed from
+    it would be silently wrong.
     """
     counted = int(table["broken"].iloc[-1])
     recorded = int((breaks["step"] <= table["step"].iloc[-1]).sum())
     last_interval = counted - int(table["broken"].iloc[-2]) if len(table) > 1 else counted
-    if abs(recorded - counted) <= last_interval:
+    if abs(recorded - counted) <= last_interval + _bonds_that_can_leave(bonds, lost):
         return True
     warnings.warn(
         f"{run_dir}: {BREAKS} records {recorded} broken bonds up to step {int(table['step'].iloc[-1])} "
-        f"but {PLATEN_TABLE} counts {counted}: the break file is incomplete or lost, so the damage "
-        f"ratios (p, p_w, p_h, psi) and broken counts are not trustworthy",
+        f"but {PLATEN_TABLE} counts {counted} ({lost} spheres left the box): the break file is "
+        f"incomplete or lost, so the damage ratios (p, p_w, p_h, psi) and broken counts are not trustworthy",
         TruncatedOutput,
         stacklevel=3,
     )
@@ -114,7 +136,8 @@ def summarise(run_dir: str | Path) -> dict:
     complete = "CRUSHGEN_DONE" in log_text
     if not complete:
         warnings.warn(f"{run_dir}: the run did not finish; results cover the part that ran", stacklevel=2)
-    if not _breaks_agree_with_table(run_dir, breaks, table):
+    lost = lost_spheres(log_text, manifest["grain"]["spheres"])
+    if not _breaks_agree_with_table(run_dir, breaks, table, bonds, lost):
         complete = False
     row = {
         "run_dir": str(run_dir),
@@ -139,6 +162,7 @@ def summarise(run_dir: str | Path) -> dict:
         "sigma": float(peak["F_top"]) / gap0**2,
         "sigma_nominal": float(peak["F_top"]) / d_nominal**2,
         "complete": complete,
+        "lost_spheres": lost,
         "lammps_wall_time": log_value(log_text, "Total wall time:"),
     }
     row.update({f"{k}_peak": _finite_or_none(v) for k, v in at_peak.items()})
