@@ -440,6 +440,7 @@ def main(argv: list[str] | None = None) -> dict:
         q = json.loads(qs.read_text())
         report["step_economy"]["quasi_static_benchmark"] = {
             "mean_ratio": q.get("mean_ratio"), "grains": q.get("grains"), "overrides": q.get("overrides"),
+            "profile": q.get("profile"), "quasi_static_number": q.get("default_quasi_static_number", 0.01),
             "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
                           for g in q.get("per_grain", [])]}
 
@@ -701,8 +702,9 @@ def markdown(r: dict) -> str:
                  "can reach 1.3 when the peak comes at ≈ 7-10 % of the gap (column 'floor' above).")
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
-        L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, {q['overrides']}) found peak "
-              f"forces at the default I = 0.01 a mean {q['mean_ratio']:.2f}× those at a 4× slower platen, which needs "
+        L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, profile {q.get('profile')}, "
+              f"{q['overrides']}) found peak forces at I = {q.get('quasi_static_number', 0.01):g} a mean "
+              f"{q['mean_ratio']:.2f}× those at a 4× slower platen, which needs "
               + ", ".join(f"{g['steps_slow']} instead of {g['steps']}" for g in q["per_grain"])
               + " steps: the step count is set by the quasi-static requirement, not by the stop rule."]
     L.append("")

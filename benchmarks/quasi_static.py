@@ -1,14 +1,22 @@
-"""Quasi-static check: is the peak force insensitive to the default platen speed?
+"""Quasi-static curve: how the peak force depends on the platen speed.
 
-Crushes the same grains (same seeds, so the same spheres and bonds) at the
-default platen speed and at a speed ``--factor`` times slower, and reports the
-per-grain ratio of peak forces and its mean with a 95 % confidence interval.
+Crushes the same grains (same seeds, so the same spheres and bonds) at several
+platen speeds, given as multiples of the configured speed (``--speeds``; by
+default the speed the quasi-static number I sets), and reports for each speed
+the mean peak force, its paired ratio to the slowest speed's (mean over grains
+with a 95 % t interval), the bottom/top platen force ratio at the peak (1 when
+the grain is in equilibrium) and the steps run.  The quasi-static check of the
+core pipeline is the ratio between speed 1 and speed 0.25: the default speed
+passes when the peak force is within 3 % of that of a 4× slower platen.
 Single crushes are chaotic (a 1e-10 m perturbation moves a peak by a few per
-cent), so only the mean over grains is meaningful.
+cent), so only means over grains are meaningful.
 
-    python benchmarks/quasi_static.py --grains 6 --size 9-12 [--set key=value ...]
+    python benchmarks/quasi_static.py --grains 8 --size 9-12 --speeds 2,1,0.5,0.25,0.125 \
+        [--profile NAME] [--set key=value ...]
 
-Writes ``benchmarks/results/quasi_static.json`` and ``.md``.
+A crush already finished in ``--out`` (its ``result.json`` present) is read, not
+rerun, so an interrupted curve resumes.  Writes ``quasi_static.json``, ``.md``
+and ``.png`` to ``--results``.
 """
 
 from __future__ import annotations
@@ -25,17 +33,57 @@ from scipy import stats
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
+from crushgen.layout import RESULT
+from crushgen.postproc.canvas import new_figure, save_png
 from crushgen.runs.launch import run_lammps
 
+#: the check the core pipeline states: default speed against a 4× slower one, within 3 %
+CHECK_SPEEDS, CHECK_TOLERANCE = (1.0, 0.25), 0.03
 
-def _fmt(x) -> str:
-    return "n/a" if x is None else f"{x:.3f}"
+
+def crush(args: tuple[list[str], str | None, str]) -> dict:
+    overrides, profile, out = args
+    run_dir = render(load_config(overrides=overrides, profile=profile), out)
+    done = Path(run_dir) / RESULT
+    if done.exists():
+        row = json.loads(done.read_text())
+        if row.get("complete"):
+            return row
+    return run_lammps(run_dir)
 
 
-def crush(args: tuple[list[str], str]) -> dict:
-    overrides, out = args
-    cfg = load_config(overrides=overrides)
-    return run_lammps(render(cfg, out))
+def paired_ratio(fast: list[dict], slow: list[dict]) -> dict:
+    """Mean per-grain peak-force ratio fast/slow with a 95 % t interval (grains in the same order)."""
+    r = np.array([f["peak_force"] / s["peak_force"] for f, s in zip(fast, slow)])
+    half = stats.t.ppf(0.975, len(r) - 1) * r.std(ddof=1) / np.sqrt(len(r)) if len(r) > 1 else np.nan
+    return {"mean": float(r.mean()), "ci95": [float(r.mean() - half), float(r.mean() + half)], "per_grain": r.tolist()}
+
+
+def _mean(rows: list[dict], key: str) -> float | None:
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else None
+
+
+def _fmt(x, spec: str = ".3f") -> str:
+    return "n/a" if x is None else format(x, spec)
+
+
+def write_figure(curve: list[dict], path: Path, size: str) -> None:
+    fig, (ax_f, ax_b) = new_figure(9.0, 3.8, ncols=2)
+    qs = [c["quasi_static_number"] for c in curve]
+    ratio = [c["ratio_to_slowest"]["mean"] for c in curve]
+    err = np.array([[c["ratio_to_slowest"]["mean"] - c["ratio_to_slowest"]["ci95"][0] for c in curve],
+                    [c["ratio_to_slowest"]["ci95"][1] - c["ratio_to_slowest"]["mean"] for c in curve]])
+    ax_f.errorbar(qs, ratio, yerr=np.nan_to_num(err), marker="o", capsize=3)
+    ax_f.axhspan(1 - CHECK_TOLERANCE, 1 + CHECK_TOLERANCE, color="0.85", label="±3 %")
+    ax_f.set(xscale="log", xlabel="quasi-static number I", ylabel="peak force / slowest speed's",
+             title=f"{size} mm, mean over grains (95 % CI)")
+    ax_f.legend(loc="upper left")
+    ax_b.plot(qs, [c["bottom_top_at_peak"] for c in curve], marker="s")
+    ax_b.axhline(1.0, color="0.5", lw=0.8)
+    ax_b.set(xscale="log", xlabel="quasi-static number I", ylabel="F_bottom / F_top at the peak",
+             title="equilibrium of the grain at its peak")
+    save_png(fig, path)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -43,83 +91,77 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--size", default="9-12")
     ap.add_argument("--grains", type=int, default=6)
     ap.add_argument("--first-seed", type=int, default=1)
-    ap.add_argument("--factor", type=float, default=4.0, help="how many times slower the reference speed is")
+    ap.add_argument("--speeds", default="1,0.25",
+                    help="platen speeds as multiples of the configured one, comma-separated (include 1 and 0.25 for the check)")
+    ap.add_argument("--profile", default=None, help="a calibrated profile (name or TOML file)")
     ap.add_argument("--set", dest="overrides", action="append", default=[])
     ap.add_argument("--out", default="runs/quasi_static")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args(argv)
 
+    speeds = sorted({float(s) for s in a.speeds.split(",")}, reverse=True)
     base = [f'grain.size_class="{a.size}"', *a.overrides]
-    v = load_config(overrides=base).platen_speed()
-    jobs = []
-    for seed in range(a.first_seed, a.first_seed + a.grains):
-        jobs.append(([*base, f"seed={seed}"], a.out))
-        jobs.append(([*base, f"seed={seed}", f"loading.platen_speed={v / a.factor!r}"], a.out))
+    cfg = load_config(overrides=base, profile=a.profile)
+    v = cfg.platen_speed()
+    i0 = cfg.loading.quasi_static_number if cfg.loading.platen_speed is None else None
+    seeds = list(range(a.first_seed, a.first_seed + a.grains))
+    jobs = [([*base, f"seed={seed}", f"loading.platen_speed={v * k!r}"], a.profile, a.out) for k in speeds for seed in seeds]
     t0 = time.time()
+    # slowest first: the longest crushes start early, so the two workers finish together
     with ProcessPoolExecutor(a.workers) as pool:
-        rows = list(pool.map(crush, jobs))
-    fast, slow = rows[0::2], rows[1::2]
-    ratio = np.array([f["peak_force"] / s["peak_force"] for f, s in zip(fast, slow)])
-    half = stats.t.ppf(0.975, len(ratio) - 1) * ratio.std(ddof=1) / np.sqrt(len(ratio)) if len(ratio) > 1 else np.nan
-    f_mean = float(np.mean([r["peak_force"] for r in fast]))
-    s_mean = float(np.mean([r["peak_force"] for r in slow]))
-    report = {
-        "size_class": a.size,
-        "overrides": a.overrides,
-        "speed": v,
-        "slow_speed": v / a.factor,
-        "grains": a.grains,
-        "seeds": list(range(a.first_seed, a.first_seed + a.grains)),
-        "mean_peak_force": f_mean,
-        "mean_peak_force_slow": s_mean,
-        "ratio_of_means": f_mean / s_mean,
-        "mean_ratio": float(ratio.mean()),
-        "mean_ratio_ci95": [float(ratio.mean() - half), float(ratio.mean() + half)],
-        "per_grain": [
-            {
-                "seed": f["seed"],
-                "spheres": f["spheres"],
-                "peak_force": f["peak_force"],
-                "peak_force_slow": s["peak_force"],
-                "steps": f["steps"],
-                "bottom_top_at_peak": f.get("bottom_top_at_peak"),
-                "bottom_top_at_peak_slow": s.get("bottom_top_at_peak"),
-                "steps_slow": s["steps"],
-                "wall_time": f["wall_time"],
-                "wall_time_slow": s["wall_time"],
-                "run_dir": f["run_dir"],
-                "run_dir_slow": s["run_dir"],
-            }
-            for f, s in zip(fast, slow)
-        ],
-        "engine": fast[0]["engine"],
-        "elapsed": time.time() - t0,
-    }
+        rows = list(pool.map(crush, jobs[::-1]))[::-1]
+    by_speed = {k: rows[i * len(seeds):(i + 1) * len(seeds)] for i, k in enumerate(speeds)}
+    slowest = by_speed[speeds[-1]]
+    curve = [{
+        "speed_factor": k,
+        "platen_speed": v * k,
+        "quasi_static_number": None if i0 is None else i0 * k,
+        "mean_peak_force": _mean(by_speed[k], "peak_force"),
+        "ratio_to_slowest": paired_ratio(by_speed[k], slowest),
+        "bottom_top_at_peak": _mean(by_speed[k], "bottom_top_at_peak"),
+        "mean_steps": _mean(by_speed[k], "steps"),
+        "mean_step_at_peak": _mean(by_speed[k], "step_at_peak"),
+        "mean_wall_time": _mean(by_speed[k], "wall_time"),
+        "runs": [{key: r.get(key) for key in ("seed", "spheres", "peak_force", "bottom_top_at_peak", "steps",
+                                              "step_at_peak", "wall_time", "run_dir")} for r in by_speed[k]],
+    } for k in speeds]
+    report = {"size_class": a.size, "profile": a.profile, "overrides": a.overrides, "grains": a.grains, "seeds": seeds,
+              "default_speed": v, "default_quasi_static_number": i0, "curve": curve,
+              "engine": rows[0]["engine"], "elapsed": time.time() - t0}
+    fast, slow = (by_speed.get(k) for k in CHECK_SPEEDS)
+    if fast and slow:  # the keys benchmarks/performance.py reads
+        check = paired_ratio(fast, slow)
+        report.update({"mean_ratio": check["mean"], "mean_ratio_ci95": check["ci95"],
+                       "check_passes": bool(abs(check["mean"] - 1) <= CHECK_TOLERANCE),
+                       "per_grain": [{"seed": f["seed"], "spheres": f["spheres"], "peak_force": f["peak_force"],
+                                      "peak_force_slow": s["peak_force"], "steps": f["steps"], "steps_slow": s["steps"]}
+                                     for f, s in zip(fast, slow)]})
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
     (out / "quasi_static.json").write_text(json.dumps(report, indent=2))
+    write_figure(curve, out / "quasi_static.png", a.size)
+    spheres = sorted({r["spheres"] for r in rows})
     lines = [
-        f"# Quasi-static check ({a.size} mm, {a.grains} grains, seeds {report['seeds'][0]}-{report['seeds'][-1]})",
+        f"# Quasi-static curve ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, {spheres[0]}-{spheres[-1]} spheres)",
         "",
-        f"engine: {report['engine']['version']}; overrides: {a.overrides or 'none'}",
+        f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; default speed {v:.4g} m/s"
+        + (f" (I = {i0:g})" if i0 is not None else "") + f"; {len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time",
         "",
-        "| seed | spheres | F at v (N) | F at v/%g (N) | ratio | steps v | steps v/%g | F_bot/F_top at peak, v | same, v/%g |"
-        % (a.factor, a.factor, a.factor),
-        "|---|---|---|---|---|---|---|---|---|",
+        "| speed × default | I | v (m/s) | mean peak force (N) | ratio to slowest (95 % CI) | F_bot/F_top at peak | steps to peak | steps run |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for g, r in zip(report["per_grain"], ratio):
-        lines.append(
-            f"| {g['seed']} | {g['spheres']} | {g['peak_force']:.1f} | {g['peak_force_slow']:.1f} | {r:.3f} | {g['steps']} "
-            f"| {g['steps_slow']} | {_fmt(g['bottom_top_at_peak'])} | {_fmt(g['bottom_top_at_peak_slow'])} |"
-        )
-    lo, hi = report["mean_ratio_ci95"]
-    lines += [
-        "",
-        f"v = {v} m/s, v/{a.factor:g} = {v / a.factor} m/s (density scale as configured).",
-        f"Mean peak force {f_mean:.1f} N at v and {s_mean:.1f} N at v/{a.factor:g}: ratio of means {f_mean / s_mean:.3f}; "
-        f"mean per-grain ratio {ratio.mean():.3f} (95 % CI {lo:.3f}-{hi:.3f}).",
-    ]
+    for c in curve:
+        lo, hi = c["ratio_to_slowest"]["ci95"]
+        lines.append(f"| {c['speed_factor']:g} | {_fmt(c['quasi_static_number'], '.3g')} | {c['platen_speed']:.4g} "
+                     f"| {c['mean_peak_force']:.1f} | {c['ratio_to_slowest']['mean']:.3f} ({lo:.3f}-{hi:.3f}) "
+                     f"| {_fmt(c['bottom_top_at_peak'])} | {c['mean_step_at_peak']:.0f} | {c['mean_steps']:.0f} |")
+    if "mean_ratio" in report:
+        lo, hi = report["mean_ratio_ci95"]
+        lines += ["", f"Check (default speed against 4× slower): mean per-grain peak-force ratio {report['mean_ratio']:.3f} "
+                      f"(95 % CI {lo:.3f}-{hi:.3f}): {'within' if report['check_passes'] else 'outside'} "
+                      f"±{CHECK_TOLERANCE:.0%}."]
+    lines += ["", "Figure: `quasi_static.png`. Run directories and per-grain values: `quasi_static.json`."]
     (out / "quasi_static.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return report
