@@ -62,8 +62,8 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
             k = (stat, size)
             rows.append({
                 "size_class": size, "statistic": stat, "fitted_on": size in fit_sizes,
-                "gap_before": bp[k] - rp[k], "se_before": float(np.std(br[k] - rr[k], ddof=1)),
-                "gap_after": ap[k] - rp[k], "se_after": float(np.std(ar[k] - rr[k], ddof=1)),
+                "gap_before": bp[k] - rp[k], "se_before": float(np.nanstd(br[k] - rr[k], ddof=1)),
+                "gap_after": ap[k] - rp[k], "se_after": float(np.nanstd(ar[k] - rr[k], ddof=1)),
             })
     table = pd.DataFrame(rows)
     groups = {"fitted": [s for s in sizes if s in fit_sizes], "held out": [s for s in sizes if s not in fit_sizes],

@@ -32,6 +32,9 @@ from .gap import ALPHA, GapMap
 NULL, UNEXPLAINED = "no significant gap", "unexplained"
 CHI2_95 = 3.841458820694124
 GRID = 241
+#: θ may go this far past the outermost measured probe, on the side it was measured; a signature
+#: is a straight line through its probes, and beyond them that line is a guess, not a measurement
+REACH = 1.5
 
 
 @dataclass(frozen=True)
@@ -69,6 +72,10 @@ class Signature:
             i = int(np.searchsorted(t, theta)) - 1
         w = (theta - t[i]) / (t[i + 1] - t[i])  # linear extrapolation of the end segments
         return (1 - w) * values[i] + w * values[i + 1]
+
+    def span(self, bounds: tuple[float, float]) -> tuple[float, float]:
+        """The θ range a fit may use: the effect's bounds within ``REACH`` × the measured probes (and 0)."""
+        return max(bounds[0], REACH * float(self.thetas.min())), min(bounds[1], REACH * float(self.thetas.max()))
 
     def delta(self, theta: float) -> np.ndarray:
         return self._interp(self.deltas, theta)
@@ -115,7 +122,9 @@ def _fit_single(gap, se, sig: Signature, bounds) -> tuple[float, float, tuple[fl
     lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, GRID - 1)]
     res = optimize.minimize_scalar(lambda t: chi2_of(gap, se, [sig], [t]), bounds=(lo, hi), method="bounded")
     theta, best = (float(res.x), float(res.fun)) if res.fun < chi[i] else (float(grid[i]), float(chi[i]))
-    inside = grid[chi <= best + CHI2_95]
+    if not np.isfinite(best):
+        raise ValueError(f"effect {sig.effect!r}: its signature has no finite error (re-measure it with more grains)")
+    inside = np.append(grid[chi <= best + CHI2_95], theta)  # a minimum sharper than the grid keeps θ̂ itself
     return theta, best, (float(inside.min()), float(inside.max()))
 
 
@@ -160,7 +169,7 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     null = Candidate((), (), (), chi0, aicc(chi0, 0, k), float(sps.chi2.sf(chi0, k)), 0.0)
     cands = []
     for n in names:
-        theta, chi, ci = _fit_single(g, se, sigs[n], EFFECTS[n].bounds)
+        theta, chi, ci = _fit_single(g, se, sigs[n], sigs[n].span(EFFECTS[n].bounds))
         cands.append(Candidate((n,), (theta,), (ci,), chi, aicc(chi, 1, k), float(sps.chi2.sf(chi, k - 1)),
                                1 - chi / chi0 if chi0 > 0 else 0.0))
     notes = []
@@ -173,7 +182,7 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     if pairs and k > 3:
         top = [c.effects[0] for c in singles[:top_pairs]]
         for a, b in itertools.combinations(top, 2):
-            theta, chi = _fit_pair(g, se, [sigs[a], sigs[b]], [EFFECTS[a].bounds, EFFECTS[b].bounds])
+            theta, chi = _fit_pair(g, se, [sigs[a], sigs[b]], [sigs[a].span(EFFECTS[a].bounds), sigs[b].span(EFFECTS[b].bounds)])
             cands.append(Candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi, aicc(chi, 2, k),
                                    float(sps.chi2.sf(chi, k - 2)), 1 - chi / chi0))
         both = sorted([c for c in cands if len(c.effects) == 2 and c.p_residual >= ALPHA], key=lambda c: c.aicc)

@@ -58,7 +58,8 @@ def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng
     point_b, point_p = _rows(xb[None, :]), _rows(xp[None, :])
     reps_b, reps_p = _rows(xb[idx]), _rows(xp[idx])
     inflate = np.sqrt(len(common) / (len(common) - 1))  # the bootstrap's small-sample shortfall, as in the gap map
-    return {s: (float(point_p[s][0] - point_b[s][0]), float(np.std(reps_p[s] - reps_b[s], ddof=1)) * inflate)
+    # a resample that drew one grain over and over has no Weibull modulus (m → ∞): leave it out
+    return {s: (float(point_p[s][0] - point_b[s][0]), float(np.nanstd(reps_p[s] - reps_b[s], ddof=1)) * inflate)
             for s in FIT_STATS}
 
 
