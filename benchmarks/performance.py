@@ -435,14 +435,9 @@ def main(argv: list[str] | None = None) -> dict:
                      / r["travel_at_peak"]}
                     for r in scaling],
     }
-    qs = HERE / "results" / "quasi_static.json"
-    if qs.exists():
-        q = json.loads(qs.read_text())
-        report["step_economy"]["quasi_static_benchmark"] = {
-            "mean_ratio": q.get("mean_ratio"), "grains": q.get("grains"), "overrides": q.get("overrides"),
-            "profile": q.get("profile"), "quasi_static_number": q.get("default_quasi_static_number", 0.01),
-            "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
-                          for g in q.get("per_grain", [])]}
+    qs = quasi_static_summary(HERE / "results")
+    if qs:
+        report["step_economy"]["quasi_static_benchmark"] = qs
 
     # 4. parallel split --------------------------------------------------------------------------
     if "parallel" not in skip:
@@ -583,8 +578,23 @@ def crush_dirs(report: dict) -> list[str]:
     return dirs
 
 
+def quasi_static_summary(results: Path) -> dict | None:
+    """What benchmarks/quasi_static.py last found (its own, slower run), for the step-economy section."""
+    qs = results / "quasi_static.json"
+    if not qs.exists():
+        return None
+    q = json.loads(qs.read_text())
+    return {"mean_ratio": q.get("mean_ratio"), "grains": q.get("grains"), "overrides": q.get("overrides"),
+            "profile": q.get("profile"), "quasi_static_number": q.get("default_quasi_static_number", 0.01),
+            "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
+                          for g in q.get("per_grain", [])]}
+
+
 def rewrite(results: Path) -> dict:
     report = json.loads((results / "performance.json").read_text())
+    qs = quasi_static_summary(results)
+    if qs:
+        report["step_economy"]["quasi_static_benchmark"] = qs
     report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
     for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
         gap = json.loads((Path(run["run_dir"]) / "crushgen.json").read_text())["deck"]["gap0"]
@@ -704,9 +714,10 @@ def markdown(r: dict) -> str:
         q = e["quasi_static_benchmark"]
         L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, profile {q.get('profile')}, "
               f"{q['overrides']}) found peak forces at I = {q.get('quasi_static_number', 0.01):g} a mean "
-              f"{q['mean_ratio']:.2f}× those at a 4× slower platen, which needs "
-              + ", ".join(f"{g['steps_slow']} instead of {g['steps']}" for g in q["per_grain"])
-              + " steps: the step count is set by the quasi-static requirement, not by the stop rule."]
+              f"{q['mean_ratio']:.2f}× those at a 4× slower platen, which needs a mean "
+              f"{np.mean([g['steps_slow'] for g in q['per_grain']]):.0f} instead of "
+              f"{np.mean([g['steps'] for g in q['per_grain']]):.0f} steps: the step count is set by the "
+              "quasi-static requirement, not by the stop rule."]
     L.append("")
     if "parallel" in r:
         p = r["parallel"]
