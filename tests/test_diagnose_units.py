@@ -166,6 +166,20 @@ def test_pair_is_tried_when_no_single_effect_suffices():
     assert dict(zip(result.chosen.effects, result.chosen.theta)) == pytest.approx({"cohesion": 1.0, "correlation": 0.7}, abs=0.1)
 
 
+def test_theta_is_not_fitted_on_the_side_no_probe_measured():
+    # cohesion measured only at its first probe, θ = -1 (--probes first); the gap is what θ = +1
+    # would give if the signature were a straight line through 0.  That side was never measured,
+    # so θ must stay within 1.5× the probe on the measured side, and the verdict must not be cohesion.
+    g, keys = gap_with({("ln_sigma0", c): -0.2 for c in SIZES})
+    sigs = known_signatures(keys)
+    sigs = sigs[(sigs["effect"] != "cohesion") | (sigs["theta"] == -1.0)]
+    both_sides = explain(g, known_signatures(keys), effects=["cohesion"])
+    one_side = explain(g, sigs, effects=["cohesion"])
+    assert both_sides.verdict == "cohesion" and both_sides.chosen.theta[0] == pytest.approx(1.0, abs=0.05)
+    (theta,) = one_side.candidates[0].theta
+    assert -1.5 <= theta <= 0.0 and one_side.verdict != "cohesion"
+
+
 # ------------------------------------------------------------------ the command line on the shipped campaign
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-400x35"
