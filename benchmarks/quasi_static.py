@@ -70,18 +70,21 @@ def _fmt(x, spec: str = ".3f") -> str:
 
 def write_figure(curve: list[dict], path: Path, size: str) -> None:
     fig, (ax_f, ax_b) = new_figure(9.0, 3.8, ncols=2)
-    qs = [c["quasi_static_number"] for c in curve]
+    # I is unknown when the configuration fixes the platen speed; then plot against the speed itself
+    by_number = all(c["quasi_static_number"] is not None for c in curve)
+    qs = [c["quasi_static_number"] if by_number else c["platen_speed"] for c in curve]
+    xlabel = "quasi-static number I" if by_number else "platen speed (m/s)"
     ratio = [c["ratio_to_slowest"]["mean"] for c in curve]
     err = np.array([[c["ratio_to_slowest"]["mean"] - c["ratio_to_slowest"]["ci95"][0] for c in curve],
                     [c["ratio_to_slowest"]["ci95"][1] - c["ratio_to_slowest"]["mean"] for c in curve]])
     ax_f.errorbar(qs, ratio, yerr=np.nan_to_num(err), marker="o", capsize=3)
     ax_f.axhspan(1 - CHECK_TOLERANCE, 1 + CHECK_TOLERANCE, color="0.85", label="±3 %")
-    ax_f.set(xscale="log", xlabel="quasi-static number I", ylabel="peak force / slowest speed's",
+    ax_f.set(xscale="log", xlabel=xlabel, ylabel="peak force / slowest speed's",
              title=f"{size} mm, mean over grains (95 % CI)")
     ax_f.legend(loc="upper left")
     ax_b.plot(qs, [c["bottom_top_at_peak"] for c in curve], marker="s")
     ax_b.axhline(1.0, color="0.5", lw=0.8)
-    ax_b.set(xscale="log", xlabel="quasi-static number I", ylabel="F_bottom / F_top at the peak",
+    ax_b.set(xscale="log", xlabel=xlabel, ylabel="F_bottom / F_top at the peak",
              title="equilibrium of the grain at its peak")
     save_png(fig, path)
 

@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.layout import BREAKS, DECK, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest, read_table
+from crushgen.layout import BOND_TABLE, BREAKS, DECK, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest, read_table
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import BREAK_COLUMNS, PLATEN_COLUMNS, TruncatedOutput, read_breaks, read_platen_table
 from crushgen.runs.engine import Engine, find_engine
@@ -169,7 +169,6 @@ def test_empty_break_file_of_a_run_that_broke_bonds_is_not_silent(small_crush, t
     assert caught or part["complete"] is False, f"broken_end = {part['broken_end']} reported silently"
 
 
-
 @pytest.mark.lammps
 def test_bonds_of_a_fragment_that_left_the_box_are_not_a_lost_break_file(small_crush, tmp_path):
     # Knocked-off fragments fly on until they leave the fixed box and LAMMPS deletes them ('lost
@@ -179,28 +178,32 @@ def test_bonds_of_a_fragment_that_left_the_box_are_not_a_lost_break_file(small_c
     run_dir, row = small_crush
     assert row["broken_end"] > 20 and row["complete"] is True
     breaks = read_breaks(run_dir / BREAKS)
-    bonds = pd.read_csv(run_dir / "bonds.csv")
+    bonds = pd.read_csv(run_dir / BOND_TABLE)
     intact = bonds[~bonds.set_index(["id1", "id2"]).index.isin(breaks.set_index(["id1", "id2"]).index)]
     bonded = set(intact["id1"]) | set(intact["id2"])
-    pair = next(i for i, b in breaks.iterrows() if b["id1"] not in bonded and b["id2"] not in bonded)
+    pair = next(b for _, b in breaks.iterrows() if b["id1"] not in bonded and b["id2"] not in bonded)
     lines = (run_dir / BREAKS).read_text().splitlines(keepends=True)
-    for name, kept in (("fragment", [ln for k, ln in enumerate(lines) if k != _line_of(lines, breaks.loc[pair])]),
-                       ("cut", lines[: len(lines) // 2])):
-        copy = damaged_copy(run_dir, tmp_path / name)
-        (copy / BREAKS).write_text("".join(kept))
-        if name == "fragment":
-            log = (copy / LOG).read_text()
-            last = list(re.finditer(r"with (\d+) atoms", log))[-1]
-            fewer = f"with {int(last.group(1)) - 2} atoms"
-            (copy / LOG).write_text(log[: last.start()] + fewer + log[last.end() :])
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            part = summarise(copy)
-        flagged = [w for w in caught if issubclass(w.category, TruncatedOutput)]
-        if name == "fragment":
-            assert part["complete"] is True and part["lost_spheres"] == row["lost_spheres"] + 2 and not flagged
-        else:
-            assert part["complete"] is False and flagged, "a cut break file went unnoticed"
+
+    fragment = damaged_copy(run_dir, tmp_path / "fragment")
+    (fragment / BREAKS).write_text("".join(ln for k, ln in enumerate(lines) if k != _line_of(lines, pair)))
+    log = (fragment / LOG).read_text()
+    last = list(re.finditer(r"with (\d+) atoms", log))[-1]
+    (fragment / LOG).write_text(log[: last.start()] + f"with {int(last.group(1)) - 2} atoms" + log[last.end() :])
+    part, flagged = _summarise_flagged(fragment)
+    assert part["complete"] is True and part["lost_spheres"] == row["lost_spheres"] + 2 and not flagged
+
+    cut = damaged_copy(run_dir, tmp_path / "cut")
+    (cut / BREAKS).write_text("".join(lines[: len(lines) // 2]))
+    part, flagged = _summarise_flagged(cut)
+    assert part["complete"] is False and flagged, "a cut break file went unnoticed"
+
+
+def _summarise_flagged(run_dir: Path) -> tuple[dict, list]:
+    """The result row of ``run_dir`` and the TruncatedOutput warnings summarising it raised."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        part = summarise(run_dir)
+    return part, [w for w in caught if issubclass(w.category, TruncatedOutput)]
 
 
 def _line_of(lines: list[str], record: pd.Series) -> int:
