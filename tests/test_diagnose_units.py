@@ -233,3 +233,19 @@ def test_failure_mode_fractions_enter_the_gap_map_when_both_sides_have_modes():
     assert not any(t.loc[("ln_sigma0", s), "significant"] for s in SIZES)
     without = gap_map(with_modes(0.8, 1), weibull_grains({s: 30e6 for s in SIZES}, 3.0, 40, 2), n_boot=200, modes=True)
     assert "mode_I" not in set(without.table["statistic"])  # one side without modes: not compared
+
+
+def test_benchmark_cases_lie_on_the_measured_side_of_each_effect():
+    from crushgen.diagnose.benchmark import BenchmarkPlan, plan_cases
+
+    cases = plan_cases(BenchmarkPlan(sizes=["6-9", "18-21"], cases=400, probes="first", p_null=0, p_outside=0))
+    thetas = {}
+    for case in cases:
+        effect = EFFECTS[case["truth"]]
+        first = effect.probes[0]
+        assert np.sign(case["theta"]) == np.sign(first), case  # a cheap-side probe was all that was measured
+        assert effect.bounds[0] <= case["theta"] <= effect.bounds[1]
+        thetas.setdefault(effect.name, []).append(case["theta"] / first)
+    shares = np.concatenate(list(thetas.values()))
+    assert shares.min() < 0.5 and shares.max() > 1.2  # weak and strong cases, for a power curve
+    assert set(thetas) == set(EFFECTS)

@@ -22,7 +22,7 @@ import pandas as pd
 from ..runs.sweep import SweepSpec, read_results, run_sweep
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
-from .explain import NULL, UNEXPLAINED, explain
+from .explain import NULL, REACH, UNEXPLAINED, explain
 from .gap import gap_map
 from .report import markdown_table
 from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
@@ -31,6 +31,8 @@ OUTSIDE = "outside"
 LAB_COLUMNS = ["size_class", "sigma_mpa"]
 #: the out-of-library cause: this share of the grains is of a rock this much weaker
 MIXTURE_SHARE, MIXTURE_FACTOR = 0.3, 0.45
+#: a case's θ as a share of a measured probe: weak cases up to the reach of the fit (explain.REACH)
+THETA_SHARE = (0.25, REACH)
 
 
 @dataclass
@@ -66,8 +68,11 @@ def plan_cases(plan: BenchmarkPlan) -> list[dict]:
             case["truth"] = OUTSIDE
         else:
             effect = EFFECTS[names[int(rng.integers(len(names)))]]
-            probe = float(rng.choice(effect.probes))  # a side of the effect that was probed
-            case.update(truth=effect.name, effect=effect.name, theta=probe * float(rng.uniform(0.5, 1.0)))
+            # a side of the effect the signatures measured, from weak to the fit's reach, so that
+            # accuracy can be read against the strength of the effect (a power curve)
+            probe = float(rng.choice(effect.measured_probes(plan.probes)))
+            theta = float(np.clip(probe * rng.uniform(*THETA_SHARE), *effect.bounds))
+            case.update(truth=effect.name, effect=effect.name, theta=theta)
         cases.append(case)
     return cases
 

@@ -81,11 +81,9 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     baseline = read_results(baseline_dir)
     baseline = baseline[baseline["grain_index"] < grains]
     rng = np.random.default_rng(seed)
-    if probes not in ("all", "first"):
-        raise ValueError(f"probes={probes!r}; valid: all, first")
     rows = []
     for effect in effects:
-        for theta in effect.probes if probes == "all" else effect.probes[:1]:
+        for theta in effect.measured_probes(probes):
             sweep_dir = root / "probes" / f"{effect.name}@{theta:g}"
             probe = run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
             for size in spec.sizes:

@@ -36,6 +36,12 @@ class Effect:
             raise ValueError(f"effect {self.name}: θ = {theta:g} outside its range {lo:g} to {hi:g} {self.unit}")
         return [] if theta == 0 else self.overrides(theta, base)
 
+    def measured_probes(self, probes: str = "all") -> tuple[float, ...]:
+        """The probes a signature measures: ``"all"``, or ``"first"`` only (the cheaper side)."""
+        if probes not in ("all", "first"):
+            raise ValueError(f"probes={probes!r}; valid: all, first")
+        return self.probes if probes == "all" else self.probes[:1]
+
 
 EFFECTS: dict[str, Effect] = {}
 
