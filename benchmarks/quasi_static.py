@@ -5,9 +5,12 @@ platen speeds, given as multiples of the configured speed (``--speeds``; by
 default the speed the quasi-static number I sets), and reports for each speed
 the mean peak force, its paired ratio to the slowest speed's (mean over grains
 with a 95 % t interval), the bottom/top platen force ratio at the peak (1 when
-the grain is in equilibrium) and the steps run.  The quasi-static check of the
-core pipeline is the ratio between speed 1 and speed 0.25: the default speed
-passes when the peak force is within 3 % of that of a 4× slower platen.
+the grain is in equilibrium) and the steps run.  The peak force is crushgen's
+measure, the support's (``LOAD_CELL``); the moving platen's peak is reported
+beside it, as it also carries a drag that grows with speed.  The quasi-static
+check of the core pipeline is the ratio between speed 1 and speed 0.25: the
+default speed passes when the peak force is within 3 % of that of a 4× slower
+platen.
 Single crushes are chaotic (a 1e-10 m perturbation moves a peak by a few per
 cent), so only means over grains are meaningful.
 
@@ -15,7 +18,8 @@ cent), so only means over grains are meaningful.
         [--profile NAME] [--set key=value ...]
 
 A crush already finished in ``--out`` (its ``result.json`` present) is read, not
-rerun, so an interrupted curve resumes.  Writes ``quasi_static.json``, ``.md``
+rerun (re-summarised if an older crushgen summarised it), so an interrupted
+curve resumes.  Writes ``quasi_static.json``, ``.md``
 and ``.png`` to ``--results``.
 """
 
@@ -33,9 +37,8 @@ from scipy import stats
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.layout import RESULT
 from crushgen.postproc.canvas import new_figure, save_png
-from crushgen.runs.launch import run_lammps
+from crushgen.runs.launch import read_result, run_lammps
 
 #: the check the core pipeline states: default speed against a 4× slower one, within 3 %
 CHECK_SPEEDS, CHECK_TOLERANCE = (1.0, 0.25), 0.03
@@ -44,17 +47,13 @@ CHECK_SPEEDS, CHECK_TOLERANCE = (1.0, 0.25), 0.03
 def crush(args: tuple[list[str], str | None, str]) -> dict:
     overrides, profile, out = args
     run_dir = render(load_config(overrides=overrides, profile=profile), out)
-    done = Path(run_dir) / RESULT
-    if done.exists():
-        row = json.loads(done.read_text())
-        if row.get("complete"):
-            return row
-    return run_lammps(run_dir)
+    row = read_result(run_dir)
+    return row if row is not None and row.get("complete") else run_lammps(run_dir)
 
 
-def paired_ratio(fast: list[dict], slow: list[dict]) -> dict:
-    """Mean per-grain peak-force ratio fast/slow with a 95 % t interval (grains in the same order)."""
-    r = np.array([f["peak_force"] / s["peak_force"] for f, s in zip(fast, slow)])
+def paired_ratio(fast: list[dict], slow: list[dict], key: str = "peak_force") -> dict:
+    """Mean per-grain ratio of ``key`` fast/slow with a 95 % t interval (grains in the same order)."""
+    r = np.array([f[key] / s[key] for f, s in zip(fast, slow)])
     half = stats.t.ppf(0.975, len(r) - 1) * r.std(ddof=1) / np.sqrt(len(r)) if len(r) > 1 else np.nan
     return {"mean": float(r.mean()), "ci95": [float(r.mean() - half), float(r.mean() + half)], "per_grain": r.tolist()}
 
@@ -74,10 +73,12 @@ def write_figure(curve: list[dict], path: Path, size: str) -> None:
     by_number = all(c["quasi_static_number"] is not None for c in curve)
     qs = [c["quasi_static_number"] if by_number else c["platen_speed"] for c in curve]
     xlabel = "quasi-static number I" if by_number else "platen speed (m/s)"
-    ratio = [c["ratio_to_slowest"]["mean"] for c in curve]
-    err = np.array([[c["ratio_to_slowest"]["mean"] - c["ratio_to_slowest"]["ci95"][0] for c in curve],
-                    [c["ratio_to_slowest"]["ci95"][1] - c["ratio_to_slowest"]["mean"] for c in curve]])
-    ax_f.errorbar(qs, ratio, yerr=np.nan_to_num(err), marker="o", capsize=3)
+    for key, label in (("ratio_to_slowest", "support (crushgen's measure)"),
+                       ("ratio_to_slowest_top", "moving platen")):
+        ratio = [c[key]["mean"] for c in curve]
+        err = np.array([[c[key]["mean"] - c[key]["ci95"][0] for c in curve],
+                        [c[key]["ci95"][1] - c[key]["mean"] for c in curve]])
+        ax_f.errorbar(qs, ratio, yerr=np.nan_to_num(err), marker="o", capsize=3, label=label)
     ax_f.axhspan(1 - CHECK_TOLERANCE, 1 + CHECK_TOLERANCE, color="0.85", label="±3 %")
     ax_f.set(xscale="log", xlabel=xlabel, ylabel="peak force / slowest speed's",
              title=f"{size} mm, mean over grains (95 % CI)")
@@ -121,12 +122,14 @@ def main(argv: list[str] | None = None) -> dict:
         "platen_speed": v * k,
         "quasi_static_number": None if i0 is None else i0 * k,
         "mean_peak_force": _mean(by_speed[k], "peak_force"),
+        "mean_peak_force_top": _mean(by_speed[k], "peak_force_top"),
         "ratio_to_slowest": paired_ratio(by_speed[k], slowest),
+        "ratio_to_slowest_top": paired_ratio(by_speed[k], slowest, "peak_force_top"),
         "bottom_top_at_peak": _mean(by_speed[k], "bottom_top_at_peak"),
         "mean_steps": _mean(by_speed[k], "steps"),
         "mean_step_at_peak": _mean(by_speed[k], "step_at_peak"),
         "mean_wall_time": _mean(by_speed[k], "wall_time"),
-        "runs": [{key: r.get(key) for key in ("seed", "spheres", "peak_force", "bottom_top_at_peak", "steps",
+        "runs": [{key: r.get(key) for key in ("seed", "spheres", "peak_force", "peak_force_top", "bottom_top_at_peak", "steps",
                                               "step_at_peak", "wall_time", "run_dir")} for r in by_speed[k]],
     } for k in speeds]
     report = {"size_class": a.size, "profile": a.profile, "overrides": a.overrides, "grains": a.grains, "seeds": seeds,
@@ -134,8 +137,9 @@ def main(argv: list[str] | None = None) -> dict:
               "engine": rows[0]["engine"], "elapsed": time.time() - t0}
     fast, slow = (by_speed.get(k) for k in CHECK_SPEEDS)
     if fast and slow:  # the keys benchmarks/performance.py reads
-        check = paired_ratio(fast, slow)
+        check, top = paired_ratio(fast, slow), paired_ratio(fast, slow, "peak_force_top")
         report.update({"mean_ratio": check["mean"], "mean_ratio_ci95": check["ci95"],
+                       "mean_ratio_top": top["mean"], "mean_ratio_top_ci95": top["ci95"],
                        "check_passes": bool(abs(check["mean"] - 1) <= CHECK_TOLERANCE),
                        "per_grain": [{"seed": f["seed"], "spheres": f["spheres"], "peak_force": f["peak_force"],
                                       "peak_force_slow": s["peak_force"], "steps": f["steps"], "steps_slow": s["steps"]}
@@ -151,19 +155,23 @@ def main(argv: list[str] | None = None) -> dict:
         f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; default speed {v:.4g} m/s"
         + (f" (I = {i0:g})" if i0 is not None else "") + f"; {len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time",
         "",
-        "| speed × default | I | v (m/s) | mean peak force (N) | ratio to slowest (95 % CI) | F_bot/F_top at peak | steps to peak | steps run |",
-        "|---|---|---|---|---|---|---|---|",
+        "| speed × default | I | v (m/s) | support peak F (N) | ratio to slowest (95 % CI) "
+        "| moving-platen peak (N) | ratio to slowest (95 % CI) | F_bot/F_top at peak | steps to peak | steps run |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
+
+    def ratio(r: dict) -> str:
+        return f"{r['mean']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f})"
+
     for c in curve:
-        lo, hi = c["ratio_to_slowest"]["ci95"]
         lines.append(f"| {c['speed_factor']:g} | {_fmt(c['quasi_static_number'], '.3g')} | {c['platen_speed']:.4g} "
-                     f"| {c['mean_peak_force']:.1f} | {c['ratio_to_slowest']['mean']:.3f} ({lo:.3f}-{hi:.3f}) "
+                     f"| {c['mean_peak_force']:.1f} | {ratio(c['ratio_to_slowest'])} "
+                     f"| {c['mean_peak_force_top']:.1f} | {ratio(c['ratio_to_slowest_top'])} "
                      f"| {_fmt(c['bottom_top_at_peak'])} | {c['mean_step_at_peak']:.0f} | {c['mean_steps']:.0f} |")
     if "mean_ratio" in report:
-        lo, hi = report["mean_ratio_ci95"]
-        lines += ["", f"Check (default speed against 4× slower): mean per-grain peak-force ratio {report['mean_ratio']:.3f} "
-                      f"(95 % CI {lo:.3f}-{hi:.3f}): {'within' if report['check_passes'] else 'outside'} "
-                      f"±{CHECK_TOLERANCE:.0%}."]
+        lines += ["", f"Check (default speed against 4× slower), support peak force, the measure: mean per-grain "
+                      f"ratio {ratio(check)}: {'within' if report['check_passes'] else 'outside'} ±{CHECK_TOLERANCE:.0%}. "
+                      f"The moving platen's peak: {ratio(top)}."]
     lines += ["", "Figure: `quasi_static.png`. Run directories and per-grain values: `quasi_static.json`."]
     (out / "quasi_static.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))

@@ -13,6 +13,7 @@ import pytest
 from crushgen.generator.deck import render
 from crushgen.layout import BREAKS, DECK, PLATEN_TABLE, RESULT
 from crushgen.postproc.crush import bond_breaks, force_displacement
+from crushgen.postproc.tables import LOAD_CELL, PLATEN_COLUMNS
 from crushgen.runs.launch import LammpsError, run_lammps
 
 from .conftest import small_config
@@ -23,23 +24,32 @@ pytestmark = pytest.mark.lammps
 def test_force_rises_to_a_peak_then_drops(small_crush):
     run_dir, row = small_crush
     t = force_displacement(run_dir)
-    i = int(t.F_top.to_numpy().argmax())
+    force = t[LOAD_CELL]
+    i = int(force.to_numpy().argmax())
     assert row["peak_force"] > 100.0  # newtons: a real load, not noise
     assert 0 < i < len(t) - 1
     # loading before the peak: the force at a quarter of the peak travel is well below the peak
-    assert t.F_top.iloc[: max(1, i // 4)].max() < 0.8 * row["peak_force"]
+    assert force.iloc[: max(1, i // 4)].max() < 0.8 * row["peak_force"]
     # and it has dropped well below the peak when the stop rule ended the run
-    assert t.F_top.iloc[-5:].max() < 0.6 * row["peak_force"]
+    assert force.iloc[-5:].max() < 0.6 * row["peak_force"]
     assert row["complete"]
-    # the bottom platen carries the load too (near quasi-static)
-    assert row["peak_force_bottom"] > 0.6 * row["peak_force"]
+    # the support carries most of the load the moving platen applies (near quasi-static); the moving
+    # platen's peak is the higher, as it also pushes the drag
+    assert 0.6 * row["peak_force_top"] < row["peak_force"] <= row["peak_force_top"]
+    # the deck's stop rule watches the moving platen and runs on for stop_travel past its peak: the
+    # support's peak must fall inside that window, or a run could end before it
+    stop_travel = json.loads((run_dir / "crushgen.json").read_text())["deck"]["stop_travel"]
+    top_peak_travel = t.travel.iloc[int(t.F_top.to_numpy().argmax())]
+    assert t.travel.iloc[i] < top_peak_travel + stop_travel
 
 
 def test_parsed_peak_equals_raw_table_maximum(small_crush):
     run_dir, row = small_crush
     raw = np.loadtxt(run_dir / PLATEN_TABLE, skiprows=1)
-    assert row["peak_force"] == raw[:, 4].max()
-    assert row["sigma"] == pytest.approx(raw[:, 4].max() / raw[0, 3] ** 2, rel=1e-6)
+    support, top = raw[:, PLATEN_COLUMNS.index(LOAD_CELL)], raw[:, PLATEN_COLUMNS.index("F_top")]
+    assert row["peak_force"] == support.max()
+    assert row["peak_force_top"] == top.max()
+    assert row["sigma"] == pytest.approx(support.max() / raw[0, 3] ** 2, rel=1e-6)
 
 
 def test_bonds_break_and_their_count_grows(small_crush):

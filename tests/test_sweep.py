@@ -69,6 +69,42 @@ def test_changed_definition_is_refused(finished_sweep):
         run_sweep(root, tiny_spec(grains=3), workers=1)
 
 
+def _as_summary_version_1(root: Path) -> None:
+    """Make a sweep look as crushgen wrote it before the support became the load cell."""
+    table = read_table(root / RESULTS).drop(columns=["summary_version"])
+    table["peak_force"] = table.pop("peak_force_top")
+    table.to_parquet(root / RESULTS, index=False)
+    for path in (root / "runs").glob("*/result.json"):
+        row = json.loads(path.read_text())
+        row.pop("summary_version")
+        row["peak_force"] = row.pop("peak_force_top")
+        path.write_text(json.dumps(row))
+
+
+def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_sweep, tmp_path):
+    import shutil
+
+    from crushgen.postproc.crush import SUMMARY_VERSION, force_displacement
+    from crushgen.postproc.tables import LOAD_CELL
+
+    root = tmp_path / "moved"  # a copied sweep: its rows still name the old run directories
+    shutil.copytree(finished_sweep[0], root)
+    _as_summary_version_1(root)
+    logs = {p: p.stat().st_mtime_ns for p in (root / "runs").glob("*/log.lammps")}
+    table = run_sweep(root, tiny_spec(), workers=1)
+    assert {p: p.stat().st_mtime_ns for p in logs} == logs  # re-summarised, not crushed again
+    assert (table["summary_version"] == SUMMARY_VERSION).all()
+    for row in table.itertuples():
+        support = force_displacement(root / "runs" / Path(row.run_dir).name)[LOAD_CELL]
+        assert row.peak_force == support.max() < row.peak_force_top
+    assert read_results(root)["peak_force"].tolist() == table["peak_force"].tolist()
+    # an old row whose run directory holds nothing to re-summarise is refused, not kept
+    _as_summary_version_1(root)
+    next((root / "runs").glob("*/result.json")).unlink()
+    with pytest.raises(ConfigError, match="summary version 1, now 2.*no result to re-summarise"):
+        run_sweep(root, tiny_spec(), workers=1)
+
+
 def test_second_sweep_on_the_same_directory_is_refused(tmp_path):
     with sweep_lock(tmp_path):
         with pytest.raises(SweepLocked, match="another sweep is running"):

@@ -1,7 +1,8 @@
 """From a run directory's raw output to the measured quantities of one crush.
 
-* peak force F: the largest top-platen force in the platen table (what a load
-  cell under the top platen records);
+* peak force F: the largest force on the fixed (bottom) platen, the load the
+  grain transmits to its support (``tables.LOAD_CELL``: the moving platen's
+  force also carries a rate-dependent drag; its peak is ``peak_force_top``);
 * crushing strength σ = F/d² (the study's Eq. 14), with d the platen gap at
   first contact (``sigma``) and, for comparison, with the nominal sieve size
   (``sigma_nominal``);
@@ -24,7 +25,23 @@ import numpy as np
 import pandas as pd
 
 from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
-from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
+from .tables import LOAD_CELL, TruncatedOutput, log_value, read_breaks, read_platen_table
+
+#: how a result row was summarised; a sweep re-summarises rows of another version from their run
+#: directories.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
+SUMMARY_VERSION = 2
+PEAK_FORCE_MEANING = {1: "the peak force on the moving (top) platen",
+                      2: "the peak force on the support (fixed bottom platen)"}
+
+
+def summary_version(results: pd.DataFrame) -> int:
+    """The summary version of a results table (1 for tables written before the column existed)."""
+    if "summary_version" not in results.columns or results["summary_version"].isna().all():
+        return 1
+    versions = set(results["summary_version"].dropna().astype(int))
+    if len(versions) > 1:
+        raise ValueError(f"results mix summary versions {sorted(versions)}: re-summarise them (crushgen sweep resumes)")
+    return versions.pop()
 
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
@@ -125,7 +142,7 @@ def summarise(run_dir: str | Path) -> dict:
         raise ValueError(f"{run_dir}: the platen table has no rows")
     bonds = pd.read_csv(run_dir / BOND_TABLE)
     breaks = bond_breaks(run_dir, manifest)
-    i_peak = int(table["F_top"].to_numpy().argmax())
+    i_peak = int(table[LOAD_CELL].to_numpy().argmax())
     peak = table.iloc[i_peak]
     threshold = manifest["weak_strong_threshold"]
     at_peak = damage_ratios(breaks[breaks["step"] <= peak["step"]], bonds, threshold)
@@ -150,17 +167,18 @@ def summarise(run_dir: str | Path) -> dict:
         "bonds": manifest["grain"]["bonds"],
         "porosity": manifest["grain"]["porosity"],
         "coordination": manifest["grain"]["coordination"],
-        "peak_force": float(peak["F_top"]),
-        "peak_force_bottom": float(table["F_bottom"].max()),
-        # quasi-static indicator: the bottom platen carries the load the top one applies
+        "summary_version": SUMMARY_VERSION,
+        "peak_force": float(peak[LOAD_CELL]),
+        "peak_force_top": float(table["F_top"].max()),
+        # quasi-static indicator: the support carries the load the moving platen applies
         "bottom_top_at_peak": float(peak["F_bottom"] / peak["F_top"]) if peak["F_top"] > 0 else None,
         "ke_at_peak": float(peak["ke"]),
         "travel_at_peak": float(peak["travel"]),
         "step_at_peak": int(peak["step"]),
         "steps": int(table["step"].iloc[-1]),
         "final_travel": float(table["travel"].iloc[-1]),
-        "sigma": float(peak["F_top"]) / gap0**2,
-        "sigma_nominal": float(peak["F_top"]) / d_nominal**2,
+        "sigma": float(peak[LOAD_CELL]) / gap0**2,
+        "sigma_nominal": float(peak[LOAD_CELL]) / d_nominal**2,
         "complete": complete,
         "lost_spheres": lost,
         "lammps_wall_time": log_value(log_text, "Total wall time:"),

@@ -44,6 +44,7 @@ import pandas as pd
 from ..layout import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, MANIFEST, SPHERES, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
+from .tables import LOAD_CELL
 
 #: Coordinate column triples a dump may carry, in the order they are preferred.
 COORDINATES = {
@@ -499,14 +500,14 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
         return info
     manifest = read_manifest(target)
     platen = force_displacement(target)
-    peak = platen.iloc[int(platen["F_top"].to_numpy().argmax())]
+    peak = platen.iloc[int(platen[LOAD_CELL].to_numpy().argmax())]
     dump = target / ATOM_DUMP
     info = {
         "source": str(target),
         "units": "SI (m, s, N, kg)",
         "spheres": int(manifest["grain"]["spheres"]),
         "bonds": int(manifest["grain"]["bonds"]),
-        "peak": {"force": float(peak["F_top"]), "step": int(peak["step"]), "travel": float(peak["travel"])},
+        "peak": {"force": float(peak[LOAD_CELL]), "step": int(peak["step"]), "travel": float(peak["travel"])},
         "end_fragments": _plain_dict(fragment_summary(fragments_at(target))),
         **_dump_info(dump if dump.exists() else None),
     }

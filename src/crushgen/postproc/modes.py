@@ -40,6 +40,7 @@ import numpy as np
 
 from .crush import force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
+from .tables import LOAD_CELL
 
 MODES = ("I", "II", "III")
 
@@ -285,7 +286,7 @@ def _fragment_step(table, criteria: ModeCriteria) -> int | None:
     """Step whose fragments are judged (None: the end of the run)."""
     if criteria.failure_level is None:
         return None
-    force = table["F_top"].to_numpy()
+    force = table[LOAD_CELL].to_numpy()
     i_peak = int(force.argmax())
     below = np.flatnonzero(force[i_peak:] < criteria.failure_level * force[i_peak])
     return int(table["step"].iloc[i_peak + below[0]]) if below.size else None
@@ -310,7 +311,7 @@ def classify_run(run_dir: str | Path, criteria: ModeCriteria | None = None) -> t
     """
     c = criteria or ModeCriteria()
     table = force_displacement(run_dir)
-    features = curve_features(table["travel"], table["F_top"], c)
+    features = curve_features(table["travel"], table[LOAD_CELL], c)
     step = _fragment_step(table, c)
     features.update(fragment_summary(fragments_at(run_dir, step), c.min_spheres, c.min_mass))
     features["fragment_step"] = step

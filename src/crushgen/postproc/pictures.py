@@ -9,7 +9,7 @@ backend untouched). Lengths are shown in mm, forces in N.
   its own colour by mass rank, debris grey; bonds broken so far as segments
   between sphere centres, red for weak bonds (strength below the manifest's
   ``weak_strong_threshold`` Φ), black for strong; the platens as grey lines.
-* :func:`curve_picture`: top-platen force against platen travel, the peak,
+* :func:`curve_picture`: support (and moving-platen) force against platen travel, the peak,
   the cumulative broken weak and strong bonds on a twin axis, one tick per
   break along the bottom and the dump frames along the top.
 """
@@ -30,6 +30,7 @@ from ..layout import ATOM_DUMP, BOND_TABLE, SPHERES, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
+from .tables import LOAD_CELL
 
 WEAK, STRONG = "#d62728", "#111111"
 #: Light fragment colours, so the weak/strong segments stay readable on top.
@@ -63,7 +64,7 @@ class _Run:
 
     @property
     def peak_step(self) -> int:
-        return int(self.platen["step"].iloc[int(self.platen["F_top"].to_numpy().argmax())])
+        return int(self.platen["step"].iloc[int(self.platen[LOAD_CELL].to_numpy().argmax())])
 
     def broken(self, step: int) -> np.ndarray:
         return self.bonds["bond"].isin(self.breaks.loc[self.breaks["step"] <= step, "bond"]).to_numpy()
@@ -191,11 +192,12 @@ def curve_picture(run_dir: str | Path, path: str | Path) -> Path:
     t = run.platen
     fig = Figure(figsize=(9, 5.2), layout="constrained")
     ax = fig.subplots()
-    ax.plot(t["travel"] * MM, t["F_top"], color="#1f4e79", linewidth=1.2, label="top platen force")
-    i = int(t["F_top"].to_numpy().argmax())
-    ax.plot(t["travel"].iloc[i] * MM, t["F_top"].iloc[i], "*", color="#1f4e79", markersize=12)
+    ax.plot(t["travel"] * MM, t["F_top"], color="#9db4c9", linewidth=0.8, label="moving (top) platen force")
+    ax.plot(t["travel"] * MM, t[LOAD_CELL], color="#1f4e79", linewidth=1.2, label="support (bottom) force")
+    i = int(t[LOAD_CELL].to_numpy().argmax())
+    ax.plot(t["travel"].iloc[i] * MM, t[LOAD_CELL].iloc[i], "*", color="#1f4e79", markersize=12)
     ax.annotate(
-        f"peak {t['F_top'].iloc[i]:.0f} N", (t["travel"].iloc[i] * MM, t["F_top"].iloc[i]),
+        f"peak {t[LOAD_CELL].iloc[i]:.0f} N", (t["travel"].iloc[i] * MM, t[LOAD_CELL].iloc[i]),
         xytext=(8, -4), textcoords="offset points", fontsize=9, va="top",
     )
     ax.set_xlabel("platen travel (mm)")

@@ -41,8 +41,9 @@ from ..config import SIZE_CLASSES
 from ..layout import read_table, write_text_atomic
 from ..studies import load_study, weibull_table
 from .canvas import new_figure, save_png
-from .crush import force_displacement
+from .crush import PEAK_FORCE_MEANING, force_displacement, summary_version
 from .modes import MODES, classify_run
+from .tables import LOAD_CELL
 from .weibull import MIN_STRENGTHS, DroppedValues, MPA, class_table, eq23_fit, size_effect, survival_probability
 
 #: File names of the sweep layout (duplicated from crushgen.runs.sweep: postproc must not import it).
@@ -434,7 +435,8 @@ def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
         f"Crushes: {len(data.results)} finished ({RESULTS}), {len(data.failures)} failed ({FAILURES}).",
         f"Every per-grain value is a row of `{RESULTS}` (read it with pandas); the failure modes this report "
         f"derived are in `{GRAINS_CSV}` with each grain's digest and run directory.",
-        "Crushing strength σ = F/d², F the peak top-platen force, d the platen gap at first contact "
+        f"Crushing strength σ = F/d², F {PEAK_FORCE_MEANING[summary_version(data.results)]} "
+        f"(summary version {summary_version(data.results)}), d the platen gap at first contact "
         "(column `sigma`); σ with the nominal sieve size is column `sigma_nominal`.",
     ]
     header = ["class (mm)", "results rows", "failures", "grain seeds (min – max)", "grain index",
@@ -806,7 +808,7 @@ def _plot_curve(ax, row: pd.Series) -> None:
     except (OSError, ValueError) as exc:
         _empty_note(ax, f"curve unreadable: {exc}")
         return
-    ax.plot(curve["travel"] * 1e3, curve["F_top"] / 1e3, "-", color=MODE_COLOURS[row["mode"]],
+    ax.plot(curve["travel"] * 1e3, curve[LOAD_CELL] / 1e3, "-", color=MODE_COLOURS[row["mode"]],
             label=f"{row['size_class']} mm, seed {row['seed']}")
     ax.legend(fontsize="x-small", loc="upper left")
 
@@ -821,7 +823,7 @@ def plot_force(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
             _empty_note(ax, f"no crush classified as Mode {mode}")
         ax.set_title(f"Mode {mode}")
         ax.set_xlabel("platen travel (mm)")
-        ax.set_ylabel("top-platen force F (kN)")
+        ax.set_ylabel("support (bottom-platen) force F (kN)")
         ax.grid(alpha=0.3)
     save_png(fig, path)
 

@@ -22,7 +22,7 @@ from pathlib import Path
 
 from ..config import RunConfig
 from ..layout import ATOM_DUMP, BOND_DUMP, BREAKS, DECK, LOG, PLATEN_TABLE, RESULT, SCREEN, read_manifest
-from ..postproc.crush import summarise
+from ..postproc.crush import SUMMARY_VERSION, summarise
 from ..postproc.tables import TruncatedOutput
 from .engine import Engine, find_engine, mpiexec
 
@@ -134,12 +134,36 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 
 def _read_result(path: Path) -> dict | None:
-    """A finished run's summary; None (with a warning) if the file is damaged, so the run is redone."""
+    """A finished run's summary; None (with a warning) if the file is damaged, so the run is redone.
+
+    A summary written by an older post-processing (another ``SUMMARY_VERSION``) is re-made from the
+    run's own output files, keeping its wall time and engine, so that tables never mix two measures.
+    """
     try:
-        return json.loads(path.read_text())
+        done = json.loads(path.read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         warnings.warn(f"{path}: unreadable result ({exc}); running the crush again", stacklevel=3)
         return None
+    if done.get("summary_version") != SUMMARY_VERSION:
+        done = {**summarise(path.parent), **{k: done[k] for k in ("wall_time", "engine") if k in done}}
+        _write_result(path, done)
+    return done
+
+
+def read_result(run_dir: str | Path) -> dict | None:
+    """The summary of a finished run (None: not finished or damaged), in the current summary version."""
+    path = Path(run_dir) / RESULT
+    return _read_result(path) if path.exists() else None
+
+
+def _write_result(path: Path, summary: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    try:
+        tmp.write_text(json.dumps(summary, indent=2))
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)  # never a partial result.json
+        raise
 
 
 def run_lammps(
@@ -221,11 +245,5 @@ def run_lammps(
         )
     summary["wall_time"] = wall
     summary["engine"] = {**engine.describe(), "ranks": ranks}
-    tmp = result_path.with_suffix(".tmp")
-    try:
-        tmp.write_text(json.dumps(summary, indent=2))
-        os.replace(tmp, result_path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # never a partial result.json
-        raise
+    _write_result(result_path, summary)
     return summary

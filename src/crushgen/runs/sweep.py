@@ -21,6 +21,7 @@ import fcntl
 import json
 import os
 import time
+import warnings
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -30,7 +31,9 @@ import numpy as np
 import pandas as pd
 
 from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_config
-from ..layout import RESULT, read_table
+from ..layout import read_table
+from ..postproc.crush import SUMMARY_VERSION
+from .launch import read_result
 
 RESULTS = "results.parquet"
 FAILURES = "failures.parquet"
@@ -166,13 +169,30 @@ def crush_task(config_json: str, runs_root: str) -> dict:
 def _finished_row(runs_root: Path, cfg: CrushConfig) -> dict | None:
     from ..generator.deck import run_dir_name
 
-    path = runs_root / run_dir_name(cfg) / RESULT
-    if path.exists():
-        try:
-            return _flatten(json.loads(path.read_text()))
-        except json.JSONDecodeError:
-            return None
-    return None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # a damaged result.json: the crush is simply run again
+        done = read_result(runs_root / run_dir_name(cfg))
+    return _flatten(done) if done is not None else None
+
+
+def _current_rows(root: Path, rows: list[dict]) -> tuple[list[dict], bool]:
+    """``rows`` in the current summary version, re-summarised from their run directories where older."""
+    fresh, changed = [], False
+    for row in rows:
+        if row.get("summary_version") == SUMMARY_VERSION:
+            fresh.append(row)
+            continue
+        run_dir = root / "runs" / Path(row["run_dir"]).name  # the sweep may have been moved
+        done = read_result(run_dir)
+        if done is None:
+            raise ConfigError(
+                f"{root / RESULTS}: the row of {run_dir.name} was summarised by an older crushgen (summary "
+                f"version {row.get('summary_version', 1)}, now {SUMMARY_VERSION}) and {run_dir} holds no "
+                "result to re-summarise; re-run the sweep into another --out"
+            )
+        fresh.append({**_flatten(done), "grain_index": row["grain_index"]})
+        changed = True
+    return fresh, changed
 
 
 def make_client(workers: int, scheduler: str | None = None, slurm: dict | None = None):
@@ -247,7 +267,7 @@ def run_sweep(
         table = read_results(root)
         if len(table) and "digest" not in table.columns:
             raise ConfigError(f"{root / RESULTS}: no 'digest' column; not a crushgen results table")
-        rows = table.to_dict("records") if len(table) else []
+        rows, resummarised = _current_rows(root, table.to_dict("records") if len(table) else [])
         have = {r["digest"] for r in rows}
         old_failures = root / FAILURES
         failures: list[dict] = read_table(old_failures).to_dict("records") if old_failures.exists() else []
@@ -265,7 +285,7 @@ def run_sweep(
                 progress.skipped += 1
                 continue
             todo.append((size, index, cfg))
-        if progress.skipped and rows:
+        if (progress.skipped or resummarised) and rows:
             write_table(rows, root / RESULTS)
         progress.done = progress.skipped
         if on_progress:
