@@ -41,6 +41,8 @@ from pathlib import Path
 
 import numpy as np
 
+from crushgen.layout import LOAD_CELL
+
 HERE = Path(__file__).resolve().parent
 PROFILE = "qiu2023-basalt-quick"
 SIZE = "9-12"
@@ -178,7 +180,7 @@ def bare(spec: dict) -> dict:
 
     table = force_displacement(dst)
     return {"run_dir": str(dst), "returncode": proc.returncode, "t_bare": wall, "cpu_bare": cpu,
-            "maxrss_mb": maxrss / 1024, "done": done, "peak_force": float(table["F_top"].max()),
+            "maxrss_mb": maxrss / 1024, "done": done, "peak_force": float(table[LOAD_CELL].max()),
             "steps": int(table["step"].iloc[-1])}
 
 
@@ -276,7 +278,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
         except (OSError, ValueError):
             continue
         deck, n_bonds = manifest["deck"], manifest["grain"]["bonds"]
-        step, travel, F = table["step"].to_numpy(), table["travel"].to_numpy(), table["F_top"].to_numpy()
+        step, travel, F = table["step"].to_numpy(), table["travel"].to_numpy(), table[LOAD_CELL].to_numpy()
         broken = table["broken"].to_numpy()
         gap, chunk, max_travel = deck["gap0"], deck["chunk"], deck["max_travel"]
         i_peak = int(F.argmax())

@@ -9,7 +9,7 @@ import pytest
 
 from crushgen.config import ConfigError, load_config
 from crushgen.generator.deck import _ENV, render
-from crushgen.layout import DECK, MANIFEST
+from crushgen.layout import DECK, LOAD_CELL, MANIFEST, PLATEN_TABLE
 
 from .conftest import small_config
 
@@ -30,6 +30,14 @@ def test_deck_commands_are_the_templates(run_dir):
     deck_cmds = commands((run_dir / DECK).read_text())
     assert deck_cmds <= template_cmds
     assert "shell" not in deck_cmds and "include" not in deck_cmds
+
+
+def test_stop_rule_watches_the_column_the_post_processing_reads(run_dir):
+    deck = (run_dir / DECK).read_text()
+    assert re.search(rf"^variable\s+F_load equal v_{LOAD_CELL}$", deck, flags=re.M)
+    assert "v_F_load < " in deck and '"${F_load} > ${peak}"' in deck
+    table_columns = re.search(r'fix\s+platen_table .* title "([^"]+)"', deck).group(1).split()
+    assert LOAD_CELL in table_columns and PLATEN_TABLE in deck
 
 
 def test_manifest_records_parameters_and_hash(run_dir):

@@ -13,14 +13,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..layout import LOAD_CELL  # noqa: F401  (the crushing-force column, shared with the deck)
+
 PLATEN_COLUMNS = ["step", "time", "travel", "gap", "F_top", "F_bottom", "broken", "ke"]
 BREAK_COLUMNS = ["id1", "id2", "step", "x", "y", "z"]
-#: the platen table's column that is the crushing force: the fixed (bottom) platen's, the load the
-#: grain transmits to its support.  The moving platen also pushes the local-damping drag and the
-#: momentum of the grain's moving part, which grow with platen speed and never reach the support:
-#: at I = 0.01 its peak is 1.15x that of a 4x slower platen, the support's 1.00x
-#: (benchmarks/results/quasi_static.md).
-LOAD_CELL = "F_bottom"
 
 
 class TruncatedOutput(UserWarning):
