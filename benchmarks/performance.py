@@ -278,10 +278,12 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
         except (OSError, ValueError):
             continue
         deck, n_bonds = manifest["deck"], manifest["grain"]["bonds"]
-        step, travel, F = table["step"].to_numpy(), table["travel"].to_numpy(), table[LOAD_CELL].to_numpy()
+        step, travel = table["step"].to_numpy(), table["travel"].to_numpy()
+        F = table["F_top"].to_numpy()  # what the deck's rule watches (the moving platen)
+        crushing = table[LOAD_CELL].to_numpy()  # what the result reports (the support)
         broken = table["broken"].to_numpy()
         gap, chunk, max_travel = deck["gap0"], deck["chunk"], deck["max_travel"]
-        i_peak = int(F.argmax())
+        i_peak = int(crushing.argmax())
         for drop, past, need in rules:
             peak = peak_travel = 0.0
             stop, beyond = len(step) - 1, True
@@ -296,8 +298,8 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
                     break
             rows.append({"run_dir": d, "rule": [drop, past, need], "steps": int(step[stop]), "beyond_table": beyond,
                          "ratio": float(step[stop] / max(1, step[i_peak])),
-                         "peak_kept": bool(F[: stop + 1].max() >= F[i_peak]),
-                         "peak_ratio": float(F[: stop + 1].max() / F[i_peak])})
+                         "peak_kept": bool(crushing[: stop + 1].max() >= crushing[i_peak]),
+                         "peak_ratio": float(crushing[: stop + 1].max() / crushing[i_peak])})
     summary = []
     for rule in rules:
         rs = [r for r in rows if tuple(r["rule"]) == rule]
@@ -586,7 +588,7 @@ def quasi_static_summary(results: Path) -> dict | None:
     if not qs.exists():
         return None
     q = json.loads(qs.read_text())
-    return {"mean_ratio": q.get("mean_ratio"), "grains": q.get("grains"), "overrides": q.get("overrides"),
+    return {"mean_ratio": q.get("mean_ratio"), "mean_ratio_top": q.get("mean_ratio_top"), "grains": q.get("grains"), "overrides": q.get("overrides"),
             "profile": q.get("profile"), "quasi_static_number": q.get("default_quasi_static_number", 0.01),
             "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
                           for g in q.get("per_grain", [])]}
@@ -714,12 +716,13 @@ def markdown(r: dict) -> str:
                  "can reach 1.3 when the peak comes at ≈ 7-10 % of the gap (column 'floor' above).")
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
+        top = q.get("mean_ratio_top")
         L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, profile {q.get('profile')}, "
-              f"{q['overrides']}) found peak forces at I = {q.get('quasi_static_number', 0.01):g} a mean "
-              f"{q['mean_ratio']:.2f}× those at a 4× slower platen, which needs a mean "
-              f"{np.mean([g['steps_slow'] for g in q['per_grain']]):.0f} instead of "
-              f"{np.mean([g['steps'] for g in q['per_grain']]):.0f} steps: the step count is set by the "
-              "quasi-static requirement, not by the stop rule."]
+              f"{q['overrides']}) found the support's peak force (the crushing force) at "
+              f"I = {q.get('quasi_static_number', 0.01):g} a mean {q['mean_ratio']:.3f}× that at a 4× slower platen"
+              + (f" (the moving platen's {top:.2f}×)" if top is not None else "")
+              + f"; the slower platen costs a mean {np.mean([g['steps_slow'] for g in q['per_grain']]):.0f} "
+              f"instead of {np.mean([g['steps'] for g in q['per_grain']]):.0f} steps."]
     L.append("")
     if "parallel" in r:
         p = r["parallel"]

@@ -32,12 +32,11 @@ def test_deck_commands_are_the_templates(run_dir):
     assert "shell" not in deck_cmds and "include" not in deck_cmds
 
 
-def test_stop_rule_watches_the_column_the_post_processing_reads(run_dir):
+def test_platen_table_holds_both_forces_and_the_stop_rule_watches_the_moving_platen(run_dir):
     deck = (run_dir / DECK).read_text()
-    assert re.search(rf"^variable\s+F_load equal v_{LOAD_CELL}$", deck, flags=re.M)
-    assert "v_F_load < " in deck and '"${F_load} > ${peak}"' in deck
     table_columns = re.search(r'fix\s+platen_table .* title "([^"]+)"', deck).group(1).split()
-    assert LOAD_CELL in table_columns and PLATEN_TABLE in deck
+    assert LOAD_CELL in table_columns and "F_top" in table_columns and PLATEN_TABLE in deck
+    assert "v_F_top < " in deck and '"${F_top} > ${peak}"' in deck
 
 
 def test_manifest_records_parameters_and_hash(run_dir):

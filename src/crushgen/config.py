@@ -262,8 +262,9 @@ class CrushConfig(Strict):
         the strain at which bonds fail: (v/c)/ε_f = v·sqrt(ρ S E*)/σ_ref = I,
         with c = sqrt(E*/(ρ S)) the wave speed of the mass-scaled solid and
         ε_f = σ_ref/E* (σ_ref = strength_scale × Φ).  Weak bonds fail at small
-        strains and need a slower platen.  I = 0.01 is a cost compromise: its peak
-        forces are about 1.15× those of a 4× slower crush (benchmarks/quasi_static.py).
+        strains and need a slower platen.  At I = 0.01 the support's peak force (the
+        crushing force) is 1.00× that of a 4× slower crush; the moving platen's, which
+        also carries a drag, is 1.15× (benchmarks/quasi_static.py).
         """
         ld, mat, b = self.loading, self.material, self.bonds
         if ld.platen_speed is not None:

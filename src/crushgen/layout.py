@@ -24,7 +24,7 @@ BREAKS = "breaks.txt"
 RESULT = "result.json"
 ATOM_DUMP = "dump.atoms"
 BOND_DUMP = "dump.bonds"
-#: the platen table's column that is the crushing force (the deck's stop rule watches it too): the
+#: the platen table's column that is the crushing force (the deck's stop rule watches the other): the
 #: fixed (bottom) platen's, the load the grain transmits to its support.  The moving platen also
 #: pushes the local-damping drag and the momentum of the grain's moving part, which grow with
 #: platen speed and never reach the support: at I = 0.01 its peak is 1.15x that of a 4x slower
