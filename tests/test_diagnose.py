@@ -47,6 +47,11 @@ def test_null_case_is_called_null(bench):
     assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
     text = write_benchmark_report(root).read_text()
     assert "| false_alarm_rate | 0.00 |" in text and "| case001 | null |" in text
+    # the power curve: the injected case's λ is large (it was found), the null case has none
+    power = pd.read_csv(root / "power.csv", keep_default_na=False, na_values=[""]).set_index("case")
+    assert power.loc["case000", "noncentrality"] > 12 and power.loc["case000", "detection_power"] > 0.9
+    assert pd.isna(power.loc["case001", "noncentrality"]) and power.loc["case001", "truth"] == "null"
+    assert (root / "power.png").stat().st_size > 10_000 and "| 12-30 |" in text
 
 
 def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):

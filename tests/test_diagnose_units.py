@@ -180,6 +180,24 @@ def test_theta_is_not_fitted_on_the_side_no_probe_measured():
     assert -1.5 <= theta <= 0.0 and one_side.verdict != "cohesion"
 
 
+def test_free_level_judges_the_shape_of_the_gap_not_its_level():
+    # the laboratory has 6 cracks/cm³ the simulation lacks, and the simulation was calibrated 25 %
+    # too strong: sim − real = −Δ_flaws(6) + ln 1.25 on every class's ln σ0
+    level = np.log(1.25)
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) + level for c in SIZES})
+    sigs = known_signatures(keys)
+    fixed = explain(g, sigs, effects=["flaws", "cohesion", "correlation"])
+    free = explain(g, sigs, effects=["flaws", "cohesion", "correlation"], free_level=True)
+    assert fixed.verdict != "flaws"  # the level alone spoils the fixed-level fit
+    assert free.verdict == "flaws" and free.chosen.theta[0] == pytest.approx(6.0, abs=0.3)
+    assert free.chosen.level == pytest.approx(-level, abs=0.02)  # strengths × 0.8 re-calibrate it
+    assert free.table()["strength_factor"].iloc[1] == pytest.approx(0.8, abs=0.02)
+    # a pure level is no gap once the level is free, and cohesion (a uniform shift) is then no explanation
+    g, keys = gap_with({("ln_sigma0", c): level for c in SIZES})
+    assert explain(g, sigs, effects=["flaws", "cohesion"], free_level=True).verdict == NULL
+    assert explain(g, sigs, effects=["flaws", "cohesion"]).verdict == "cohesion"
+
+
 # ------------------------------------------------------------------ the command line on the shipped campaign
 
 CAMPAIGN = Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-400x35"
@@ -249,3 +267,17 @@ def test_benchmark_cases_lie_on_the_measured_side_of_each_effect():
     shares = np.concatenate(list(thetas.values()))
     assert shares.min() < 0.5 and shares.max() > 1.2  # weak and strong cases, for a power curve
     assert set(thetas) == set(EFFECTS)
+
+
+def test_relevel_zeroes_the_mean_location_gap_of_the_fitted_classes_only():
+    from crushgen.diagnose.confirm import relevel
+
+    real = {("ln_sigma0", "6-9"): 3.6, ("ln_sigma0", "18-21"): 3.2, ("m", "6-9"): 3.0, ("m", "18-21"): 2.7}
+    sim = {("ln_sigma0", "6-9"): 3.5, ("ln_sigma0", "18-21"): 3.6, ("m", "6-9"): 4.0, ("m", "18-21"): 2.0}
+    shifted, shift = relevel(sim, real, ["6-9"])
+    assert shift == pytest.approx(0.1)
+    assert shifted[("ln_sigma0", "6-9")] == pytest.approx(3.6)  # calibrated on 6-9
+    assert shifted[("ln_sigma0", "18-21")] - real[("ln_sigma0", "18-21")] == pytest.approx(0.5)  # held out keeps its shape
+    assert shifted[("m", "6-9")] == 4.0 and shifted[("m", "18-21")] == 2.0
+    reps, shifts = relevel({k: np.array([v, v + 0.2]) for k, v in sim.items()}, real, ["6-9", "18-21"])
+    np.testing.assert_allclose(shifts, [-0.15, -0.35])

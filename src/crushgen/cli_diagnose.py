@@ -100,6 +100,8 @@ def explain(
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on (default: all); the rest are held out"),
     workers: int = typer.Option(2, min=1, max=1024, help="Dask workers (one serial LAMMPS each)"),
     probes: str = typer.Option("all", help=PROBES_HELP),
+    free_level: bool = typer.Option(False, "--free-level", help="also fit a common strength level (a re-calibrated "
+                                    "strength scale), so that effects are judged on the gap's shape across classes"),
 ) -> None:
     """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
     from .diagnose.stages import run_explain
@@ -108,7 +110,8 @@ def explain(
     if probes not in ("all", "first"):
         _fail(f"--probes {probes!r}; valid: all, first")
     result = _guard(run_explain, sim, real, out, _effects(effects), grains,
-                    _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes)
+                    _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes,
+                    free_level=free_level)
     _show(result.table(), "attribution (best first)")
     from .diagnose.report import write_diagnosis
 

@@ -18,12 +18,13 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from scipy import stats as sps
 
 from ..runs.sweep import SweepSpec, read_results, run_sweep
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
-from .explain import NULL, REACH, UNEXPLAINED, explain
-from .gap import gap_map
+from .explain import NULL, REACH, UNEXPLAINED, Signature, explain
+from .gap import ALPHA, gap_map
 from .report import markdown_table
 from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
 
@@ -184,13 +185,79 @@ def metrics(scored: pd.DataFrame) -> dict:
     }
 
 
+#: noncentrality bins of the power curve: below detection, marginal, detectable, strong
+POWER_BINS = (0.0, 4.0, 12.0, 30.0, np.inf)
+
+
+def power_table(root: str | Path) -> pd.DataFrame:
+    """Per case, how detectable its true effect was: the noncentrality of the gap it should cause.
+
+    λ = Σ Δ(θ_true)² / (se_gap² + se_Δ²) over the fit statistics, with Δ the effect's measured
+    signature at the true θ and se_gap the errors of the case's own gap map; the gap test then
+    detects it with probability P(χ²_k(λ) > its 5 % critical value).  Observed χ² is the null
+    model's, what the test saw.  A case without an effect (null, outside) has no λ.
+    """
+    root = Path(root)
+    labels = json.loads((root / "truth" / "labels.json").read_text())
+    signatures = pd.read_parquet(root / "signatures" / SIGNATURES)
+    baseline = from_sweep(root / "baseline")
+    rows = []
+    for case in labels:
+        g, se, keys = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv")).fit_vector()
+        k, crit = len(g), float(sps.chi2.isf(ALPHA, len(g)))
+        row = {"case": case["case"], "truth": case["truth"], "theta": case["theta"], "statistics": k,
+               "observed_chi2": float(np.sum(g**2 / se**2)), "noncentrality": None, "detection_power": None}
+        if case["effect"]:
+            sig = Signature.from_table(signatures, case["effect"], keys)
+            lam = float(np.sum(sig.delta(case["theta"]) ** 2 / (se**2 + sig.se(case["theta"]) ** 2)))
+            row.update(noncentrality=lam, detection_power=float(sps.ncx2.sf(crit, k, lam)))
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def power_curve(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
+    """Effect cases binned by noncentrality: expected and observed detection, top-1 and top-2 hits."""
+    cases = scored.merge(power[["case", "noncentrality", "detection_power"]], on="case")
+    cases = cases[cases["noncentrality"].notna()].copy()
+    edges = list(POWER_BINS)
+    cases["bin"] = pd.cut(cases["noncentrality"].astype(float), edges, right=False)
+    rows = []
+    for interval, grp in cases.groupby("bin", observed=False):
+        rows.append({"noncentrality": f"{interval.left:g}-{interval.right:g}", "cases": len(grp),
+                     "expected_detection": grp["detection_power"].mean() if len(grp) else None,
+                     "detected": (grp["call"] != "null").mean() if len(grp) else None,
+                     "top1": grp["top1"].mean() if len(grp) else None,
+                     "top2": grp["top2"].mean() if len(grp) else None})
+    return pd.DataFrame(rows)
+
+
+def _power_figure(scored: pd.DataFrame, power: pd.DataFrame, path: Path) -> None:
+    from ..postproc.canvas import new_figure, save_png
+
+    cases = scored.merge(power, on=["case", "truth"])
+    cases = cases[cases["noncentrality"].notna()].sort_values("noncentrality")
+    fig, (ax,) = new_figure(width=7.5, height=4.2, ncols=1)
+    lam = np.maximum(cases["noncentrality"].astype(float), 0.05)
+    ax.plot(lam, cases["detection_power"], "-", color="0.5", label="expected detection P(χ² > crit)")
+    for kind, marker, y in (("detected", "o", 1.08), ("top1", "*", 1.16)):
+        hit = cases["call"] != "null" if kind == "detected" else cases["top1"]
+        ax.plot(lam[hit], np.full(int(hit.sum()), y), marker, color="#1f4e79", linestyle="none",
+                label=f"{'gap detected' if kind == 'detected' else 'effect named (top-1)'}")
+        ax.plot(lam[~hit], np.full(int((~hit).sum()), y - 1.2), marker, color="#d62728", linestyle="none",
+                markerfacecolor="none")
+    ax.set(xscale="log", xlabel="noncentrality λ of the true effect", ylabel="probability / hit (filled) or miss (open)",
+           title="Benchmark cases against the strength of their effect", ylim=(-0.2, 1.25))
+    ax.legend(fontsize="x-small", loc="center left")
+    save_png(fig, path)
+
+
 def confusion(scored: pd.DataFrame) -> pd.DataFrame:
     return pd.crosstab(scored["truth"], scored["call"], dropna=False)
 
 
 def _na(value):
-    """A figure that could not be computed (None) reads "n/a" in the report."""
-    return "n/a" if value is None else value
+    """A figure that could not be computed (None or NaN) reads "n/a" in the report."""
+    return "n/a" if value is None or (isinstance(value, float) and np.isnan(value)) else value
 
 
 def write_benchmark_report(root: str | Path) -> Path:
@@ -216,6 +283,17 @@ def write_benchmark_report(root: str | Path) -> Path:
         markdown_table(conf.rename_axis(None, axis=1).reset_index().rename(columns={"truth": "truth \\ call"})), "",
         markdown_table(cases, ".2f"), "",
     ]
+    power = power_table(root)
+    power.to_csv(root / "power.csv", index=False)
+    curve = power_curve(scored, power)
+    if len(curve) and curve["cases"].sum():
+        _power_figure(scored, power, root / "power.png")
+        lines += [
+            "Power curve (`power.csv`, `power.png`): effect cases binned by the noncentrality λ of the gap their "
+            "true effect should cause against the gap map's errors; `expected_detection` is the gap test's "
+            "power at that λ, `detected` how often the diagnosis called a gap at all.", "",
+            markdown_table(curve.map(_na), ".2f"), "",
+        ]
     path = root / "benchmark.md"
     path.write_text("\n".join(lines))
     return path

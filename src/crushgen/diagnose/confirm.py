@@ -7,6 +7,10 @@ The held-out classes show whether the shrinkage is physics or fitting.  The
 remaining share of the gap is the ratio of the standardised squared gaps,
 after / before, with a bootstrap interval over grains of all three data sets, next to the χ² test of
 the gap before (a share of a gap that was only noise means nothing).
+
+With ``free_level`` (the attribution fitted the strength level too), both campaigns are re-levelled
+the way a calibration on the fitted classes would: their ln σ0 is shifted so that its mean gap over
+the fitted classes is zero, and the gaps that remain, fitted and held out, are the shape's.
 """
 
 from __future__ import annotations
@@ -33,6 +37,17 @@ class Confirmation:
     fit_sizes: list[str]
     table: pd.DataFrame  # per class and statistic: gap before, after, their se
     summary: pd.DataFrame  # per group (fit / held out / all): remaining share and its CI
+    levels: dict | None = None  # free level: the strength factor each campaign was re-levelled by
+
+
+def relevel(sim: dict, real: dict, fit_sizes: list[str]) -> tuple[dict, object]:
+    """``sim`` with ln σ0 shifted so that its mean gap to ``real`` over ``fit_sizes`` is zero.
+
+    Works on point values and on bootstrap replicates alike; returns the shifted statistics and
+    the shift (a float or an array of replicates).
+    """
+    shift = -sum(sim[("ln_sigma0", s)] - real[("ln_sigma0", s)] for s in fit_sizes) / len(fit_sizes)
+    return {k: v + shift if k[0] == "ln_sigma0" else v for k, v in sim.items()}, shift
 
 
 def remaining_share(before: dict, after: dict, real: dict, keys: list, se: np.ndarray) -> tuple[float, np.ndarray]:
@@ -44,7 +59,7 @@ def remaining_share(before: dict, after: dict, real: dict, keys: list, se: np.nd
 
 def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ...], theta: tuple[float, ...],
             root: str | Path, fit_sizes: list[str], grains: int | None = None, seed_offset: int = 1000,
-            n_boot: int = 1000, workers: int = 2, **sweep_kw) -> Confirmation:
+            n_boot: int = 1000, workers: int = 2, free_level: bool = False, **sweep_kw) -> Confirmation:
     """Crush a fresh campaign with ``effects`` at ``theta`` and compare its gap with the baseline's."""
     spec = load_spec(baseline_dir)
     sizes = [s for s in spec.sizes if s in real.classes]
@@ -56,6 +71,11 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
     bp, br = statistics(from_sweep(baseline_dir), sizes, n_boot, 1)
     ap, ar = statistics(from_sweep(sweep_dir), sizes, n_boot, 2)
     rp, rr = statistics(real, sizes, n_boot, 3)
+    levels = None
+    if free_level:
+        (bp, lb), (ap, la) = relevel(bp, rp, fit_sizes), relevel(ap, rp, fit_sizes)
+        br, ar = relevel(br, rr, fit_sizes)[0], relevel(ar, rr, fit_sizes)[0]
+        levels = {"before": float(np.exp(lb)), "after": float(np.exp(la))}
     rows = []
     for size in sizes:
         for stat in FIT_STATS:
@@ -82,4 +102,5 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
         summary.append({"classes": name, "sizes": ", ".join(group), "remaining_share": float(point),
                         "ci_lo": float(lo), "ci_hi": float(hi), "chi2_before": chi2_before,
                         "p_before": float(sps.chi2.sf(chi2_before, len(keys)))})
-    return Confirmation(tuple(effects), tuple(theta), str(sweep_dir), list(fit_sizes), table, pd.DataFrame(summary))
+    return Confirmation(tuple(effects), tuple(theta), str(sweep_dir), list(fit_sizes), table, pd.DataFrame(summary),
+                        levels)

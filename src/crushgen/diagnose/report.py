@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pandas as pd
@@ -54,8 +55,14 @@ def write_diagnosis(out: str | Path) -> Path:
                   "", f"Verdict: **{e['verdict']}**." + (" " + " ".join(e["notes"]) if e["notes"] else ""), ""]
         if e["chosen"]:
             c = e["chosen"]
-            parts += [f"Chosen: {_effect_at(c)}, "
+            level = (f", with bond strengths re-calibrated × {math.exp(c['level']):.3g}"
+                     if c.get("level") is not None else "")
+            parts += [f"Chosen: {_effect_at(c)}{level}, "
                       f"removing {100 * c['explained']:.0f} % of the standardised squared gap.", ""]
+        if e.get("free_level"):
+            parts += ["Free level (`--free-level`): every model, the null one included, also fits a common shift of "
+                      "ln σ0 (a re-calibrated strength scale; column `strength_factor`), so effects are judged on "
+                      "the shape of the gap across classes.", ""]
         parts += ["![signatures](signatures.png)", "", markdown_table(pd.read_csv(out / "explanation.csv")), ""]
     co = out / "confirmation.json"
     if co.exists():
@@ -63,7 +70,10 @@ def write_diagnosis(out: str | Path) -> Path:
         parts += ["## How far the gap shrinks (measured on a fresh campaign)", "",
                   f"{_effect_at(c)}; fresh campaign "
                   f"`{c['provenance']['confirm_campaign']}` (sweep seed {c['provenance']['confirm_spec']['seed']}). "
-                  "Remaining share = Σ(gap after / se)² / Σ(gap before / se)², 95 % bootstrap interval.", "",
+                  "Remaining share = Σ(gap after / se)² / Σ(gap before / se)², 95 % bootstrap interval."
+                  + (" Both campaigns re-levelled on the fitted classes (strength factors "
+                     f"{c['levels']['before']:.3g} before, {c['levels']['after']:.3g} after)." if c.get("levels") else ""),
+                  "",
                   markdown_table(pd.DataFrame(c["summary"])), "",
                   markdown_table(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
     path = out / "diagnosis.md"

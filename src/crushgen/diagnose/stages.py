@@ -58,19 +58,21 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
 
 def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: list[str] | None = None,
                 grains: int = 8, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
-                probes: str = "all", **sweep_kw):
+                probes: str = "all", free_level: bool = False, **sweep_kw):
     out = Path(out)
     gap, origin = _gap_stage(sim_dir, load_data(real_spec), real_spec, out, n_boot=n_boot)
     chosen = get_effects(effects)
     signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
                                     probes=probes, **sweep_kw)
     signature_figure(signatures, out / "signatures.png")
-    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes)
+    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level)
     result.table().to_csv(out / "explanation.csv", index=False)
     record = {
         "verdict": result.verdict, "notes": result.notes, "fit_sizes": result.sizes,
         "chosen": None if result.chosen is None else {"effects": result.chosen.effects, "theta": result.chosen.theta,
-                                                      "ci95": result.chosen.ci, "explained": result.chosen.explained},
+                                                      "ci95": result.chosen.ci, "explained": result.chosen.explained,
+                                                      "level": result.chosen.level},
+        "free_level": free_level, "null_level": result.null.level,
         "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "statistics": [list(k) for k in result.keys],
         "signature_grains": grains, "probes": probes,
         "provenance": {**origin, "signatures": str(out / "signatures")},
@@ -90,10 +92,11 @@ def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: in
         raise ValueError(f"{path}: verdict {record['verdict']!r}; there is no effect to confirm")
     real = load_data(real_spec)
     result = confirm(sim_dir, real, tuple(record["chosen"]["effects"]), tuple(record["chosen"]["theta"]), out,
-                     record["fit_sizes"], grains=grains, workers=workers, **sweep_kw)
+                     record["fit_sizes"], grains=grains, workers=workers,
+                     free_level=bool(record.get("free_level", False)), **sweep_kw)
     result.table.to_csv(out / "confirmation.csv", index=False)
     _write_json(out / "confirmation.json", {
-        "effects": result.effects, "theta": result.theta, "fit_sizes": result.fit_sizes,
+        "effects": result.effects, "theta": result.theta, "fit_sizes": result.fit_sizes, "levels": result.levels,
         "summary": result.summary.to_dict("records"),
         "provenance": provenance(sim_dir, real, real_spec=real_spec, confirm_campaign=result.sweep_dir,
                                  confirm_spec=asdict(load_spec(result.sweep_dir))),
