@@ -71,9 +71,7 @@ def test_changed_definition_is_refused(finished_sweep):
 
 def _as_summary_version_1(root: Path) -> None:
     """Make a sweep look as crushgen wrote it before the support became the load cell."""
-    table = read_table(root / RESULTS).drop(columns=["summary_version"])
-    table["peak_force"] = table.pop("peak_force_top")
-    table.to_parquet(root / RESULTS, index=False)
+    _as_summary_version_1_table(root)
     for path in (root / "runs").glob("*/result.json"):
         row = json.loads(path.read_text())
         row.pop("summary_version")
@@ -187,3 +185,32 @@ def test_sweep_of_an_older_grain_generator_is_not_extended(tmp_path):
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
     with pytest.raises(ConfigError, match="grains are of generator generation 1"):
         SweepSpec.from_json(json.dumps(old)).validate()
+
+
+def test_readers_of_a_sweep_get_its_current_summary_and_mixed_measures_are_refused(finished_sweep, tmp_path):
+    import shutil
+
+    from crushgen.diagnose.data import from_sweep
+    from crushgen.postproc.crush import SUMMARY_VERSION, same_measure
+    from crushgen.runs.sweep import current_results
+
+    root = tmp_path / "old"
+    shutil.copytree(finished_sweep[0], root)
+    _as_summary_version_1(root)
+    stale = read_table(root / RESULTS)
+    with pytest.raises(ValueError, match="summary version 1 .*moving.*version 2 .*support"):
+        same_measure(stale, finished_sweep[1], "old", "new")
+    data = from_sweep(root)  # what the diagnosis reads: re-summarised from the runs, and written back
+    assert data.summary_version == SUMMARY_VERSION
+    assert (read_table(root / RESULTS)["summary_version"] == SUMMARY_VERSION).all()
+    # a published table without its runs stays as it is, and says so
+    (root / "runs").rename(tmp_path / "runs-elsewhere")
+    _as_summary_version_1_table(root)
+    assert "summary_version" not in current_results(root)
+    assert from_sweep(root).summary_version == 1
+
+
+def _as_summary_version_1_table(root: Path) -> None:
+    table = read_table(root / RESULTS).drop(columns=["summary_version"])
+    table["peak_force"] = table.pop("peak_force_top")
+    table.to_parquet(root / RESULTS, index=False)

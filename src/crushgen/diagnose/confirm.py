@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from ..postproc.crush import check_same_measure
 from ..runs.sweep import run_sweep
 from .data import StrengthData, from_sweep
 from .effects import get_effects
@@ -68,8 +69,11 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
         new = effect_spec(new, effect, t, grains=grains or spec.grains, seed=spec.seed + seed_offset)
     sweep_dir = Path(root) / "confirm"
     run_sweep(sweep_dir, new, workers=workers, **sweep_kw)
-    bp, br = statistics(from_sweep(baseline_dir), sizes, n_boot, 1)
-    ap, ar = statistics(from_sweep(sweep_dir), sizes, n_boot, 2)
+    before, after = from_sweep(baseline_dir), from_sweep(sweep_dir)
+    check_same_measure(before.summary_version, after.summary_version, f"baseline {baseline_dir}",
+                       f"confirmation campaign {sweep_dir}")
+    bp, br = statistics(before, sizes, n_boot, 1)
+    ap, ar = statistics(after, sizes, n_boot, 2)
     rp, rr = statistics(real, sizes, n_boot, 3)
     levels = None
     if free_level:

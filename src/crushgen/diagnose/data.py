@@ -22,8 +22,8 @@ import numpy as np
 import pandas as pd
 
 from ..config import SIZE_CLASSES
-from ..layout import read_table
-from ..runs.sweep import RESULTS
+from ..postproc.crush import summary_version
+from ..runs.sweep import RESULTS, current_results
 from ..studies import STUDIES, weibull_rows
 
 MPA = 1e6
@@ -44,6 +44,8 @@ class StrengthData:
     source: str
     grains: pd.DataFrame | None = None
     summary: pd.DataFrame | None = None
+    #: how a crushgen campaign's strengths were summarised (postproc.crush.SUMMARY_VERSION); None for lab data
+    summary_version: int | None = None
 
     @property
     def classes(self) -> list[str]:
@@ -140,7 +142,7 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     path = root / RESULTS
     if not path.exists():
         raise FileNotFoundError(f"{root}: no {RESULTS}; not a finished crushgen sweep")
-    table = read_table(path)
+    table = current_results(root)
     grains = _grains_from_frame(table, str(path))
     if "grain_index" in table:
         grains["grain_index"] = table["grain_index"].to_numpy()
@@ -148,7 +150,7 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
         from ..postproc.modes import classify_run
 
         grains["mode"] = [classify_run(d)[0] for d in table["run_dir"]]
-    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains)
+    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains, summary_version=summary_version(table))
 
 
 def load_data(spec: str | Path, modes: bool = False) -> StrengthData:

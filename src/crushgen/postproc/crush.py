@@ -44,6 +44,21 @@ def summary_version(results: pd.DataFrame) -> int:
     return versions.pop()
 
 
+def check_same_measure(version_a: int | None, version_b: int | None, name_a: str, name_b: str) -> None:
+    """Refuse to compare two campaigns whose strengths were summarised differently."""
+    if version_a != version_b:
+        raise ValueError(
+            f"{name_a} holds summary version {version_a} ({PEAK_FORCE_MEANING.get(version_a, '?')}) and {name_b} "
+            f"version {version_b} ({PEAK_FORCE_MEANING.get(version_b, '?')}): not the same measure; re-summarise "
+            "the older one (`crushgen sweep` on it resumes and re-summarises its runs) before comparing"
+        )
+
+
+def same_measure(a: pd.DataFrame, b: pd.DataFrame, name_a: str, name_b: str) -> None:
+    """:func:`check_same_measure` for two results tables."""
+    check_same_measure(summary_version(a), summary_version(b), name_a, name_b)
+
+
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
     """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke."""
     return read_platen_table(Path(run_dir) / PLATEN_TABLE)

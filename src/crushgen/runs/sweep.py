@@ -156,6 +156,24 @@ def read_results(root: str | Path) -> pd.DataFrame:
     return read_table(path) if path.exists() else pd.DataFrame()
 
 
+def current_results(root: str | Path) -> pd.DataFrame:
+    """The results table of a finished sweep, its rows re-summarised first where an older crushgen
+    summarised them and their run directories are at hand (a table whose runs are gone, such as a
+    published one, is returned as it is: check its ``summary_version``)."""
+    root = Path(root)
+    table = read_results(root)
+    if not len(table) or ("summary_version" in table and (table["summary_version"] == SUMMARY_VERSION).all()):
+        return table
+    try:
+        with sweep_lock(root):
+            rows, changed = _current_rows(root, read_results(root).to_dict("records"), strict=False)
+            if changed:
+                write_table(rows, root / RESULTS)
+    except SweepLocked:  # a sweep is running here and will re-summarise them itself
+        return table
+    return read_results(root)
+
+
 def crush_task(config_json: str, runs_root: str) -> dict:
     """Render and crush one grain (runs on a Dask worker); returns its flat result row."""
     from ..generator.deck import render
@@ -175,8 +193,11 @@ def _finished_row(runs_root: Path, cfg: CrushConfig) -> dict | None:
     return _flatten(done) if done is not None else None
 
 
-def _current_rows(root: Path, rows: list[dict]) -> tuple[list[dict], bool]:
-    """``rows`` in the current summary version, re-summarised from their run directories where older."""
+def _current_rows(root: Path, rows: list[dict], strict: bool = True) -> tuple[list[dict], bool]:
+    """``rows`` in the current summary version, re-summarised from their run directories where older.
+
+    A stale row whose run directory holds no result is an error when ``strict``, else kept as it is.
+    """
     fresh, changed = [], False
     for row in rows:
         if row.get("summary_version") == SUMMARY_VERSION:
@@ -184,6 +205,9 @@ def _current_rows(root: Path, rows: list[dict]) -> tuple[list[dict], bool]:
             continue
         run_dir = root / "runs" / Path(row["run_dir"]).name  # the sweep may have been moved
         done = read_result(run_dir)
+        if done is None and not strict:
+            fresh.append(row)
+            continue
         if done is None:
             raise ConfigError(
                 f"{root / RESULTS}: the row of {run_dir.name} was summarised by an older crushgen (summary "
