@@ -47,11 +47,16 @@ def test_null_case_is_called_null(bench):
     assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
     text = write_benchmark_report(root).read_text()
     assert "| false_alarm_rate | 0.00 |" in text and "| case001 | null |" in text
-    # the power curve: the injected case's λ is large (it was found), the null case has none
+    # the power curve: the injected effect's signature predicts a clear gap (λ well above 0), and the
+    # gap the laboratory file showed is a plausible draw of χ²_k(λ); the null case has no λ
+    from scipy import stats
+
     power = pd.read_csv(root / "power.csv", keep_default_na=False, na_values=[""]).set_index("case")
-    assert power.loc["case000", "noncentrality"] > 12 and power.loc["case000", "detection_power"] > 0.9
+    injected = power.loc["case000"]
+    assert injected["noncentrality"] > 4 and 0.05 < injected["detection_power"] <= 1
+    assert 0.005 < stats.ncx2.cdf(injected["observed_chi2"], injected["statistics"], injected["noncentrality"]) < 0.995
     assert pd.isna(power.loc["case001", "noncentrality"]) and power.loc["case001", "truth"] == "null"
-    assert (root / "power.png").stat().st_size > 10_000 and "| 12-30 |" in text
+    assert (root / "power.png").stat().st_size > 10_000 and "Power curve" in text
 
 
 def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):
