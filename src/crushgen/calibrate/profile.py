@@ -16,6 +16,7 @@ from typing import Any
 import tomli_w
 
 from ..config import overrides_tree
+from ..postproc.crush import SUMMARY_VERSION
 from .fit import CalibrationResult
 
 
@@ -30,6 +31,8 @@ def profile_document(result: CalibrationResult, engine: dict[str, str], name: st
         "campaign_seed": result.seed,
         "engine": engine.get("version", "?"),
         "engine_path": engine.get("path", "?"),
+        # which platen's force the strengths were read on (postproc.crush.PEAK_FORCE_MEANING)
+        "summary_version": SUMMARY_VERSION,
         "chi2": result.chi2,
         "dof": result.dof,
         "crushes": result.crushes,
