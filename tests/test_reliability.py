@@ -34,7 +34,8 @@ from hypothesis import strategies as st
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.layout import BOND_TABLE, BREAKS, DECK, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest, read_table
+from crushgen.layout import (BOND_TABLE, BREAKS, DECK, LOAD_CELL, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest,
+                             read_table)
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import BREAK_COLUMNS, PLATEN_COLUMNS, TruncatedOutput, read_breaks, read_platen_table
 from crushgen.runs.engine import Engine, find_engine
@@ -137,7 +138,7 @@ def test_truncated_platen_table_gives_the_peak_of_what_remains_with_a_warning(sm
     with pytest.warns(TruncatedOutput):
         part = summarise(copy)
     rows = np.loadtxt(io_lines(cut_mid_line(text, 0.3)), ndmin=2)
-    assert part["peak_force"] == rows[:, 4].max() <= row["peak_force"]
+    assert part["peak_force"] == rows[:, PLATEN_COLUMNS.index(LOAD_CELL)].max() <= row["peak_force"]
     assert part["steps"] == int(rows[-1, 0]) < row["steps"]
 
 
