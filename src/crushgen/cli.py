@@ -91,6 +91,11 @@ def _engine(lmp: Optional[str]):
         _fail(str(exc), code=3)
 
 
+def _psi(psi) -> str:
+    """Ψ = p_w/p_h for the summary: a number, or why there is none (no strong bond broken: Ψ = ∞)."""
+    return "n/a (no strong bond broken)" if psi is None else f"{psi:.3g}"
+
+
 def _print_result(row: dict) -> None:
     t = Table(show_header=False, box=None)
     fmt = [
@@ -98,7 +103,7 @@ def _print_result(row: dict) -> None:
         ("σ with nominal size", f"{row['sigma_nominal'] / 1e6:.3f} MPa  (d = {row['d_nominal'] * 1e3:.3f} mm)"),
         ("peak force F", f"{row['peak_force']:.2f} N at {row['travel_at_peak'] * 1e3:.4f} mm travel"),
         ("spheres / bonds", f"{row['spheres']} / {row['bonds']}"),
-        ("damage at peak p", f"{row['p_peak']:.4f}  (p_w {row['p_w_peak']:.4f}, p_h {row['p_h_peak']:.4f}, Ψ {row['psi_peak']})"),
+        ("damage at peak p", f"{row['p_peak']:.4f}  (p_w {row['p_w_peak']:.4f}, p_h {row['p_h_peak']:.4f}, Ψ {_psi(row['psi_peak'])})"),
         ("broken bonds peak / end", f"{row['broken_peak']} / {row['broken_end']}"),
         ("steps", f"{row['steps']}"),
         ("wall time", f"{row.get('wall_time', float('nan')):.1f} s"),
