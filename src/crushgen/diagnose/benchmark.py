@@ -143,7 +143,10 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     scored = score(root)
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
     engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
-    meta = {"plan": asdict(plan), "wall_time_s": time.monotonic() - t0, "crushes": crushes, "engine": engines}
+    # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
+    old = json.loads((root / "benchmark.json").read_text()) if (root / "benchmark.json").exists() else {}
+    spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if old.get("plan") == asdict(plan) else 0.0)
+    meta = {"plan": asdict(plan), "wall_time_s": spent, "crushes": crushes, "engine": engines}
     (root / "benchmark.json").write_text(json.dumps(meta, indent=2))
     return scored
 
