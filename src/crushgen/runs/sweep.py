@@ -164,6 +164,8 @@ def current_results(root: str | Path) -> pd.DataFrame:
     table = read_results(root)
     if not len(table) or ("summary_version" in table and (table["summary_version"] == SUMMARY_VERSION).all()):
         return table
+    if not (root / "runs").is_dir():  # a published table: nothing to re-summarise, and nothing to write
+        return table
     try:
         with sweep_lock(root):
             rows, changed = _current_rows(root, read_results(root).to_dict("records"), strict=False)
