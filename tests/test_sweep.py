@@ -15,7 +15,7 @@ import pytest
 
 from crushgen.config import ConfigError
 from crushgen.layout import read_table
-from crushgen.runs.sweep import RESULTS, SweepLocked, SweepSpec, read_results, run_sweep, sweep_lock
+from crushgen.runs.sweep import LOCK, RESULTS, SweepLocked, SweepSpec, read_results, run_sweep, sweep_lock
 
 pytestmark = pytest.mark.lammps
 
@@ -203,11 +203,13 @@ def test_readers_of_a_sweep_get_its_current_summary_and_mixed_measures_are_refus
     data = from_sweep(root)  # what the diagnosis reads: re-summarised from the runs, and written back
     assert data.summary_version == SUMMARY_VERSION
     assert (read_table(root / RESULTS)["summary_version"] == SUMMARY_VERSION).all()
-    # a published table without its runs stays as it is, and says so
+    # a published table without its runs stays as it is, says so, and gets no lock file written into it
     (root / "runs").rename(tmp_path / "runs-elsewhere")
+    (root / LOCK).unlink(missing_ok=True)
     _as_summary_version_1_table(root)
     assert "summary_version" not in current_results(root)
     assert from_sweep(root).summary_version == 1
+    assert not (root / LOCK).exists()
 
 
 def _as_summary_version_1_table(root: Path) -> None:
