@@ -13,7 +13,8 @@ import pytest
 from crushgen.generator.deck import render
 from crushgen.layout import BREAKS, DECK, PLATEN_TABLE, RESULT
 from crushgen.postproc.crush import bond_breaks, force_displacement
-from crushgen.postproc.tables import LOAD_CELL, PLATEN_COLUMNS
+from crushgen.layout import LOAD_CELL
+from crushgen.postproc.tables import PLATEN_COLUMNS
 from crushgen.runs.launch import LammpsError, run_lammps
 
 from .conftest import small_config

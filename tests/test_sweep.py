@@ -83,7 +83,7 @@ def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_
     import shutil
 
     from crushgen.postproc.crush import SUMMARY_VERSION, force_displacement
-    from crushgen.postproc.tables import LOAD_CELL
+    from crushgen.layout import LOAD_CELL
 
     root = tmp_path / "moved"  # a copied sweep: its rows still name the old run directories
     shutil.copytree(finished_sweep[0], root)
@@ -191,7 +191,7 @@ def test_readers_of_a_sweep_get_its_current_summary_and_mixed_measures_are_refus
     import shutil
 
     from crushgen.diagnose.data import from_sweep
-    from crushgen.postproc.crush import SUMMARY_VERSION, same_measure
+    from crushgen.postproc.crush import SUMMARY_VERSION, check_same_measure, summary_version
     from crushgen.runs.sweep import current_results
 
     root = tmp_path / "old"
@@ -199,7 +199,7 @@ def test_readers_of_a_sweep_get_its_current_summary_and_mixed_measures_are_refus
     _as_summary_version_1(root)
     stale = read_table(root / RESULTS)
     with pytest.raises(ValueError, match="summary version 1 .*moving.*version 2 .*support"):
-        same_measure(stale, finished_sweep[1], "old", "new")
+        check_same_measure(summary_version(stale), summary_version(finished_sweep[1]), "old", "new")
     data = from_sweep(root)  # what the diagnosis reads: re-summarised from the runs, and written back
     assert data.summary_version == SUMMARY_VERSION
     assert (read_table(root / RESULTS)["summary_version"] == SUMMARY_VERSION).all()

@@ -222,8 +222,7 @@ def power_curve(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
     """Effect cases binned by noncentrality: expected and observed detection, top-1 and top-2 hits."""
     cases = scored.merge(power[["case", "noncentrality", "detection_power"]], on="case")
     cases = cases[cases["noncentrality"].notna()].copy()
-    edges = list(POWER_BINS)
-    cases["bin"] = pd.cut(cases["noncentrality"].astype(float), edges, right=False)
+    cases["bin"] = pd.cut(cases["noncentrality"].astype(float), list(POWER_BINS), right=False)
     rows = []
     for interval, grp in cases.groupby("bin", observed=False):
         rows.append({"noncentrality": f"{interval.left:g}-{interval.right:g}", "cases": len(grp),
@@ -242,10 +241,9 @@ def _power_figure(scored: pd.DataFrame, power: pd.DataFrame, path: Path) -> None
     fig, (ax,) = new_figure(width=7.5, height=4.2, ncols=1)
     lam = np.maximum(cases["noncentrality"].astype(float), 0.05)
     ax.plot(lam, cases["detection_power"], "-", color="0.5", label="expected detection P(χ² > crit)")
-    for kind, marker, y in (("detected", "o", 1.08), ("top1", "*", 1.16)):
-        hit = cases["call"] != "null" if kind == "detected" else cases["top1"]
-        ax.plot(lam[hit], np.full(int(hit.sum()), y), marker, color="#1f4e79", linestyle="none",
-                label=f"{'gap detected' if kind == 'detected' else 'effect named (top-1)'}")
+    for hit, marker, y, label in ((cases["call"] != "null", "o", 1.08, "gap detected"),
+                                  (cases["top1"].astype(bool), "*", 1.16, "effect named (top-1)")):
+        ax.plot(lam[hit], np.full(int(hit.sum()), y), marker, color="#1f4e79", linestyle="none", label=label)
         ax.plot(lam[~hit], np.full(int((~hit).sum()), y - 1.2), marker, color="#d62728", linestyle="none",
                 markerfacecolor="none")
     ax.set(xscale="log", xlabel="noncentrality λ of the true effect", ylabel="probability / hit (filled) or miss (open)",

@@ -170,7 +170,6 @@ class Explanation:
     keys: list[tuple[str, str]]
     sizes: list[str]
     notes: list[str] = field(default_factory=list)
-    free_level: bool = False
 
     @property
     def ranking(self) -> list[str]:
@@ -213,8 +212,10 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         cands.append(candidate((n,), (theta,), (ci,), chi))
     notes = [f"every model also fits the strength level (null model: strengths × {np.exp(null.level):.3g})"] \
         if free_level else []
-    done = lambda verdict, chosen: Explanation(verdict, chosen, cands, null, keys, list(sizes), notes,  # noqa: E731
-                                               free_level)
+
+    def done(verdict: str, chosen: Candidate | None) -> Explanation:
+        return Explanation(verdict, chosen, cands, null, keys, list(sizes), notes)
+
     if null.p_residual >= ALPHA:
         return done(NULL, None)
     singles = sorted(cands, key=lambda c: c.aicc)

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import load_config
-from ..postproc.crush import same_measure
+from ..postproc.crush import check_same_measure, summary_version
 from ..runs.sweep import SPEC, SweepSpec, current_results, run_sweep
 from .effects import Effect
 from .stats import FIT_STATS, _rows
@@ -87,7 +87,8 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
         for theta in effect.measured_probes(probes):
             sweep_dir = root / "probes" / f"{effect.name}@{theta:g}"
             probe = run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
-            same_measure(baseline, probe, f"baseline {baseline_dir}", f"probe {sweep_dir}")
+            check_same_measure(summary_version(baseline), summary_version(probe), f"baseline {baseline_dir}",
+                               f"probe {sweep_dir}")
             for size in spec.sizes:
                 for stat, (delta, se) in _paired(baseline, probe, size, n_boot, rng).items():
                     rows.append({"effect": effect.name, "theta": theta, "size_class": size, "statistic": stat,

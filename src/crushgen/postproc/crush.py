@@ -1,7 +1,7 @@
 """From a run directory's raw output to the measured quantities of one crush.
 
 * peak force F: the largest force on the fixed (bottom) platen, the load the
-  grain transmits to its support (``tables.LOAD_CELL``: the moving platen's
+  grain transmits to its support (``layout.LOAD_CELL``: the moving platen's
   force also carries a rate-dependent drag; its peak is ``peak_force_top``);
 * crushing strength σ = F/d² (the study's Eq. 14), with d the platen gap at
   first contact (``sigma``) and, for comparison, with the nominal sieve size
@@ -24,8 +24,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..layout import BOND_TABLE, BREAKS, LOG, PLATEN_TABLE, read_manifest
-from .tables import LOAD_CELL, TruncatedOutput, log_value, read_breaks, read_platen_table
+from ..layout import BOND_TABLE, BREAKS, LOAD_CELL, LOG, PLATEN_TABLE, read_manifest
+from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
 #: how a result row was summarised; a sweep re-summarises rows of another version from their run
 #: directories.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
@@ -52,12 +52,6 @@ def check_same_measure(version_a: int | None, version_b: int | None, name_a: str
             f"version {version_b} ({PEAK_FORCE_MEANING.get(version_b, '?')}): not the same measure; re-summarise "
             "the older one (`crushgen sweep` on it resumes and re-summarises its runs) before comparing"
         )
-
-
-def same_measure(a: pd.DataFrame, b: pd.DataFrame, name_a: str, name_b: str) -> None:
-    """:func:`check_same_measure` for two results tables."""
-    check_same_measure(summary_version(a), summary_version(b), name_a, name_b)
-
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
     """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke."""

@@ -41,10 +41,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..layout import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, MANIFEST, SPHERES, read_manifest
+from ..layout import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
-from .tables import LOAD_CELL
 
 #: Coordinate column triples a dump may carry, in the order they are preferred.
 COORDINATES = {

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ..layout import LOAD_CELL
 from .crush import force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
-from .tables import LOAD_CELL
 
 MODES = ("I", "II", "III")
 

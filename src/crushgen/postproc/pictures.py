@@ -26,11 +26,10 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..layout import ATOM_DUMP, BOND_TABLE, SPHERES, read_manifest
+from ..layout import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
-from .tables import LOAD_CELL
 
 WEAK, STRONG = "#d62728", "#111111"
 #: Light fragment colours, so the weak/strong segments stay readable on top.

@@ -38,12 +38,11 @@ from matplotlib import ticker
 
 from .. import __version__
 from ..config import SIZE_CLASSES
-from ..layout import read_table, write_text_atomic
+from ..layout import LOAD_CELL, read_table, write_text_atomic
 from ..studies import load_study, weibull_table
 from .canvas import new_figure, save_png
 from .crush import PEAK_FORCE_MEANING, force_displacement, summary_version
 from .modes import MODES, classify_run
-from .tables import LOAD_CELL
 from .weibull import MIN_STRENGTHS, DroppedValues, MPA, class_table, eq23_fit, size_effect, survival_probability
 
 #: File names of the sweep layout (duplicated from crushgen.runs.sweep: postproc must not import it).
@@ -424,6 +423,7 @@ def _provenance_row(data: SweepData, label: str) -> list[str]:
 
 def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
     spec = data.spec or {}
+    version = summary_version(data.results)
     items = [
         f"Sweep directory: `{data.root.resolve()}`; report written {now} by crushgen {__version__} "
         f"into `{out_dir.resolve()}`.",
@@ -435,8 +435,8 @@ def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
         f"Crushes: {len(data.results)} finished ({RESULTS}), {len(data.failures)} failed ({FAILURES}).",
         f"Every per-grain value is a row of `{RESULTS}` (read it with pandas); the failure modes this report "
         f"derived are in `{GRAINS_CSV}` with each grain's digest and run directory.",
-        f"Crushing strength σ = F/d², F {PEAK_FORCE_MEANING[summary_version(data.results)]} "
-        f"(summary version {summary_version(data.results)}), d the platen gap at first contact "
+        f"Crushing strength σ = F/d², F {PEAK_FORCE_MEANING[version]} "
+        f"(summary version {version}), d the platen gap at first contact "
         "(column `sigma`); σ with the nominal sieve size is column `sigma_nominal`.",
     ]
     header = ["class (mm)", "results rows", "failures", "grain seeds (min – max)", "grain index",

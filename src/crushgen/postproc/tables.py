@@ -13,8 +13,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..layout import LOAD_CELL  # noqa: F401  (the crushing-force column, shared with the deck)
-
 PLATEN_COLUMNS = ["step", "time", "travel", "gap", "F_top", "F_bottom", "broken", "ke"]
 BREAK_COLUMNS = ["id1", "id2", "step", "x", "y", "z"]
 
