@@ -83,6 +83,7 @@ def main(argv: list[str] | None = None) -> dict:
             "mean_steps": _mean(by_value[v], "steps"),
             "mean_step_at_peak": _mean(by_value[v], "step_at_peak"),
             "steps_vs_reference": _mean(by_value[v], "steps") / _mean(by_value[ref], "steps"),
+            "mean_ke_at_peak": _mean(by_value[v], "ke_at_peak"),
             "early_breaks": float(np.mean(early[v])),
             "early_breaks_max": float(np.max(early[v])),
             "stable": stable,
@@ -106,13 +107,13 @@ def main(argv: list[str] | None = None) -> dict:
         f"{len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time. Reference: {a.knob} = {ref:g}.",
         "",
         "| value | support peak F (N) | ratio to reference (95 % CI) | steps run | steps vs reference "
-        "| bonds broken before 10 % of the peak (mean, max) | passes |",
-        "|---|---|---|---|---|---|---|",
+        "| kinetic energy at the peak (J) | bonds broken before 10 % of the peak (mean, max) | passes |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for c in table:
         r = c["ratio_to_reference"]
         lines.append(f"| {c['value']:g} | {c['mean_peak_force']:.1f} | {r['mean']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) "
-                     f"| {c['mean_steps']:.0f} | {c['steps_vs_reference']:.2f} "
+                     f"| {c['mean_steps']:.0f} | {c['steps_vs_reference']:.2f} | {c['mean_ke_at_peak']:.3g} "
                      f"| {c['early_breaks']:.2%}, {c['early_breaks_max']:.2%} | {'yes' if c['passes'] else 'no'} |")
     lines += ["", f"Passes: mean ratio within ±{TOLERANCE:.0%} and early breaks at most the reference's + "
                   f"{EARLY_MARGIN:.0%} of the bonds. Run directories and per-grain values: `{stem}.json`."]

@@ -297,6 +297,8 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
                     stop, beyond = i, False
                     break
             rows.append({"run_dir": d, "rule": [drop, past, need], "steps": int(step[stop]), "beyond_table": beyond,
+                         "size_class": manifest.get("size_class"), "gap0": gap, "spheres": manifest["grain"]["spheres"],
+                         "peak_force": float(crushing[: stop + 1].max()),
                          "ratio": float(step[stop] / max(1, step[i_peak])),
                          "peak_kept": bool(crushing[: stop + 1].max() >= crushing[i_peak]),
                          "peak_ratio": float(crushing[: stop + 1].max() / crushing[i_peak])})
@@ -306,9 +308,11 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
         if rs:
             summary.append({"stop_drop": rule[0], "stop_travel": rule[1], "stop_broken": rule[2], "runs": len(rs),
                             "mean_ratio": float(np.mean([r["ratio"] for r in rs])),
+                            "median_ratio": float(np.median([r["ratio"] for r in rs])),
                             "max_ratio": float(np.max([r["ratio"] for r in rs])),
                             "beyond_table": sum(r["beyond_table"] for r in rs),
                             "peak_kept": sum(r["peak_kept"] for r in rs),
+                            "peak_lost_1pct": sum(r["peak_ratio"] < 0.99 for r in rs),
                             "worst_peak_ratio": float(np.min([r["peak_ratio"] for r in rs]))})
     return {"rules": summary, "per_run": rows}
 
@@ -326,9 +330,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--yade-timeout", type=float, default=None, help="seconds per YADE run")
     ap.add_argument("--smoke", action="store_true", help=argparse.SUPPRESS)  # tiny grains: tests the script
     ap.add_argument("--skip", default="", help="comma-separated sections to skip: overhead,parallel,tuning,yade")
+    ap.add_argument("--replay", metavar="DIR", help="replay stop rules on every crush under DIR (writes stop_rules.md)")
+    ap.add_argument("--replay-name", default="stop_rules", help="file stem of the replay's report")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite performance.md from performance.json (replaying stop rules on its run directories)")
     a = ap.parse_args(argv)
+    if a.replay:
+        return replay_campaign(Path(a.replay).resolve(), Path(a.results), a.replay_name)
     if a.report_only:
         return rewrite(Path(a.results))
 
@@ -594,6 +602,106 @@ def quasi_static_summary(results: Path) -> dict | None:
                           for g in q.get("per_grain", [])]}
 
 
+#: a class needs this many crushes for a Weibull fit in the replay
+MIN_GRAINS = 8
+#: rules replayed on a whole campaign: the default, the economical ones of the quick run, and stricter guards
+CAMPAIGN_RULES = [(0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.05), (0.5, 0.01, 0.1),
+                  (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.6, 0.01, 0.1), (0.7, 0.01, 0.02)]
+
+
+def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict:
+    """Replay stop rules on every crush under ``root`` (any sweep or benchmark directory) and write
+    ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
+    dirs = sorted({str(p.parent) for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
+    replay = replay_stop_rules(dirs, CAMPAIGN_RULES)
+    report = {"root": str(root), "crushes": len(dirs), "engine": _engine_of(dirs), **replay,
+              "weibull": weibull_by_rule(replay["per_run"])}
+    report["weibull_summary"] = weibull_summary(report["weibull"])
+    results.mkdir(parents=True, exist_ok=True)
+    # the per-crush rows stay out of the file (thousands of crushes × rules); the run directories hold them
+    (results / f"{name}.json").write_text(json.dumps({k: v for k, v in report.items() if k != "per_run"}, indent=2))
+    L = [f"# Stop rules replayed on {len(dirs)} recorded crushes", "",
+         f"Crushes: every run directory under `{root}` (engine {report['engine']}). Each was run with crushgen's "
+         "default rule, so 'peak kept' is judged against the largest support force up to that rule's stop; "
+         "a rule that stops later than the recording cannot be judged and is counted as running past it.", "",
+         *replay_table(replay["rules"])]
+    if report["weibull"]:
+        summary = weibull_summary(report["weibull"])
+        spheres = sorted({r["spheres"] for r in replay["per_run"]})
+        L += ["", f"What each rule does to the statistics the study compares ({spheres[0]}-{spheres[-1]} spheres; "
+              "σ = F/d², F the support's largest force up to the stop, d the gap at first contact; σ0 and m from the "
+              "Weibull plot, Eq. 17, rank estimator, per campaign and class of at least "
+              f"{MIN_GRAINS} crushes), against the first rule's:", "",
+              "| rule (x, y, z) | classes | σ0 / first rule's: mean | min | max | classes off by > 3 % "
+              "| m / first rule's: mean | min |", "|---|---|---|---|---|---|---|---|"]
+        for w in summary:
+            L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['groups']} | {w['sigma0_ratio_mean']:.3f} "
+                     f"| {w['sigma0_ratio_min']:.3f} | {w['sigma0_ratio_max']:.3f} | {w['sigma0_off_3pct']} "
+                     f"| {w['m_ratio_mean']:.3f} | {w['m_ratio_min']:.3f} |")
+        if len({w["campaign"] for w in report["weibull"]}) == 1:
+            L += ["", "| rule (x, y, z) | class | grains | σ0 (MPa) | σ0 / first rule's | m | m / first rule's |",
+                  "|---|---|---|---|---|---|---|"]
+            for w in report["weibull"]:
+                L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['size_class']} | {w['grains']} "
+                         f"| {w['sigma0'] / 1e6:.2f} | {w['sigma0_ratio']:.3f} | {w['m']:.2f} | {w['m_ratio']:.3f} |")
+    (results / f"{name}.md").write_text("\n".join(L) + "\n")
+    print("\n".join(L))
+    return report
+
+
+def weibull_by_rule(per_run: list[dict]) -> list[dict]:
+    """σ0 and m per size class under each replayed rule, with their ratios to the first rule's."""
+    from crushgen.postproc.weibull import linear_fit
+
+    groups: dict[tuple, list[float]] = {}
+    for r in per_run:
+        if r.get("size_class"):
+            key = (tuple(r["rule"]), str(Path(r["run_dir"]).parent), r["size_class"])
+            groups.setdefault(key, []).append(r["peak_force"] / r["gap0"] ** 2)
+    rules = list(dict.fromkeys(k[0] for k in groups))
+    out = []
+    for (rule, campaign, size), sigma in groups.items():
+        if len(sigma) < MIN_GRAINS:
+            continue
+        fit, first = linear_fit(sigma), linear_fit(groups[(rules[0], campaign, size)])
+        out.append({"rule": list(rule), "campaign": campaign, "size_class": size, "grains": len(sigma),
+                    "sigma0": fit.sigma0, "m": fit.m, "sigma0_ratio": fit.sigma0 / first.sigma0, "m_ratio": fit.m / first.m})
+    return sorted(out, key=lambda w: (rules.index(tuple(w["rule"])), w["campaign"], float(w["size_class"].split("-")[0])))
+
+
+def weibull_summary(weibull: list[dict]) -> list[dict]:
+    """Per rule, over every (campaign, class): how far σ0 and m move against the first rule's."""
+    out = []
+    for rule in dict.fromkeys(tuple(w["rule"]) for w in weibull):
+        ws = [w for w in weibull if tuple(w["rule"]) == rule]
+        s0, m = np.array([w["sigma0_ratio"] for w in ws]), np.array([w["m_ratio"] for w in ws])
+        out.append({"rule": list(rule), "groups": len(ws), "sigma0_ratio_mean": float(s0.mean()),
+                    "sigma0_ratio_min": float(s0.min()), "sigma0_ratio_max": float(s0.max()),
+                    "sigma0_off_3pct": int((abs(s0 - 1) > 0.03).sum()), "m_ratio_mean": float(m.mean()),
+                    "m_ratio_min": float(m.min())})
+    return out
+
+
+def _engine_of(dirs: list[str]) -> str:
+    for d in dirs:
+        result = Path(d) / "result.json"
+        if result.exists():
+            return json.loads(result.read_text()).get("engine", {}).get("version", "unknown")
+    return "unknown"
+
+
+def replay_table(rules: list[dict]) -> list[str]:
+    L = ["| stop when F < x·peak | and travel past peak > y·gap | and broken bonds ≥ z | crushes "
+         "| mean steps/steps-to-peak | median | worst | peak kept | lost by > 1 % | worst peak ratio |",
+         "|---|---|---|---|---|---|---|---|---|---|"]
+    for x in rules:
+        L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%} | {x['runs']} | {x['mean_ratio']:.2f} "
+                 f"| {x.get('median_ratio', float('nan')):.2f} | {x['max_ratio']:.2f} | {x['peak_kept']}/{x['runs']} "
+                 f"| {x.get('peak_lost_1pct', 'n/a')} | {x['worst_peak_ratio']:.3f} |"
+                 + (f" ({x['beyond_table']} would run past the recorded end)" if x["beyond_table"] else ""))
+    return L
+
+
 def rewrite(results: Path) -> dict:
     report = json.loads((results / "performance.json").read_text())
     qs = quasi_static_summary(results)
@@ -704,12 +812,7 @@ def markdown(r: dict) -> str:
     if e.get("replay", {}).get("rules"):
         L += ["", "Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
               "crush's trajectory before its stop does not depend on the rule, so this is exact):", "",
-              "| stop when F < x·peak | and travel past peak > y·gap | and broken bonds ≥ z | crushes | mean steps/steps-to-peak | worst | "
-              "peak kept | worst peak ratio |", "|---|---|---|---|---|---|---|---|"]
-        for x in e["replay"]["rules"]:
-            L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%} | {x['runs']} | {x['mean_ratio']:.2f} "
-                     f"| {x['max_ratio']:.2f} | {x['peak_kept']}/{x['runs']} | {x['worst_peak_ratio']:.3f} |"
-                     + (f" ({x['beyond_table']} would run past the recorded end)" if x["beyond_table"] else ""))
+              *replay_table(e["replay"]["rules"])]
         L.append("")
         L.append("Second row: crushgen's default since 2bb6391 (`loading.stop_broken` = 2 %; the decks measured here, whose "
                  "replayed step counts reproduce the runs'); first row: the rule before it. No rule with a 3 % travel margin "

@@ -182,13 +182,17 @@ class LoadingConfig(Strict):
     density_scale: Ratio = Field(100.0, ge=1.0, le=1e6, description="mass scaling S (effective speed v·√S)")
     local_damping: Ratio = Field(0.7, ge=0.0, lt=1.0, description="PFC local damping (fix damping/cundall)")
     bond_damping: Ratio = Field(0.05, ge=0.0, le=1.0, description="viscous bond damping, fraction of critical")
-    timestep_factor: Ratio = Field(0.1, ge=1e-3, le=0.5, description="dt = factor × sqrt(m_min / k_max)")
-    stop_drop: Ratio = Field(0.3, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
-    stop_travel: Ratio = Field(0.03, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
+    timestep_factor: Ratio = Field(
+        0.2, ge=1e-3, le=0.5,
+        description="dt = factor × sqrt(m_min / k_max) (0.3 still converged, 0.4 breaks bonds before the load: "
+        "benchmarks/results/convergence-timestep_factor.md)",
+    )
+    stop_drop: Ratio = Field(0.5, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
+    stop_travel: Ratio = Field(0.01, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
     stop_broken: Ratio = Field(
-        0.02, ge=0.0, le=0.5,
+        0.15, ge=0.0, le=0.5,
         description="... and at least this share of the bonds broken: a grain that rolls or seats under the "
-        "platen, with its first contact sphere knocked away, is not crushed yet",
+        "platen, or has only lost a corner, is not crushed yet (benchmarks/results/stop_rules.md)",
     )
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
     output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
