@@ -43,6 +43,9 @@ import numpy as np
 
 from crushgen.layout import LOAD_CELL
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from convergence import early_breaks  # noqa: E402  (a sibling script: the same stability test at every resolution)
+
 HERE = Path(__file__).resolve().parent
 PROFILE = "qiu2023-basalt-quick"
 SIZE = "9-12"
@@ -260,8 +263,8 @@ def other_lammps() -> int:
     return count
 
 
-#: (stop_drop, stop_travel, stop_broken): crushgen's rule before 2bb6391, its rule since (2 % of the bonds broken), others
-STOP_RULES = [(0.3, 0.03, 0.0), (0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.7, 0.01, 0.02)]
+#: (stop_drop, stop_travel, stop_broken): crushgen's default, the rule before it, and economical ones with a weak guard
+STOP_RULES = [(0.5, 0.01, 0.15), (0.3, 0.03, 0.02), (0.5, 0.01, 0.02), (0.7, 0.01, 0.02)]
 
 
 def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
@@ -442,9 +445,9 @@ def main(argv: list[str] | None = None) -> dict:
         "per_run": [{"spheres": r["spheres"], "step_at_peak": r["step_at_peak"], "steps": r["steps"],
                      "ratio": r["steps"] / max(1, r["step_at_peak"]),
                      "travel_at_peak_mm": 1e3 * r["travel_at_peak"], "final_travel_mm": 1e3 * r["final_travel"],
-                     # the platen moves at constant speed: steps ∝ travel, and the rule runs ≥ stop_travel·gap past the peak
-                     "floor": 1 + 0.03 * json.loads((Path(r["run_dir"]) / "crushgen.json").read_text())["deck"]["gap0"]
-                     / r["travel_at_peak"]}
+                     # the platen moves at constant speed: steps ∝ travel, and the rule runs ≥ stop_travel past the peak
+                     "floor": 1 + deck_of(r["run_dir"])["stop_travel"] / r["travel_at_peak"],
+                     "early_breaks": early_breaks(r["run_dir"])}
                     for r in scaling],
     }
     qs = quasi_static_summary(HERE / "results")
@@ -582,6 +585,10 @@ def main(argv: list[str] | None = None) -> dict:
     return report
 
 
+def deck_of(run_dir: str) -> dict:
+    return json.loads((Path(run_dir) / "crushgen.json").read_text())["deck"]
+
+
 def crush_dirs(report: dict) -> list[str]:
     dirs = [x["run_dir"] for x in report["scaling"]["runs"]]
     dirs += [x["run_dir"] for x in report.get("tuning", {}).get("runs", []) if x["label"] != "output x5"]
@@ -709,8 +716,8 @@ def rewrite(results: Path) -> dict:
         report["step_economy"]["quasi_static_benchmark"] = qs
     report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
     for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
-        gap = json.loads((Path(run["run_dir"]) / "crushgen.json").read_text())["deck"]["gap0"]
-        x["floor"] = 1 + 0.03 * gap / run["travel_at_peak"]
+        x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
+        x["early_breaks"] = early_breaks(run["run_dir"])
     report["estimates"] = estimates(report)
     (results / "performance.json").write_text(json.dumps(report, indent=2, default=str))
     md = markdown(report)
@@ -735,7 +742,10 @@ def estimates(r: dict) -> dict:
     campaign = CAMPAIGN * per_crush_2500 / workers
     target = 3600 * workers / CAMPAIGN  # seconds per crush that fit 175 crushes in one hour
     n_hour = solve_power_law(ns, cpu, target)
+    per_crush_serial = measured if measured is not None else power_law(ns, cpu, 2500)
     return {
+        # one crush per core, crushes independent: the sweep's Dask back-ends scale in cores
+        "cores_for_1h_2500": CAMPAIGN * per_crush_serial / 3600,
         "per_crush_2500_s": per_crush_2500,
         "per_crush_2500_source": "measured" if measured is not None else "power-law fit of the scaling runs (CPU s)",
         "concurrent_crushes": workers,
@@ -802,21 +812,25 @@ def markdown(r: dict) -> str:
         L += ["", f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
               f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush).", ""]
     e = r["step_economy"]
-    L += ["## 3. Step economy (automatic stop: force < 30 % of the peak, 3 % of the gap past it, 2 % of the bonds broken)", "",
-          "| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + 0.03·gap/travel at peak | travel at peak (mm) | final travel (mm) |",
-          "|---|---|---|---|---|---|---|"]
+    deck = deck_of(e["per_run"][0]["run_dir"]) if e["per_run"] and Path(e["per_run"][0]["run_dir"]).exists() else {}
+    rule = (f"force < {deck['stop_drop']:.0%} of the peak, {deck['stop_travel'] / deck['gap0']:.0%} of the gap past it, "
+            f"{deck['stop_broken'] / json.loads((Path(e['per_run'][0]['run_dir']) / 'crushgen.json').read_text())['grain']['bonds']:.0%} "
+            "of the bonds broken") if deck else "the deck's rule"
+    L += [f"## 3. Step economy (automatic stop: {rule})", "",
+          "| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + stop travel / travel at peak | travel at peak (mm) "
+          "| final travel (mm) | bonds broken before 10 % of the peak |",
+          "|---|---|---|---|---|---|---|---|"]
     for x in e["per_run"]:
         L.append(f"| {x['spheres']} | {x['step_at_peak']} | {x['steps']} | {x['ratio']:.2f} | {x.get('floor', float('nan')):.2f} "
-                 f"| {x['travel_at_peak_mm']:.3f} | {x['final_travel_mm']:.3f} |")
+                 f"| {x['travel_at_peak_mm']:.3f} | {x['final_travel_mm']:.3f} | {_f(x.get('early_breaks'), '.2%')} |")
     L += ["", "Goal: ratio ≤ 1.3."]
     if e.get("replay", {}).get("rules"):
         L += ["", "Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
               "crush's trajectory before its stop does not depend on the rule, so this is exact):", "",
               *replay_table(e["replay"]["rules"])]
-        L.append("")
-        L.append("Second row: crushgen's default since 2bb6391 (`loading.stop_broken` = 2 %; the decks measured here, whose "
-                 "replayed step counts reproduce the runs'); first row: the rule before it. No rule with a 3 % travel margin "
-                 "can reach 1.3 when the peak comes at ≈ 7-10 % of the gap (column 'floor' above).")
+        L += ["", "First row: crushgen's default (its replayed step counts reproduce the runs'); second: the rule before "
+              "it; the others guard with only 2 % of the bonds. Over a whole campaign: `stop_rules.md` (175 crushes of "
+              "400 spheres) and `stop_rules-150-spheres.md` (1,360 crushes)."]
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
         top = q.get("mean_ratio_top")
@@ -864,6 +878,7 @@ def markdown(r: dict) -> str:
         else:
             L += y.get("markdown", [])
             L.append("")
+    L += levers_section(r, Path(__file__).resolve().parent / "results")
     es = r["estimates"]
     L += ["## Goals", "",
           f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
@@ -871,8 +886,81 @@ def markdown(r: dict) -> str:
           f"{es['concurrent_crushes']} at a time → **≈ {es['campaign_2500_h']:.2f} h** at I = 0.01 "
           f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps). Goal ≤ 1 h.",
           f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
-          f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law).", ""]
+          f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law).",
+          f"* The rest on a cluster: the campaign at 2,500 spheres is {es['cores_for_1h_2500']:.1f} core-hours of "
+          f"independent serial crushes, so `crushgen sweep --slurm --workers {math.ceil(es['cores_for_1h_2500'])}` "
+          "(or `--scheduler` with as many single-core workers) finishes it in about an hour.", ""]
     return "\n".join(L) + "\n"
+
+
+def _load(results: Path, name: str) -> dict | None:
+    f = results / name
+    return json.loads(f.read_text()) if f.exists() else None
+
+
+def levers_section(r: dict, results: Path) -> list[str]:
+    """How each speed lever contributes: its cost factor and what it does to the peak, from the benchmarks'
+    own result files (each names its run)."""
+    rows = []
+    qs = _load(results, "quasi_static.json")
+    if qs and qs.get("mean_ratio") is not None:
+        lab = 1e-3 / 60  # the study's 1 mm/min
+        from crushgen.config import load_config
+
+        scale = load_config(profile=qs.get("profile")).loading.density_scale
+        rows.append(("quasi-static number I = 0.01 (platen speed with mass scaling S, effective speed v·√S)",
+                     f"×{qs['default_speed'] * math.sqrt(scale) / lab:.0f} faster than the laboratory's 1 mm/min "
+                     f"(v = {qs['default_speed']:.3g} m/s, S = {scale:g})",
+                     f"support peak {qs['mean_ratio']:.3f}× (95 % CI {qs['mean_ratio_ci95'][0]:.2f}-"
+                     f"{qs['mean_ratio_ci95'][1]:.2f}) that at I = 0.0025, {qs['grains']} grains", "quasi_static.md"))
+    rows.append(("mass scaling S at fixed I", "none: dt ∝ √S and v ∝ 1/√S cancel",
+                 "none: bond damping is set as a fraction of critical with the scaled mass, so S is a change of units",
+                 "`generator/micro.py`"))
+    conv = _load(results, "convergence-timestep_factor.json")
+    if conv:
+        by = {c["value"]: c for c in conv["table"]}
+        if 0.1 in by and 0.2 in by:
+            a, b = by[0.1], by[0.2]
+            rows.append(("timestep factor 0.1 → 0.2", f"steps ×{b['mean_steps'] / a['mean_steps']:.2f}",
+                         f"peak {b['ratio_to_reference']['mean'] / a['ratio_to_reference']['mean']:.3f}× (10 grains; "
+                         f"0.3 still passes, 0.4 breaks {by.get(0.4, {}).get('early_breaks', float('nan')):.1%} of the "
+                         "bonds before the load)", "convergence-timestep_factor.md"))
+    sr = _load(results, "stop_rules.json")
+    if sr:
+        rules = {tuple(x["rule"] if "rule" in x else (x["stop_drop"], x["stop_travel"], x["stop_broken"])): x
+                 for x in sr["rules"]}
+        old, new = rules.get((0.3, 0.03, 0.02)), rules.get((0.5, 0.01, 0.15))
+        ws = {tuple(w["rule"]): w for w in sr.get("weibull_summary", [])}
+        if old and new:
+            w = ws.get((0.5, 0.01, 0.15), {})
+            rows.append(("stop rule (30 %, 3 %, 2 %) → (50 %, 1 %, 15 %)",
+                         f"steps ×{new['mean_ratio'] / old['mean_ratio']:.2f} ({old['mean_ratio']:.2f} → "
+                         f"{new['mean_ratio']:.2f} × the steps to the peak)",
+                         f"σ0 {w.get('sigma0_ratio_min', float('nan')):.3f}-{w.get('sigma0_ratio_max', float('nan')):.3f}×, "
+                         f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes", "stop_rules.md"))
+    if "parallel" in r:
+        p = r["parallel"]
+        rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",
+                     "none (each crush serial)", "section 4"))
+    rows.append(("fixed box boundaries instead of shrink-wrapped", "×3.3 at 987 spheres (cost per step no longer grows "
+                 "when fragments fly off)", "none", "`../shared/notes/lammps-bpm-facts.md`"))
+    if "tuning" in r:
+        best = min(r["tuning"]["variants"].values(), key=lambda x: x["cost_per_step_ratio"])
+        rows.append(("neighbour skin, sorting, output interval", f"best ×{best['cost_per_step_ratio']:.2f} per step: "
+                     "not kept (within noise)", "—", "section 5"))
+    eq = _load(results, "campaign_equivalence.json")
+    L = ["## Speed levers and what each contributes", "",
+         "| lever | cost | effect on the result | measured in |", "|---|---|---|---|",
+         *[f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows], ""]
+    if eq:
+        ok = "equivalent" if eq["passes"] else "not equivalent"
+        c0, c1 = (eq["cost"][k] for k in eq["labels"])
+        worst = max(eq["classes"], key=lambda x: abs(x["sigma0_ratio"] - 1))
+        L += [f"All levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
+              f"{eq['labels'][0]}, the same {c1['crushes']} grains: **{ok}** (σ0 within 3 % and inside each other's "
+              f"intervals; largest σ0 change {worst['sigma0_ratio']:.3f}× in {worst['size_class']}), with "
+              f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush.", ""]
+    return L
 
 
 if __name__ == "__main__":

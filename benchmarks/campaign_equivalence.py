@@ -1,0 +1,122 @@
+"""Do two campaigns of the same grains give the same statistics?  A fast campaign against a reference.
+
+    python benchmarks/campaign_equivalence.py REFERENCE.parquet FAST.parquet \
+        --labels "old defaults" "new defaults" --name campaign_equivalence
+
+Both tables are sweep results (``results.parquet``) of the same classes, seeds and grains, run
+with different numerical settings.  Per class it reports σ0 and m (maximum likelihood, bootstrap
+95 % intervals, the study's Table 3 statistics) of both, their ratios, and the paired per-grain
+ratio of σ (same grain in both campaigns; a t interval).  The issue's test of a speed lever:
+σ0 within 3 % and σ0 and m each inside the other campaign's interval.  The cost side: steps and
+LAMMPS time per crush in each.  Writes ``<name>.md`` and ``.json`` to ``--results``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from crushgen.postproc.weibull import class_table
+
+TOLERANCE = 0.03
+KEYS = ["size_class", "grain_index"]
+
+
+def _inside(x: float, lo: float, hi: float) -> bool:
+    return bool(lo <= x <= hi)
+
+
+def _paired(ref: pd.Series, fast: pd.Series) -> tuple[float, float, float]:
+    r = (fast / ref).to_numpy()
+    half = stats.t.ppf(0.975, len(r) - 1) * r.std(ddof=1) / np.sqrt(len(r))
+    return float(r.mean()), float(r.mean() - half), float(r.mean() + half)
+
+
+def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
+    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    if (joined["seed_ref"] != joined["seed_fast"]).any():
+        raise ValueError("the campaigns crushed different grains (seeds differ for the same class and index)")
+    tab = {"ref": class_table(ref).set_index("size_class"), "fast": class_table(fast).set_index("size_class")}
+    rows = []
+    for size in tab["ref"].index:
+        a, b = tab["ref"].loc[size], tab["fast"].loc[size]
+        pair = joined[joined.size_class == size]
+        mean, lo, hi = _paired(pair["sigma_ref"], pair["sigma_fast"])
+        s0 = b.sigma0_mle_mpa / a.sigma0_mle_mpa
+        rows.append({
+            "size_class": size, "n": int(min(a.n, b.n)),
+            "sigma0_ref": a.sigma0_mle_mpa, "sigma0_ref_ci": [a.sigma0_mle_lo_mpa, a.sigma0_mle_hi_mpa],
+            "sigma0_fast": b.sigma0_mle_mpa, "sigma0_fast_ci": [b.sigma0_mle_lo_mpa, b.sigma0_mle_hi_mpa],
+            "m_ref": a.m_mle, "m_ref_ci": [a.m_mle_lo, a.m_mle_hi], "m_fast": b.m_mle, "m_fast_ci": [b.m_mle_lo, b.m_mle_hi],
+            "sigma0_ratio": s0, "m_ratio": b.m_mle / a.m_mle,
+            "paired_sigma_ratio": mean, "paired_sigma_ratio_ci": [lo, hi],
+            "sigma0_within_tolerance": bool(abs(s0 - 1) <= TOLERANCE),
+            "inside_each_other": (_inside(b.sigma0_mle_mpa, a.sigma0_mle_lo_mpa, a.sigma0_mle_hi_mpa)
+                                  and _inside(a.sigma0_mle_mpa, b.sigma0_mle_lo_mpa, b.sigma0_mle_hi_mpa)
+                                  and _inside(b.m_mle, a.m_mle_lo, a.m_mle_hi)
+                                  and _inside(a.m_mle, b.m_mle_lo, b.m_mle_hi)),
+        })
+    return rows
+
+
+def cost(t: pd.DataFrame) -> dict:
+    wall = pd.to_numeric(t["wall_time"], errors="coerce")  # seconds per crush, launch to parse
+    return {"crushes": len(t), "mean_steps": float(t["steps"].mean()), "mean_step_at_peak": float(t["step_at_peak"].mean()),
+            "steps_over_steps_to_peak": float((t["steps"] / t["step_at_peak"].clip(lower=1)).mean()),
+            "crush_hours": float(wall.sum() / 3600), "spheres": [int(t["spheres"].min()), int(t["spheres"].max())],
+            "engine": str(t["engine_version"].iloc[0])}
+
+
+def main(argv: list[str] | None = None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("reference")
+    ap.add_argument("fast")
+    ap.add_argument("--labels", nargs=2, default=["reference", "fast"])
+    ap.add_argument("--name", default="campaign_equivalence")
+    ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
+    a = ap.parse_args(argv)
+    ref, fast = pd.read_parquet(a.reference), pd.read_parquet(a.fast)
+    rows = compare(ref, fast)
+    report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows,
+              "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},
+              "passes": all(r["sigma0_within_tolerance"] and r["inside_each_other"] for r in rows)}
+    c0, c1 = report["cost"][a.labels[0]], report["cost"][a.labels[1]]
+    L = [f"# {a.labels[1]} against {a.labels[0]}: the same grains, per class", "",
+         f"Reference: `{a.reference}`; fast: `{a.fast}`. Engine {c1['engine']}. σ0 and m: maximum likelihood, "
+         "bootstrap 95 % intervals; paired σ ratio: the same grain in both, mean with a 95 % t interval.", "",
+         f"| class | n | σ0 {a.labels[0]} (MPa) | σ0 {a.labels[1]} (MPa) | σ0 ratio | m {a.labels[0]} | m {a.labels[1]} "
+         "| m ratio | paired σ ratio | σ0 within 3 % | σ0, m inside each other's interval |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        L.append(f"| {r['size_class']} | {r['n']} | {r['sigma0_ref']:.2f} ({r['sigma0_ref_ci'][0]:.1f}-{r['sigma0_ref_ci'][1]:.1f}) "
+                 f"| {r['sigma0_fast']:.2f} ({r['sigma0_fast_ci'][0]:.1f}-{r['sigma0_fast_ci'][1]:.1f}) | {r['sigma0_ratio']:.3f} "
+                 f"| {r['m_ref']:.2f} ({r['m_ref_ci'][0]:.2f}-{r['m_ref_ci'][1]:.2f}) "
+                 f"| {r['m_fast']:.2f} ({r['m_fast_ci'][0]:.2f}-{r['m_fast_ci'][1]:.2f}) | {r['m_ratio']:.3f} "
+                 f"| {r['paired_sigma_ratio']:.3f} ({r['paired_sigma_ratio_ci'][0]:.3f}-{r['paired_sigma_ratio_ci'][1]:.3f}) "
+                 f"| {'yes' if r['sigma0_within_tolerance'] else 'no'} | {'yes' if r['inside_each_other'] else 'no'} |")
+    L += ["", f"**{'Equivalent' if report['passes'] else 'Not equivalent'}** by the test (every class within 3 % and "
+              "inside each other's intervals).", "",
+          "| campaign | crushes | mean steps | mean steps to peak | steps / steps to peak | crush wall time (h, summed) |",
+          "|---|---|---|---|---|---|"]
+    for label, c in report["cost"].items():
+        L.append(f"| {label} | {c['crushes']} | {c['mean_steps']:.0f} | {c['mean_step_at_peak']:.0f} "
+                 f"| {c['steps_over_steps_to_peak']:.2f} | {c['crush_hours']:.2f} |")
+    L += ["", f"Steps per crush, {a.labels[1]} / {a.labels[0]}: {c1['mean_steps'] / c0['mean_steps']:.3f}. Crush times "
+              "are wall times, two at a time on the same machine; they are comparable only when the "
+              "machine's load was."]
+    out = Path(a.results)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"{a.name}.json").write_text(json.dumps(report, indent=2, default=float))
+    (out / f"{a.name}.md").write_text("\n".join(L) + "\n")
+    print("\n".join(L))
+    return report
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() else 1)
