@@ -10,7 +10,7 @@ LAMMPS's peak memory and CPU time.  CPU time of a serial LAMMPS is the contentio
 on a machine shared with other jobs, wall times are inflated but their *ratios* within one run,
 and the CPU seconds, still mean something.
 
-Sections (all in ``benchmarks/results/performance.json`` and ``.md``):
+Sections (all in ``benchmarks/results/performance.json`` and ``.md``; ``performance-quick.*`` for --quick):
 
 1. scaling: steps to the peak, steps run, wall and CPU time, atom-steps/s, peak RSS per sphere
    count, and the fitted exponent of time vs spheres;
@@ -336,12 +336,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--replay", metavar="DIR", help="replay stop rules on every crush under DIR (writes stop_rules.md)")
     ap.add_argument("--replay-name", default="stop_rules", help="file stem of the replay's report")
     ap.add_argument("--report-only", action="store_true",
-                    help="rewrite performance.md from performance.json (replaying stop rules on its run directories)")
+                    help="rewrite performance.md from performance.json (replaying stop rules on its run directories; "
+                    "with --quick, performance-quick.*)")
     a = ap.parse_args(argv)
     if a.replay:
         return replay_campaign(Path(a.replay).resolve(), Path(a.results), a.replay_name)
     if a.report_only:
-        return rewrite(Path(a.results))
+        return rewrite(Path(a.results), report_stem(a.quick))
 
     from crushgen.runs.engine import find_engine
 
@@ -578,9 +579,9 @@ def main(argv: list[str] | None = None) -> dict:
     report["estimates"] = estimates(report)
     res = Path(a.results)
     res.mkdir(parents=True, exist_ok=True)
-    (res / "performance.json").write_text(json.dumps(report, indent=2, default=str))
+    (res / f"{report_stem(quick)}.json").write_text(json.dumps(report, indent=2, default=str))
     md = markdown(report)
-    (res / "performance.md").write_text(md)
+    (res / f"{report_stem(quick)}.md").write_text(md)
     print(md)
     return report
 
@@ -709,8 +710,13 @@ def replay_table(rules: list[dict]) -> list[str]:
     return L
 
 
-def rewrite(results: Path) -> dict:
-    report = json.loads((results / "performance.json").read_text())
+def report_stem(quick: bool) -> str:
+    """The quick and the full benchmark keep separate reports: neither overwrites the other."""
+    return "performance-quick" if quick else "performance"
+
+
+def rewrite(results: Path, stem: str = "performance") -> dict:
+    report = json.loads((results / f"{stem}.json").read_text())
     qs = quasi_static_summary(results)
     if qs:
         report["step_economy"]["quasi_static_benchmark"] = qs
@@ -719,9 +725,9 @@ def rewrite(results: Path) -> dict:
         x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
         x["early_breaks"] = early_breaks(run["run_dir"])
     report["estimates"] = estimates(report)
-    (results / "performance.json").write_text(json.dumps(report, indent=2, default=str))
+    (results / f"{stem}.json").write_text(json.dumps(report, indent=2, default=str))
     md = markdown(report)
-    (results / "performance.md").write_text(md)
+    (results / f"{stem}.md").write_text(md)
     print(md)
     return report
 

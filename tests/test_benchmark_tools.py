@@ -1,0 +1,33 @@
+"""The benchmarks' own tools on a real crush: the stop-rule replay must reproduce the deck's rule."""
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import performance  # noqa: E402
+from convergence import early_breaks  # noqa: E402
+
+pytestmark = pytest.mark.lammps
+
+
+def test_replaying_the_decks_rule_stops_where_lammps_stopped(small_crush):
+    run_dir, row = small_crush
+    cfg = json.loads((run_dir / "crushgen.json").read_text())["config"]["loading"]
+    own = (cfg["stop_drop"], cfg["stop_travel"], cfg["stop_broken"])
+    looser = (own[0] + 0.2, own[1] / 2, 0.0)  # stops no later than the deck's rule
+    replay = performance.replay_stop_rules([str(run_dir)], [own, looser])
+    mine, other = replay["per_run"]
+    assert mine["steps"] == row["steps"] and not mine["beyond_table"]
+    assert mine["peak_kept"] and mine["peak_force"] == pytest.approx(row["peak_force"])
+    assert other["steps"] <= mine["steps"]
+    assert replay["rules"][0]["mean_ratio"] == pytest.approx(row["steps"] / row["step_at_peak"])
+
+
+def test_early_breaks_is_a_small_share_for_a_stable_step(small_crush):
+    run_dir, row = small_crush
+    share = early_breaks(str(run_dir))
+    assert 0.0 <= share < 0.05  # the default step breaks (almost) no bond before the grain is loaded
+    assert share * row["bonds"] <= row["broken_peak"]
