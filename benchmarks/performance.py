@@ -264,7 +264,7 @@ def other_lammps() -> int:
 
 
 #: (stop_drop, stop_travel, stop_broken): crushgen's default, the rule before it, and economical ones with a weak guard
-STOP_RULES = [(0.5, 0.01, 0.15), (0.3, 0.03, 0.02), (0.5, 0.01, 0.02), (0.7, 0.01, 0.02)]
+STOP_RULES = [(0.6, 0.01, 0.15), (0.3, 0.03, 0.02), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
 def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
@@ -614,14 +614,19 @@ def quasi_static_summary(results: Path) -> dict | None:
 MIN_GRAINS = 8
 #: rules replayed on a whole campaign: the default, the economical ones of the quick run, and stricter guards
 CAMPAIGN_RULES = [(0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.05), (0.5, 0.01, 0.1),
-                  (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.6, 0.01, 0.1), (0.7, 0.01, 0.02)]
+                  (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.6, 0.01, 0.1), (0.6, 0.01, 0.15), (0.6, 0.01, 0.2),
+                  (0.7, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
 def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict:
     """Replay stop rules on every crush under ``root`` (any sweep or benchmark directory) and write
     ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
     dirs = sorted({str(p.parent) for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
-    replay = replay_stop_rules(dirs, CAMPAIGN_RULES)
+    # the rule the crushes ran with comes first: the reference every other rule is judged against
+    ran = {tuple(json.loads((Path(d) / "crushgen.json").read_text())["config"]["loading"][k]
+                 for k in ("stop_drop", "stop_travel", "stop_broken")) for d in dirs}
+    own = sorted(ran)[0]
+    replay = replay_stop_rules(dirs, [own, *[r for r in CAMPAIGN_RULES if r != own]])
     report = {"root": str(root), "crushes": len(dirs), "engine": _engine_of(dirs), **replay,
               "weibull": weibull_by_rule(replay["per_run"])}
     report["weibull_summary"] = weibull_summary(report["weibull"])
@@ -629,9 +634,10 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict
     # the per-crush rows stay out of the file (thousands of crushes × rules); the run directories hold them
     (results / f"{name}.json").write_text(json.dumps({k: v for k, v in report.items() if k != "per_run"}, indent=2))
     L = [f"# Stop rules replayed on {len(dirs)} recorded crushes", "",
-         f"Crushes: every run directory under `{root}` (engine {report['engine']}). Each was run with crushgen's "
-         "default rule, so 'peak kept' is judged against the largest support force up to that rule's stop; "
-         "a rule that stops later than the recording cannot be judged and is counted as running past it.", "",
+         f"Crushes: every run directory under `{root}` (engine {report['engine']}). They ran with the rule of the first "
+         f"row{'' if len(ran) == 1 else f' (and {len(ran) - 1} other rule(s))'}, so 'peak kept' is judged against the largest "
+         "support force up to that rule's stop; a rule that stops later than the recording cannot be judged and is "
+         "counted as running past it.", "",
          *replay_table(replay["rules"])]
     if report["weibull"]:
         summary = weibull_summary(report["weibull"])
@@ -835,7 +841,7 @@ def markdown(r: dict) -> str:
               "crush's trajectory before its stop does not depend on the rule, so this is exact):", "",
               *replay_table(e["replay"]["rules"])]
         L += ["", "First row: crushgen's default (its replayed step counts reproduce the runs'); second: the rule before "
-              "it; the others guard with only 2 % of the bonds. Over a whole campaign: `stop_rules.md` (175 crushes of "
+              "it; then other drops and guards. Over a whole campaign: `stop_rules.md` (175 crushes of "
               "400 spheres) and `stop_rules-150-spheres.md` (1,360 crushes)."]
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
@@ -935,11 +941,11 @@ def levers_section(r: dict, results: Path) -> list[str]:
     if sr:
         rules = {tuple(x["rule"] if "rule" in x else (x["stop_drop"], x["stop_travel"], x["stop_broken"])): x
                  for x in sr["rules"]}
-        old, new = rules.get((0.3, 0.03, 0.02)), rules.get((0.5, 0.01, 0.15))
+        old, new = rules.get((0.3, 0.03, 0.02)), rules.get((0.6, 0.01, 0.15))
         ws = {tuple(w["rule"]): w for w in sr.get("weibull_summary", [])}
         if old and new:
-            w = ws.get((0.5, 0.01, 0.15), {})
-            rows.append(("stop rule (30 %, 3 %, 2 %) → (50 %, 1 %, 15 %)",
+            w = ws.get((0.6, 0.01, 0.15), {})
+            rows.append(("stop rule (30 %, 3 %, 2 %) → (60 %, 1 %, 15 %)",
                          f"steps ×{new['mean_ratio'] / old['mean_ratio']:.2f} ({old['mean_ratio']:.2f} → "
                          f"{new['mean_ratio']:.2f} × the steps to the peak)",
                          f"σ0 {w.get('sigma0_ratio_min', float('nan')):.3f}-{w.get('sigma0_ratio_max', float('nan')):.3f}×, "

@@ -187,7 +187,7 @@ class LoadingConfig(Strict):
         description="dt = factor × sqrt(m_min / k_max) (0.3 still converged, 0.4 breaks bonds before the load: "
         "benchmarks/results/convergence-timestep_factor.md)",
     )
-    stop_drop: Ratio = Field(0.5, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
+    stop_drop: Ratio = Field(0.6, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
     stop_travel: Ratio = Field(0.01, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
     stop_broken: Ratio = Field(
         0.15, ge=0.0, le=0.5,
