@@ -588,7 +588,7 @@ def _tmpfs_bytes(*folders: Path, free: int) -> int:
 
 @pytest.mark.lammps
 def test_run_on_a_full_disk_is_an_error_not_a_result(small_crush, tmp_path, engine):
-    """A real ENOSPC: the run directory on a tmpfs with room for ~100 KB of output (private mount namespace).
+    """A real ENOSPC: the run directory on a tmpfs with room for ~32 KB of output (a tiny crush writes about 130 KB) (private mount namespace).
 
     LAMMPS ignores its failed writes and exits 0; crushgen sees the log without CRUSHGEN_DONE and
     raises instead of summarising the truncated tables.  The finished run on the same disk is intact.
@@ -599,7 +599,7 @@ def test_run_on_a_full_disk_is_an_error_not_a_result(small_crush, tmp_path, engi
     run_dir = render(tiny_config(seed=27), tmp_path / "runs")
     disk, after = tmp_path / "disk", tmp_path / "after"
     disk.mkdir()
-    size = _tmpfs_bytes(done, run_dir, free=100 * 1024)
+    size = _tmpfs_bytes(done, run_dir, free=32 * 1024)
     child = tmp_path / "child.py"
     child.write_text(RUN_CHILD)
     script = (
