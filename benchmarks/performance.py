@@ -824,10 +824,13 @@ def markdown(r: dict) -> str:
         L += ["", f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
               f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush).", ""]
     e = r["step_economy"]
-    deck = deck_of(e["per_run"][0]["run_dir"]) if e["per_run"] and Path(e["per_run"][0]["run_dir"]).exists() else {}
-    rule = (f"force < {deck['stop_drop']:.0%} of the peak, {deck['stop_travel'] / deck['gap0']:.0%} of the gap past it, "
-            f"{deck['stop_broken'] / json.loads((Path(e['per_run'][0]['run_dir']) / 'crushgen.json').read_text())['grain']['bonds']:.0%} "
-            "of the bonds broken") if deck else "the deck's rule"
+    first = Path(s["runs"][0]["run_dir"]) / "crushgen.json"
+    rule = "the deck's rule"
+    if first.exists():
+        manifest = json.loads(first.read_text())
+        ld = manifest["config"]["loading"]
+        rule = (f"force < {ld['stop_drop']:.0%} of the peak, {ld['stop_travel']:.0%} of the gap past it, "
+                f"{ld['stop_broken']:.0%} of the bonds broken")
     L += [f"## 3. Step economy (automatic stop: {rule})", "",
           "| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + stop travel / travel at peak | travel at peak (mm) "
           "| final travel (mm) | bonds broken before 10 % of the peak |",
@@ -866,10 +869,11 @@ def markdown(r: dict) -> str:
               f"count of the same grain). One 2-rank crush is {p['mpi_speedup_per_crush']:.2f}× faster per step than a serial crush "
               f"running beside another. Faster: **{p['faster']}**. `run_sweep`'s default: {p['sweep_default']}"
               + (" — already the faster split." if p["faster"] == "serial_concurrent" else " — not the faster split here."), "",
-              "Under other jobs' load an MPI rank that waits for its partner loses its core to them, so this run penalises "
-              "MPI more than an idle machine would. Measured idle (`../shared/notes/lammps-bpm-facts.md`): 2 ranks are "
-              "1.43-1.66× faster per crush than 1, so two concurrent serial crushes should still give 2/1.66-2/1.43 = "
-              "1.2-1.4× the throughput (≈ 26 MB per rank: two serial runs barely compete for cache).", ""]
+              "Under other jobs' load an MPI rank that waits for its partner loses its core to them, which penalises "
+              "MPI (the quick run of 2026-12-14, load average 4-8, measured 2.36× for the serial split); on an idle "
+              "machine two ranks speed one crush up 1.43-1.66× (`../shared/notes/lammps-bpm-facts.md`), so the two "
+              "splits come close, and the serial one never loses: it needs no communication and keeps both cores "
+              "busy when one crush ends early.", ""]
     if "tuning" in r:
         t = r["tuning"]
         L += [f"## 5. LAMMPS tuning ({t['spheres']} spheres, seeds {t['seeds']}, complete crushes, 2 at a time)", "",
