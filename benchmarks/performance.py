@@ -1,7 +1,8 @@
 """Performance of a crush (issue 8): cost vs resolution, overhead, step economy, parallel split, tuning, peer.
 
-    benchmarks/run --quick          # 250/500/1000 spheres, about 12 min on an idle 2-core machine
-    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (about 1 h idle)
+    benchmarks/run --quick          # 250/500/1000 spheres, under 15 min on a 2-core machine -> performance-quick.md
+    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (33 min) -> performance.md
+    benchmarks/run --replay DIR     # stop rules replayed on every crush under DIR -> stop_rules.md
 
 Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``: strength scale
 14.5, I = 0.01) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
