@@ -88,10 +88,10 @@ def main(argv: list[str] | None = None) -> dict:
               "passes": all(r["sigma0_within_tolerance"] and r["inside_each_other"] for r in rows)}
     c0, c1 = report["cost"][a.labels[0]], report["cost"][a.labels[1]]
     L = [f"# {a.labels[1]} against {a.labels[0]}: the same grains, per class", "",
-         f"Reference: `{a.reference}`; fast: `{a.fast}`. Engine {c1['engine']}. σ0 and m: maximum likelihood, "
-         "bootstrap 95 % intervals; paired σ ratio: the same grain in both, mean with a 95 % t interval.", "",
-         f"| class | n | σ0 {a.labels[0]} (MPa) | σ0 {a.labels[1]} (MPa) | σ0 ratio | m {a.labels[0]} | m {a.labels[1]} "
-         "| m ratio | paired σ ratio | σ0 within 3 % | σ0, m inside each other's interval |",
+         (f"Reference: `{a.reference}`; fast: `{a.fast}`. Engine {c1['engine']}. σ0 and m: maximum likelihood, "
+         "bootstrap 95 % intervals; paired σ ratio: the same grain in both, mean with a 95 % t interval."), "",
+         (f"| class | n | σ0 {a.labels[0]} (MPa) | σ0 {a.labels[1]} (MPa) | σ0 ratio | m {a.labels[0]} | m {a.labels[1]} "
+         "| m ratio | paired σ ratio | σ0 within 3 % | σ0, m inside each other's interval |"),
          "|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         L.append(f"| {r['size_class']} | {r['n']} | {r['sigma0_ref']:.2f} ({r['sigma0_ref_ci'][0]:.1f}-{r['sigma0_ref_ci'][1]:.1f}) "
@@ -100,16 +100,16 @@ def main(argv: list[str] | None = None) -> dict:
                  f"| {r['m_fast']:.2f} ({r['m_fast_ci'][0]:.2f}-{r['m_fast_ci'][1]:.2f}) | {r['m_ratio']:.3f} "
                  f"| {r['paired_sigma_ratio']:.3f} ({r['paired_sigma_ratio_ci'][0]:.3f}-{r['paired_sigma_ratio_ci'][1]:.3f}) "
                  f"| {'yes' if r['sigma0_within_tolerance'] else 'no'} | {'yes' if r['inside_each_other'] else 'no'} |")
-    L += ["", f"**{'Equivalent' if report['passes'] else 'Not equivalent'}** by the test (every class within 3 % and "
-              "inside each other's intervals).", "",
+    L += ["", (f"**{'Equivalent' if report['passes'] else 'Not equivalent'}** by the test (every class within 3 % and "
+              "inside each other's intervals)."), "",
           "| campaign | crushes | mean steps | mean steps to peak | steps / steps to peak | crush wall time (h, summed) |",
           "|---|---|---|---|---|---|"]
     for label, c in report["cost"].items():
         L.append(f"| {label} | {c['crushes']} | {c['mean_steps']:.0f} | {c['mean_step_at_peak']:.0f} "
                  f"| {c['steps_over_steps_to_peak']:.2f} | {c['crush_hours']:.2f} |")
-    L += ["", f"Steps per crush, {a.labels[1]} / {a.labels[0]}: {c1['mean_steps'] / c0['mean_steps']:.3f}. Crush times "
+    L += ["", (f"Steps per crush, {a.labels[1]} / {a.labels[0]}: {c1['mean_steps'] / c0['mean_steps']:.3f}. Crush times "
               "are wall times, two at a time on the same machine; they are comparable only when the "
-              "machine's load was."]
+              "machine's load was.")]
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{a.name}.json").write_text(json.dumps(report, indent=2, default=float))

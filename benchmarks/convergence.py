@@ -31,7 +31,7 @@ from crushgen.layout import LOAD_CELL
 from crushgen.postproc.crush import force_displacement
 
 sys.path.insert(0, str(Path(__file__).parent))
-from quasi_static import _mean, crush, paired_ratio  # noqa: E402  (a sibling script, not a package)
+from quasi_static import _mean, crush, paired_ratio
 
 TOLERANCE = 0.03
 #: a value is unstable when more of the bonds break before the load than at the reference (this share more)
@@ -100,14 +100,14 @@ def main(argv: list[str] | None = None) -> dict:
     (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
     spheres = sorted({r["spheres"] for r in rows})
     lines = [
-        f"# Convergence of `{a.knob}` ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, "
-        f"{spheres[0]}-{spheres[-1]} spheres)",
+        (f"# Convergence of `{a.knob}` ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, "
+        f"{spheres[0]}-{spheres[-1]} spheres)"),
         "",
-        f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; "
-        f"{len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time. Reference: {a.knob} = {ref:g}.",
+        (f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; "
+        f"{len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time. Reference: {a.knob} = {ref:g}."),
         "",
-        "| value | support peak F (N) | ratio to reference (95 % CI) | steps run | steps vs reference "
-        "| kinetic energy at the peak (J) | bonds broken before 10 % of the peak (mean, max) | passes |",
+        ("| value | support peak F (N) | ratio to reference (95 % CI) | steps run | steps vs reference "
+        "| kinetic energy at the peak (J) | bonds broken before 10 % of the peak (mean, max) | passes |"),
         "|---|---|---|---|---|---|---|---|",
     ]
     for c in table:
@@ -115,8 +115,8 @@ def main(argv: list[str] | None = None) -> dict:
         lines.append(f"| {c['value']:g} | {c['mean_peak_force']:.1f} | {r['mean']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f}) "
                      f"| {c['mean_steps']:.0f} | {c['steps_vs_reference']:.2f} | {c['mean_ke_at_peak']:.3g} "
                      f"| {c['early_breaks']:.2%}, {c['early_breaks_max']:.2%} | {'yes' if c['passes'] else 'no'} |")
-    lines += ["", f"Passes: mean ratio within ±{TOLERANCE:.0%} and early breaks at most the reference's + "
-                  f"{EARLY_MARGIN:.0%} of the bonds. Run directories and per-grain values: `{stem}.json`."]
+    lines += ["", (f"Passes: mean ratio within ±{TOLERANCE:.0%} and early breaks at most the reference's + "
+                  f"{EARLY_MARGIN:.0%} of the bonds. Run directories and per-grain values: `{stem}.json`.")]
     (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return report

@@ -45,7 +45,7 @@ import numpy as np
 from crushgen.layout import LOAD_CELL
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from convergence import early_breaks  # noqa: E402  (a sibling script: the same stability test at every resolution)
+from convergence import early_breaks
 
 HERE = Path(__file__).resolve().parent
 PROFILE = "qiu2023-basalt-quick"
@@ -635,20 +635,20 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict
     # the per-crush rows stay out of the file (thousands of crushes × rules); the run directories hold them
     (results / f"{name}.json").write_text(json.dumps({k: v for k, v in report.items() if k != "per_run"}, indent=2))
     L = [f"# Stop rules replayed on {len(dirs)} recorded crushes", "",
-         f"Crushes: every run directory under `{root}` (engine {report['engine']}). They ran with the rule of the first "
+         (f"Crushes: every run directory under `{root}` (engine {report['engine']}). They ran with the rule of the first "
          f"row{'' if len(ran) == 1 else f' (and {len(ran) - 1} other rule(s))'}, so 'peak kept' is judged against the largest "
          "support force up to that rule's stop; a rule that stops later than the recording cannot be judged and is "
-         "counted as running past it.", "",
+         "counted as running past it."), "",
          *replay_table(replay["rules"])]
     if report["weibull"]:
         summary = weibull_summary(report["weibull"])
         spheres = sorted({r["spheres"] for r in replay["per_run"]})
-        L += ["", f"What each rule does to the statistics the study compares ({spheres[0]}-{spheres[-1]} spheres; "
+        L += ["", (f"What each rule does to the statistics the study compares ({spheres[0]}-{spheres[-1]} spheres; "
               "σ = F/d², F the support's largest force up to the stop, d the gap at first contact; σ0 and m from the "
               "Weibull plot, Eq. 17, rank estimator, per campaign and class of at least "
-              f"{MIN_GRAINS} crushes), against the first rule's:", "",
-              "| rule (x, y, z) | classes | σ0 / first rule's: mean | min | max | classes off by > 3 % "
-              "| m / first rule's: mean | min |", "|---|---|---|---|---|---|---|---|"]
+              f"{MIN_GRAINS} crushes), against the first rule's:"), "",
+              ("| rule (x, y, z) | classes | σ0 / first rule's: mean | min | max | classes off by > 3 % "
+              "| m / first rule's: mean | min |"), "|---|---|---|---|---|---|---|---|"]
         for w in summary:
             L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['groups']} | {w['sigma0_ratio_mean']:.3f} "
                      f"| {w['sigma0_ratio_min']:.3f} | {w['sigma0_ratio_max']:.3f} | {w['sigma0_off_3pct']} "
@@ -706,8 +706,8 @@ def _engine_of(dirs: list[str]) -> str:
 
 
 def replay_table(rules: list[dict]) -> list[str]:
-    L = ["| stop when F < x·peak | and travel past peak > y·gap | and broken bonds ≥ z | crushes "
-         "| mean steps/steps-to-peak | median | worst | peak kept | lost by > 1 % | worst peak ratio |",
+    L = [("| stop when F < x·peak | and travel past peak > y·gap | and broken bonds ≥ z | crushes "
+         "| mean steps/steps-to-peak | median | worst | peak kept | lost by > 1 % | worst peak ratio |"),
          "|---|---|---|---|---|---|---|---|---|---|"]
     for x in rules:
         L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%} | {x['runs']} | {x['mean_ratio']:.2f} "
@@ -777,26 +777,26 @@ def markdown(r: dict) -> str:
     L = []
     c = r["contention"]
     L += [f"# Performance ({r['mode']} mode)", "",
-          f"Engine: LAMMPS {r['engine']['version']} ({r['engine']['origin']}), {r['machine']['cpus']} CPUs, "
+          (f"Engine: LAMMPS {r['engine']['version']} ({r['engine']['origin']}), {r['machine']['cpus']} CPUs, "
           f"profile `{r['profile']}` (strength scale 14.5, I = 0.01), {r['size_class']} mm grains. "
           f"Run time {r['elapsed'] / 60:.1f} min. Code: crushgen from `{r.get('code', {}).get('crushgen')}` (repository HEAD "
-          f"{r.get('code', {}).get('git_head', '')[:7]}).", "",
-          f"**Contention**: load average {c.get('load_average_start')} at the start and {c.get('load_average_end')} at "
+          f"{r.get('code', {}).get('git_head', '')[:7]})."), "",
+          (f"**Contention**: load average {c.get('load_average_start')} at the start and {c.get('load_average_end')} at "
           f"the end; other LAMMPS processes on the machine: {c.get('other_lammps_start')} at the start, "
           f"{c.get('other_lammps_end')} at the end. Wall times are then inflated; read ratios within this run and the "
-          "CPU seconds (for a serial LAMMPS, its CPU time is its wall time on an idle core).", ""]
+          "CPU seconds (for a serial LAMMPS, its CPU time is its wall time on an idle core)."), ""]
     s = r["scaling"]
     L += ["## 1. Cost per crush vs resolution (seed 1, same grain shape)", "",
-          "| spheres | bonds | steps to peak | steps run | LAMMPS wall (s) | LAMMPS CPU (s) | atom-steps/s (wall) | "
-          "atom-steps/CPU-s | s/1000 steps (CPU) | pack (s) | bond+geometry (s) | render (s) | end to end (s) | peak RSS LAMMPS (MB) | peak F (N) |",
+          ("| spheres | bonds | steps to peak | steps run | LAMMPS wall (s) | LAMMPS CPU (s) | atom-steps/s (wall) | "
+          "atom-steps/CPU-s | s/1000 steps (CPU) | pack (s) | bond+geometry (s) | render (s) | end to end (s) | peak RSS LAMMPS (MB) | peak F (N) |"),
           "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for x in s["runs"]:
         L.append(f"| {x['spheres']} | {x['bonds']} | {x['step_at_peak']} | {x['steps']} | {x['t_lammps']:.1f} | {x['cpu_lammps']:.1f} "
                  f"| {x['atom_steps_per_s']:.3g} | {x['atom_steps_per_cpu_s']:.3g} | {1000 * x['cpu_lammps'] / x['steps']:.3f} "
                  f"| {x['t_pack']:.1f} | {x['t_bond']:.2f} | {x['t_render']:.2f} | {x['t_total']:.1f} | {x['lammps_maxrss_mb']:.0f} | {x['peak_force']:.0f} |")
-    L += ["", f"Fitted growth exponents (time ∝ spheres^k): LAMMPS wall k = {_f(s['exponent_wall'])}, CPU k = "
+    L += ["", (f"Fitted growth exponents (time ∝ spheres^k): LAMMPS wall k = {_f(s['exponent_wall'])}, CPU k = "
           f"{_f(s['exponent_cpu'])}, end to end k = {_f(s['exponent_total'])}; steps k = {_f(s['exponent_steps'])} "
-          f"(dt ∝ r ∝ N^-1/3 gives 1/3), CPU per step k = {_f(s['exponent_cost_per_step'])}; packing k = {_f(s['exponent_pack'])}.", ""]
+          f"(dt ∝ r ∝ N^-1/3 gives 1/3), CPU per step k = {_f(s['exponent_cost_per_step'])}; packing k = {_f(s['exponent_pack'])}."), ""]
     if "overhead" in r:
         o = r["overhead"]
         ph = o["crushgen"]
@@ -806,24 +806,24 @@ def markdown(r: dict) -> str:
             L.append(f"| {k[2:]} | {ph[k]:.2f} |")
         b, pc = o["bare"], o["paired_crushgen"]
         L += [f"| **crushgen total** | {o['crushgen_total']:.1f} |", "",
-              f"Side by side on copies of that deck (two processes at once, same load): crushgen's `run_lammps` "
+              (f"Side by side on copies of that deck (two processes at once, same load): crushgen's `run_lammps` "
               f"{pc['t_lammps'] + pc['t_launch'] + pc['t_parse']:.1f} s wall / {pc['cpu_lammps']:.1f} s CPU, bare "
               f"`lmp -in in.crush` {b['t_bare']:.1f} s wall / {b['cpu_bare']:.1f} s CPU (same {b['steps']} steps and peak "
-              f"{b['peak_force']:.1f} N as crushgen's run: {o['bare_identical']}).", "",
-              f"**Ratio crushgen end to end / bare: {o['ratio_cpu']:.3f}** (CPU: Python phases {o['python_cpu']:.1f} s + "
+              f"{b['peak_force']:.1f} N as crushgen's run: {o['bare_identical']})."), "",
+              (f"**Ratio crushgen end to end / bare: {o['ratio_cpu']:.3f}** (CPU: Python phases {o['python_cpu']:.1f} s + "
               f"crushgen's LAMMPS, against the bare LAMMPS); launcher alone {o['ratio_lammps_paired_wall']:.3f} (wall, side by "
               f"side), {o['ratio_lammps_paired_cpu']:.3f} (CPU). Sequential wall times give {o['ratio_wall_sequential']:.3f}, "
               f"which mostly measures how the other jobs' load changed between the runs. The Python phases are "
-              f"{100 * o['python_share']:.1f} % of the end-to-end wall time. Goal ≤ 1.05 at 2,500 spheres."]
+              f"{100 * o['python_share']:.1f} % of the end-to-end wall time. Goal ≤ 1.05 at 2,500 spheres.")]
         if "at_2500_estimated" in o:
             e = o["at_2500_estimated"]
             g = e["generate_render"]
-            L += ["", f"At 2,500 spheres (quick mode: grain generated and rendered, LAMMPS time from the power-law fit of the "
+            L += ["", (f"At 2,500 spheres (quick mode: grain generated and rendered, LAMMPS time from the power-law fit of the "
                   f"CPU times): pack {g['t_pack']:.1f} s, bonds+geometry {g['t_bond']:.2f} s, render {g['t_render']:.2f} s, "
-                  f"LAMMPS ≈ {e['lammps_cpu_estimated']:.0f} s → estimated ratio **{e['ratio_estimated']:.3f}**."]
+                  f"LAMMPS ≈ {e['lammps_cpu_estimated']:.0f} s → estimated ratio **{e['ratio_estimated']:.3f}**.")]
         p = r["packing_largest"]
-        L += ["", f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
-              f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush).", ""]
+        L += ["", (f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
+              f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush)."), ""]
     e = r["step_economy"]
     first = Path(s["runs"][0]["run_dir"]) / "crushgen.json"
     rule = "the deck's rule"
@@ -833,20 +833,20 @@ def markdown(r: dict) -> str:
         rule = (f"force < {ld['stop_drop']:.0%} of the peak, {ld['stop_travel']:.0%} of the gap past it, "
                 f"{ld['stop_broken']:.0%} of the bonds broken")
     L += [f"## 3. Step economy (automatic stop: {rule})", "",
-          "| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + stop travel / travel at peak | travel at peak (mm) "
-          "| final travel (mm) | bonds broken before 10 % of the peak |",
+          ("| spheres | steps to peak | steps run | ratio | floor of the rule, 1 + stop travel / travel at peak | travel at peak (mm) "
+          "| final travel (mm) | bonds broken before 10 % of the peak |"),
           "|---|---|---|---|---|---|---|---|"]
     for x in e["per_run"]:
         L.append(f"| {x['spheres']} | {x['step_at_peak']} | {x['steps']} | {x['ratio']:.2f} | {x.get('floor', float('nan')):.2f} "
                  f"| {x['travel_at_peak_mm']:.3f} | {x['final_travel_mm']:.3f} | {_f(x.get('early_breaks'), '.2%')} |")
     L += ["", "Goal: ratio ≤ 1.3."]
     if e.get("replay", {}).get("rules"):
-        L += ["", "Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
-              "crush's trajectory before its stop does not depend on the rule, so this is exact):", "",
+        L += ["", ("Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
+              "crush's trajectory before its stop does not depend on the rule, so this is exact):"), "",
               *replay_table(e["replay"]["rules"])]
-        L += ["", "First row: crushgen's default (its replayed step counts reproduce the runs'); second: the rule before "
+        L += ["", ("First row: crushgen's default (its replayed step counts reproduce the runs'); second: the rule before "
               "it; then other drops and guards. Over a whole campaign: `stop_rules.md` (175 crushes of "
-              "400 spheres) and `stop_rules-150-spheres.md` (1,360 crushes)."]
+              "400 spheres) and `stop_rules-150-spheres.md` (1,360 crushes).")]
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
         top = q.get("mean_ratio_top")
@@ -870,23 +870,23 @@ def markdown(r: dict) -> str:
               f"count of the same grain). One 2-rank crush is {p['mpi_speedup_per_crush']:.2f}× faster per step than a serial crush "
               f"running beside another. Faster: **{p['faster']}**. `run_sweep`'s default: {p['sweep_default']}"
               + (" — already the faster split." if p["faster"] == "serial_concurrent" else " — not the faster split here."), "",
-              "Under other jobs' load an MPI rank that waits for its partner loses its core to them, which penalises "
+              ("Under other jobs' load an MPI rank that waits for its partner loses its core to them, which penalises "
               "MPI (the quick run of 2026-12-14, load average 4-8, measured 2.36× for the serial split); on an idle "
               "machine two ranks speed one crush up 1.43-1.66× (`../shared/notes/lammps-bpm-facts.md`), so the two "
               "splits come close, and the serial one never loses: it needs no communication and keeps both cores "
-              "busy when one crush ends early.", ""]
+              "busy when one crush ends early."), ""]
     if "tuning" in r:
         t = r["tuning"]
         L += [f"## 5. LAMMPS tuning ({t['spheres']} spheres, seeds {t['seeds']}, complete crushes, 2 at a time)", "",
-              "| variant | CPU per step vs default (mean of per-grain ratios) | per grain | wall per step vs default | "
-              "mean peak F (N) | peak F vs default |", "|---|---|---|---|---|---|"]
+              ("| variant | CPU per step vs default (mean of per-grain ratios) | per grain | wall per step vs default | "
+              "mean peak F (N) | peak F vs default |"), "|---|---|---|---|---|---|"]
         for name, x in t["variants"].items():
             L.append(f"| {name} | {x['cost_per_step_ratio']:.3f} | {', '.join(f'{v:.2f}' for v in x['cost_per_step_ratio_per_grain'])} "
                      f"| {x['wall_per_step_ratio']:.3f} | {x['peak_force_mean']:.0f} | {x['peak_force_ratio']:.3f} |")
-        L += ["", "Default deck: `neighbor 0.3·r_mean bin`, `neigh_modify every 1 delay 0 check yes`, LAMMPS's default "
+        L += ["", ("Default deck: `neighbor 0.3·r_mean bin`, `neigh_modify every 1 delay 0 check yes`, LAMMPS's default "
               "atom sorting (every 1000 steps), platen table/break dump every 2 µm of travel, thermo once per chunk "
               "(0.25 % of the gap). 'output x5' writes the platen table 5× less often, which also samples the peak "
-              "more coarsely.", ""]
+              "more coarsely."), ""]
     if "yade" in r:
         y = r["yade"]
         L += ["## 6. Peer: YADE JCFpm on the same aggregate", ""]
@@ -898,15 +898,15 @@ def markdown(r: dict) -> str:
     L += levers_section(r, Path(__file__).resolve().parent / "results")
     es = r["estimates"]
     L += ["## Goals", "",
-          f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
+          (f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
           f"({es['per_crush_2500_source']}; CPU s of LAMMPS + Python phases, i.e. idle-machine wall time), "
           f"{es['concurrent_crushes']} at a time → **≈ {es['campaign_2500_h']:.2f} h** at I = 0.01 "
-          f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps). Goal ≤ 1 h.",
-          f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
-          f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law).",
-          f"* The rest on a cluster: the campaign at 2,500 spheres is {es['cores_for_1h_2500']:.1f} core-hours of "
+          f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps). Goal ≤ 1 h."),
+          (f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
+          f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law)."),
+          (f"* The rest on a cluster: the campaign at 2,500 spheres is {es['cores_for_1h_2500']:.1f} core-hours of "
           f"independent serial crushes, so `crushgen sweep --slurm --workers {math.ceil(es['cores_for_1h_2500'])}` "
-          "(or `--scheduler` with as many single-core workers) finishes it in about an hour.", ""]
+          "(or `--scheduler` with as many single-core workers) finishes it in about an hour."), ""]
     return "\n".join(L) + "\n"
 
 
@@ -926,10 +926,10 @@ def levers_section(r: dict, results: Path) -> list[str]:
 
         scale = load_config(profile=qs.get("profile")).loading.density_scale
         rows.append(("quasi-static number I = 0.01 (platen speed with mass scaling S, effective speed v·√S)",
-                     f"×{qs['default_speed'] * math.sqrt(scale) / lab:.0f} faster than the laboratory's 1 mm/min "
-                     f"(v = {qs['default_speed']:.3g} m/s, S = {scale:g})",
-                     f"support peak {qs['mean_ratio']:.3f}× (95 % CI {qs['mean_ratio_ci95'][0]:.2f}-"
-                     f"{qs['mean_ratio_ci95'][1]:.2f}) that at I = 0.0025, {qs['grains']} grains", "quasi_static.md"))
+                     (f"×{qs['default_speed'] * math.sqrt(scale) / lab:.0f} faster than the laboratory's 1 mm/min "
+                     f"(v = {qs['default_speed']:.3g} m/s, S = {scale:g})"),
+                     (f"support peak {qs['mean_ratio']:.3f}× (95 % CI {qs['mean_ratio_ci95'][0]:.2f}-"
+                     f"{qs['mean_ratio_ci95'][1]:.2f}) that at I = 0.0025, {qs['grains']} grains"), "quasi_static.md"))
     rows.append(("mass scaling S at fixed I", "none: dt ∝ √S and v ∝ 1/√S cancel",
                  "none: bond damping is set as a fraction of critical with the scaled mass, so S is a change of units",
                  "`generator/micro.py`"))
@@ -939,9 +939,9 @@ def levers_section(r: dict, results: Path) -> list[str]:
         if 0.1 in by and 0.2 in by:
             a, b = by[0.1], by[0.2]
             rows.append(("timestep factor 0.1 → 0.2", f"steps ×{b['mean_steps'] / a['mean_steps']:.2f}",
-                         f"peak {b['ratio_to_reference']['mean'] / a['ratio_to_reference']['mean']:.3f}× (10 grains; "
+                         (f"peak {b['ratio_to_reference']['mean'] / a['ratio_to_reference']['mean']:.3f}× (10 grains; "
                          f"0.3 still passes, 0.4 breaks {by.get(0.4, {}).get('early_breaks', float('nan')):.1%} of the "
-                         "bonds before the load)", "convergence-timestep_factor.md"))
+                         "bonds before the load)"), "convergence-timestep_factor.md"))
     sr = _load(results, "stop_rules.json")
     if sr:
         rules = {tuple(x["rule"] if "rule" in x else (x["stop_drop"], x["stop_travel"], x["stop_broken"])): x
@@ -951,20 +951,20 @@ def levers_section(r: dict, results: Path) -> list[str]:
         if old and new:
             w = ws.get((0.6, 0.01, 0.15), {})
             rows.append(("stop rule (30 %, 3 %, 2 %) → (60 %, 1 %, 15 %)",
-                         f"steps ×{new['mean_ratio'] / old['mean_ratio']:.2f} ({old['mean_ratio']:.2f} → "
-                         f"{new['mean_ratio']:.2f} × the steps to the peak)",
-                         f"σ0 {w.get('sigma0_ratio_min', float('nan')):.3f}-{w.get('sigma0_ratio_max', float('nan')):.3f}×, "
-                         f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes", "stop_rules.md"))
+                         (f"steps ×{new['mean_ratio'] / old['mean_ratio']:.2f} ({old['mean_ratio']:.2f} → "
+                         f"{new['mean_ratio']:.2f} × the steps to the peak)"),
+                         (f"σ0 {w.get('sigma0_ratio_min', float('nan')):.3f}-{w.get('sigma0_ratio_max', float('nan')):.3f}×, "
+                         f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes"), "stop_rules.md"))
     if "parallel" in r:
         p = r["parallel"]
         rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",
                      "none (each crush serial)", "section 4"))
-    rows.append(("fixed box boundaries instead of shrink-wrapped", "×3.3 at 987 spheres (cost per step no longer grows "
-                 "when fragments fly off)", "none", "`../shared/notes/lammps-bpm-facts.md`"))
+    rows.append(("fixed box boundaries instead of shrink-wrapped", ("×3.3 at 987 spheres (cost per step no longer grows "
+                 "when fragments fly off)"), "none", "`../shared/notes/lammps-bpm-facts.md`"))
     if "tuning" in r:
         best = min(r["tuning"]["variants"].values(), key=lambda x: x["cost_per_step_ratio"])
-        rows.append(("neighbour skin, sorting, output interval", f"best ×{best['cost_per_step_ratio']:.2f} per step: "
-                     "not kept (within noise)", "—", "section 5"))
+        rows.append(("neighbour skin, sorting, output interval", (f"best ×{best['cost_per_step_ratio']:.2f} per step: "
+                     "not kept (within noise)"), "—", "section 5"))
     eq = _load(results, "campaign_equivalence.json")
     L = ["## Speed levers and what each contributes", "",
          "| lever | cost | effect on the result | measured in |", "|---|---|---|---|",
@@ -973,10 +973,10 @@ def levers_section(r: dict, results: Path) -> list[str]:
         ok = "equivalent" if eq["passes"] else "not equivalent"
         c0, c1 = (eq["cost"][k] for k in eq["labels"])
         worst = max(eq["classes"], key=lambda x: abs(x["sigma0_ratio"] - 1))
-        L += [f"All levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
+        L += [(f"All levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
               f"{eq['labels'][0]}, the same {c1['crushes']} grains: **{ok}** (σ0 within 3 % and inside each other's "
               f"intervals; largest σ0 change {worst['sigma0_ratio']:.3f}× in {worst['size_class']}), with "
-              f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush.", ""]
+              f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush."), ""]
     return L
 
 

@@ -27,9 +27,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import subprocess
-import sys
 import time
 from pathlib import Path
 

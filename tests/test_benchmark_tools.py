@@ -7,8 +7,8 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import performance  # noqa: E402
-from convergence import early_breaks  # noqa: E402
+import performance
+from convergence import early_breaks
 
 pytestmark = pytest.mark.lammps
 
