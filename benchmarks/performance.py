@@ -265,7 +265,7 @@ def other_lammps() -> int:
 
 
 #: (stop_drop, stop_travel, stop_broken): crushgen's default, the rule before it, and economical ones with a weak guard
-STOP_RULES = [(0.6, 0.01, 0.15), (0.3, 0.03, 0.02), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
+STOP_RULES = [(0.3, 0.03, 0.02), (0.6, 0.01, 0.15), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
 def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:

@@ -187,12 +187,15 @@ class LoadingConfig(Strict):
         description="dt = factor × sqrt(m_min / k_max) (0.3 still converged, 0.4 breaks bonds before the load: "
         "benchmarks/results/convergence-timestep_factor.md)",
     )
-    stop_drop: Ratio = Field(0.6, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
-    stop_travel: Ratio = Field(0.01, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
+    # the defaults run on until the grain has come apart, as the failure modes judge its fragments; for a
+    # strength-only study 0.6 / 0.01 / 0.15 costs a third fewer steps with the same σ0 and m but sees Mode I
+    # a third as often (benchmarks/results/stop_rules.md)
+    stop_drop: Ratio = Field(0.3, gt=0.0, lt=1.0, description="stop once force < stop_drop × peak ...")
+    stop_travel: Ratio = Field(0.03, ge=0.0, le=0.5, description="... and travel past the peak > this × gap")
     stop_broken: Ratio = Field(
-        0.15, ge=0.0, le=0.5,
+        0.02, ge=0.0, le=0.5,
         description="... and at least this share of the bonds broken: a grain that rolls or seats under the "
-        "platen, or has only lost a corner, is not crushed yet (benchmarks/results/stop_rules.md)",
+        "platen, with its first contact sphere knocked away, is not crushed yet",
     )
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
     output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
