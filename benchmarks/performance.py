@@ -336,12 +336,13 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--skip", default="", help="comma-separated sections to skip: overhead,parallel,tuning,yade")
     ap.add_argument("--replay", metavar="DIR", help="replay stop rules on every crush under DIR (writes stop_rules.md)")
     ap.add_argument("--replay-name", default="stop_rules", help="file stem of the replay's report")
+    ap.add_argument("--replay-modes", action="store_true", help="also classify each crush's failure mode under each rule")
     ap.add_argument("--report-only", action="store_true",
                     help="rewrite performance.md from performance.json (replaying stop rules on its run directories; "
                     "with --quick, performance-quick.*)")
     a = ap.parse_args(argv)
     if a.replay:
-        return replay_campaign(Path(a.replay).resolve(), Path(a.results), a.replay_name)
+        return replay_campaign(Path(a.replay).resolve(), Path(a.results), a.replay_name, a.replay_modes)
     if a.report_only:
         return rewrite(Path(a.results), report_stem(a.quick))
 
@@ -619,7 +620,7 @@ CAMPAIGN_RULES = [(0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5,
                   (0.7, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
-def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict:
+def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: bool = False) -> dict:
     """Replay stop rules on every crush under ``root`` (any sweep or benchmark directory) and write
     ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
     dirs = sorted({str(p.parent) for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
@@ -631,6 +632,8 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict
     report = {"root": str(root), "crushes": len(dirs), "engine": _engine_of(dirs), **replay,
               "weibull": weibull_by_rule(replay["per_run"])}
     report["weibull_summary"] = weibull_summary(report["weibull"])
+    if modes:
+        report["modes"] = modes_by_rule(replay["per_run"])
     results.mkdir(parents=True, exist_ok=True)
     # the per-crush rows stay out of the file (thousands of crushes × rules); the run directories hold them
     (results / f"{name}.json").write_text(json.dumps({k: v for k, v in report.items() if k != "per_run"}, indent=2))
@@ -659,9 +662,44 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules") -> dict
             for w in report["weibull"]:
                 L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['size_class']} | {w['grains']} "
                          f"| {w['sigma0'] / 1e6:.2f} | {w['sigma0_ratio']:.3f} | {w['m']:.2f} | {w['m_ratio']:.3f} |")
+    if report.get("modes"):
+        L += ["", "Failure modes as each rule would see them (default `ModeCriteria`: the curve up to the stop, the "
+              "fragments at the stop; crushes a rule would run past the recording left out):", "",
+              "| rule (x, y, z) | crushes | Mode I | II | III | fragment vote I |", "|---|---|---|---|---|---|"]
+        for m in report["modes"]:
+            n = m["I"] + m["II"] + m["III"]
+            L.append(f"| {m['rule'][0]}, {m['rule'][1]}, {m['rule'][2]:.0%} | {n} | {m['I']} ({m['I'] / n:.0%}) "
+                     f"| {m['II']} | {m['III']} | {m['fragments_I']} |")
     (results / f"{name}.md").write_text("\n".join(L) + "\n")
     print("\n".join(L))
     return report
+
+
+def modes_by_rule(per_run: list[dict]) -> list[dict]:
+    """Failure modes (crushgen.postproc.modes, default criteria) as each replayed rule would see them: the curve up
+    to its stop and the fragments at its stop step.  The study's Fig. 10 compares these frequencies."""
+    from crushgen.postproc.crush import force_displacement
+    from crushgen.postproc.fragments import fragment_summary, fragments_at
+    from crushgen.postproc.modes import ModeCriteria, classify, curve_features, votes
+
+    c = ModeCriteria()
+    counts: dict[tuple, dict] = {}
+    tables: dict[str, object] = {}
+    for r in per_run:
+        if r["beyond_table"]:
+            continue
+        d = r["run_dir"]
+        t = tables[d] if d in tables else tables.setdefault(d, force_displacement(d))
+        last = int(t["step"].iloc[-1])
+        upto = t[t["step"] <= r["steps"]]
+        features = curve_features(upto["travel"], upto[LOAD_CELL], c)
+        features.update(fragment_summary(fragments_at(d, None if r["steps"] >= last else r["steps"]),
+                                         c.min_spheres, c.min_mass))
+        mode = classify(features, c)
+        row = counts.setdefault(tuple(r["rule"]), {"rule": list(r["rule"]), "I": 0, "II": 0, "III": 0, "fragments_I": 0})
+        row[mode] += 1
+        row["fragments_I"] += votes(features, c)["fragments"] == "I"
+    return list(counts.values())
 
 
 def weibull_by_rule(per_run: list[dict]) -> list[dict]:
@@ -950,11 +988,17 @@ def levers_section(r: dict, results: Path) -> list[str]:
         ws = {tuple(w["rule"]): w for w in sr.get("weibull_summary", [])}
         if old and new:
             w = ws.get((0.6, 0.01, 0.15), {})
-            rows.append(("stop rule (30 %, 3 %, 2 %) → (60 %, 1 %, 15 %)",
+            modes = {tuple(m["rule"]): m for m in sr.get("modes", [])}
+            mode_i = ""
+            if (0.6, 0.01, 0.15) in modes and (0.3, 0.03, 0.02) in modes:
+                mode_i = (f"; Mode I in {modes[(0.6, 0.01, 0.15)]['I']} crushes instead of "
+                          f"{modes[(0.3, 0.03, 0.02)]['I']} (fragments judged before the grain splits)")
+            rows.append(("strength-only stop setting (60 %, 1 %, 15 %) instead of the default (30 %, 3 %, 2 %)",
                          (f"steps ×{new['mean_ratio'] / old['mean_ratio']:.2f} ({old['mean_ratio']:.2f} → "
-                         f"{new['mean_ratio']:.2f} × the steps to the peak)"),
+                          f"{new['mean_ratio']:.2f} × the steps to the peak)"),
                          (f"σ0 {w.get('sigma0_ratio_min', float('nan')):.3f}-{w.get('sigma0_ratio_max', float('nan')):.3f}×, "
-                         f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes"), "stop_rules.md"))
+                          f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes" + mode_i),
+                         "stop_rules.md"))
     if "parallel" in r:
         p = r["parallel"]
         rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",
@@ -973,7 +1017,7 @@ def levers_section(r: dict, results: Path) -> list[str]:
         ok = "equivalent" if eq["passes"] else "not equivalent"
         c0, c1 = (eq["cost"][k] for k in eq["labels"])
         worst = max(eq["classes"], key=lambda x: abs(x["sigma0_ratio"] - 1))
-        L += [(f"All levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
+        L += [(f"Two levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
               f"{eq['labels'][0]}, the same {c1['crushes']} grains: **{ok}** (σ0 within 3 % and inside each other's "
               f"intervals; largest σ0 change {worst['sigma0_ratio']:.3f}× in {worst['size_class']}), with "
               f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush."), ""]
