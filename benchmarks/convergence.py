@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import load_config
-from crushgen.layout import LOAD_CELL
+from crushgen.layout import LOAD_CELL, read_manifest
 from crushgen.postproc.crush import force_displacement
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -43,7 +43,7 @@ def early_breaks(run_dir: str) -> float:
     table = force_displacement(run_dir)
     f = table[LOAD_CELL].to_numpy()
     first = int(np.argmax(f >= 0.1 * f.max()))
-    n_bonds = json.loads((Path(run_dir) / "crushgen.json").read_text())["grain"]["bonds"]
+    n_bonds = read_manifest(run_dir)["grain"]["bonds"]
     return float(table["broken"].to_numpy()[first] / n_bonds)
 
 

@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crushgen.layout import LOAD_CELL
+from crushgen.layout import LOAD_CELL, read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from convergence import early_breaks
@@ -264,7 +264,7 @@ def other_lammps() -> int:
     return count
 
 
-#: (stop_drop, stop_travel, stop_broken): crushgen's default, the rule before it, and economical ones with a weak guard
+#: (stop_drop, stop_travel, stop_broken): crushgen's default, the strength-only setting, then other drops and guards
 STOP_RULES = [(0.3, 0.03, 0.02), (0.6, 0.01, 0.15), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
@@ -278,7 +278,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
     for d in run_dirs:
         try:
             table = force_displacement(d)
-            manifest = json.loads((Path(d) / "crushgen.json").read_text())
+            manifest = read_manifest(d)
         except (OSError, ValueError):
             continue
         deck, n_bonds = manifest["deck"], manifest["grain"]["bonds"]
@@ -589,7 +589,7 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def deck_of(run_dir: str) -> dict:
-    return json.loads((Path(run_dir) / "crushgen.json").read_text())["deck"]
+    return read_manifest(run_dir)["deck"]
 
 
 def crush_dirs(report: dict) -> list[str]:
@@ -625,8 +625,8 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
     ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
     dirs = sorted({str(p.parent) for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
     # the rule the crushes ran with comes first: the reference every other rule is judged against
-    ran = {tuple(json.loads((Path(d) / "crushgen.json").read_text())["config"]["loading"][k]
-                 for k in ("stop_drop", "stop_travel", "stop_broken")) for d in dirs}
+    ran = {tuple(read_manifest(d)["config"]["loading"][k] for k in ("stop_drop", "stop_travel", "stop_broken"))
+           for d in dirs}
     own = sorted(ran)[0]
     replay = replay_stop_rules(dirs, [own, *[r for r in CAMPAIGN_RULES if r != own]])
     report = {"root": str(root), "crushes": len(dirs), "engine": _engine_of(dirs), **replay,
@@ -644,7 +644,6 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
          "counted as running past it."), "",
          *replay_table(replay["rules"])]
     if report["weibull"]:
-        summary = weibull_summary(report["weibull"])
         spheres = sorted({r["spheres"] for r in replay["per_run"]})
         L += ["", (f"What each rule does to the statistics the study compares ({spheres[0]}-{spheres[-1]} spheres; "
               "σ = F/d², F the support's largest force up to the stop, d the gap at first contact; σ0 and m from the "
@@ -652,7 +651,7 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
               f"{MIN_GRAINS} crushes), against the first rule's:"), "",
               ("| rule (x, y, z) | classes | σ0 / first rule's: mean | min | max | classes off by > 3 % "
               "| m / first rule's: mean | min |"), "|---|---|---|---|---|---|---|---|"]
-        for w in summary:
+        for w in report["weibull_summary"]:
             L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['groups']} | {w['sigma0_ratio_mean']:.3f} "
                      f"| {w['sigma0_ratio_min']:.3f} | {w['sigma0_ratio_max']:.3f} | {w['sigma0_off_3pct']} "
                      f"| {w['m_ratio_mean']:.3f} | {w['m_ratio_min']:.3f} |")
@@ -684,12 +683,14 @@ def modes_by_rule(per_run: list[dict]) -> list[dict]:
 
     c = ModeCriteria()
     counts: dict[tuple, dict] = {}
-    tables: dict[str, object] = {}
+    tables: dict[str, object] = {}  # each run's platen table, read once for all its rules
     for r in per_run:
         if r["beyond_table"]:
             continue
         d = r["run_dir"]
-        t = tables[d] if d in tables else tables.setdefault(d, force_displacement(d))
+        if d not in tables:
+            tables[d] = force_displacement(d)
+        t = tables[d]
         last = int(t["step"].iloc[-1])
         upto = t[t["step"] <= r["steps"]]
         features = curve_features(upto["travel"], upto[LOAD_CELL], c)
@@ -863,11 +864,9 @@ def markdown(r: dict) -> str:
         L += ["", (f"Packing + bonding at {p['spheres']} spheres: {p['t_pack']:.1f} s + {p['t_bond']:.1f} s against "
               f"{p['t_lammps']:.0f} s of LAMMPS ({100 * p['share']:.1f} % of the crush)."), ""]
     e = r["step_economy"]
-    first = Path(s["runs"][0]["run_dir"]) / "crushgen.json"
     rule = "the deck's rule"
-    if first.exists():
-        manifest = json.loads(first.read_text())
-        ld = manifest["config"]["loading"]
+    if Path(s["runs"][0]["run_dir"]).exists():
+        ld = read_manifest(s["runs"][0]["run_dir"])["config"]["loading"]
         rule = (f"force < {ld['stop_drop']:.0%} of the peak, {ld['stop_travel']:.0%} of the gap past it, "
                 f"{ld['stop_broken']:.0%} of the bonds broken")
     L += [f"## 3. Step economy (automatic stop: {rule})", "",
@@ -882,8 +881,8 @@ def markdown(r: dict) -> str:
         L += ["", ("Stop rules replayed on every crush of this run (the platen table at the deck's chunk ends; a "
               "crush's trajectory before its stop does not depend on the rule, so this is exact):"), "",
               *replay_table(e["replay"]["rules"])]
-        L += ["", ("First row: crushgen's default (its replayed step counts reproduce the runs'); second: the rule before "
-              "it; then other drops and guards. Over a whole campaign: `stop_rules.md` (175 crushes of "
+        L += ["", ("First row: crushgen's default (its replayed step counts reproduce the runs'); second: the "
+              "strength-only setting; then other drops and guards. Over a whole campaign: `stop_rules.md` (175 crushes of "
               "400 spheres) and `stop_rules-150-spheres.md` (1,360 crushes).")]
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
@@ -933,7 +932,7 @@ def markdown(r: dict) -> str:
         else:
             L += y.get("markdown", [])
             L.append("")
-    L += levers_section(r, Path(__file__).resolve().parent / "results")
+    L += levers_section(r, HERE / "results")
     es = r["estimates"]
     L += ["## Goals", "",
           (f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
@@ -982,8 +981,7 @@ def levers_section(r: dict, results: Path) -> list[str]:
                          "bonds before the load)"), "convergence-timestep_factor.md"))
     sr = _load(results, "stop_rules.json")
     if sr:
-        rules = {tuple(x["rule"] if "rule" in x else (x["stop_drop"], x["stop_travel"], x["stop_broken"])): x
-                 for x in sr["rules"]}
+        rules = {(x["stop_drop"], x["stop_travel"], x["stop_broken"]): x for x in sr["rules"]}
         old, new = rules.get((0.3, 0.03, 0.02)), rules.get((0.6, 0.01, 0.15))
         ws = {tuple(w["rule"]): w for w in sr.get("weibull_summary", [])}
         if old and new:
@@ -1009,15 +1007,16 @@ def levers_section(r: dict, results: Path) -> list[str]:
         best = min(r["tuning"]["variants"].values(), key=lambda x: x["cost_per_step_ratio"])
         rows.append(("neighbour skin, sorting, output interval", (f"best ×{best['cost_per_step_ratio']:.2f} per step: "
                      "not kept (within noise)"), "—", "section 5"))
-    eq = _load(results, "campaign_equivalence.json")
     L = ["## Speed levers and what each contributes", "",
          "| lever | cost | effect on the result | measured in |", "|---|---|---|---|",
          *[f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows], ""]
-    if eq:
+    # every campaign comparison benchmarks/campaign_equivalence.py wrote (the same grains, other settings)
+    for f in sorted(results.glob("campaign_equivalence*.json")):
+        eq = json.loads(f.read_text())
         ok = "equivalent" if eq["passes"] else "not equivalent"
         c0, c1 = (eq["cost"][k] for k in eq["labels"])
         worst = max(eq["classes"], key=lambda x: abs(x["sigma0_ratio"] - 1))
-        L += [(f"Two levers together on a whole campaign (`campaign_equivalence.md`): {eq['labels'][1]} against "
+        L += [(f"On a whole campaign (`{f.with_suffix('.md').name}`): {eq['labels'][1]} against "
               f"{eq['labels'][0]}, the same {c1['crushes']} grains: **{ok}** (σ0 within 3 % and inside each other's "
               f"intervals; largest σ0 change {worst['sigma0_ratio']:.3f}× in {worst['size_class']}), with "
               f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush."), ""]

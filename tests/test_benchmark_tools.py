@@ -1,10 +1,11 @@
 """The benchmarks' own tools on a real crush: the stop-rule replay must reproduce the deck's rule."""
 
-import json
 import sys
 from pathlib import Path
 
 import pytest
+
+from crushgen.layout import read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 import performance
@@ -15,7 +16,7 @@ pytestmark = pytest.mark.lammps
 
 def test_replaying_the_decks_rule_stops_where_lammps_stopped(small_crush):
     run_dir, row = small_crush
-    cfg = json.loads((run_dir / "crushgen.json").read_text())["config"]["loading"]
+    cfg = read_manifest(run_dir)["config"]["loading"]
     own = (cfg["stop_drop"], cfg["stop_travel"], cfg["stop_broken"])
     looser = (own[0] + 0.2, own[1] / 2, 0.0)  # stops no later than the deck's rule
     replay = performance.replay_stop_rules([str(run_dir)], [own, looser])

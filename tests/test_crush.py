@@ -11,9 +11,8 @@ import pandas as pd
 import pytest
 
 from crushgen.generator.deck import render
-from crushgen.layout import BREAKS, DECK, PLATEN_TABLE, RESULT
+from crushgen.layout import BREAKS, DECK, LOAD_CELL, PLATEN_TABLE, RESULT
 from crushgen.postproc.crush import bond_breaks, force_displacement
-from crushgen.layout import LOAD_CELL
 from crushgen.postproc.tables import PLATEN_COLUMNS
 from crushgen.runs.launch import LammpsError, run_lammps
 
@@ -31,13 +30,17 @@ def test_force_rises_to_a_peak_then_drops(small_crush):
     assert 0 < i < len(t) - 1
     # loading before the peak: the force at a quarter of the peak travel is well below the peak
     assert force.iloc[: max(1, i // 4)].max() < 0.8 * row["peak_force"]
-    # and it has dropped well below the peak when the stop rule ended the run: the rule watches the
-    # moving platen, and this shows it did not end the run before the support's peak
+    # and it has dropped well below the peak when the stop rule ended the run
     assert force.iloc[-5:].max() < 0.6 * row["peak_force"]
     assert row["complete"]
     # the support carries most of the load the moving platen applies (near quasi-static); the moving
     # platen's peak is the higher, as it also pushes the drag
     assert 0.6 * row["peak_force_top"] < row["peak_force"] <= row["peak_force_top"]
+    # the deck's stop rule watches the moving platen and runs on for stop_travel past its peak: the
+    # support's peak must fall inside that window, or a run could end before it
+    stop_travel = json.loads((run_dir / "crushgen.json").read_text())["deck"]["stop_travel"]
+    top_peak_travel = t.travel.iloc[int(t.F_top.to_numpy().argmax())]
+    assert t.travel.iloc[i] < top_peak_travel + stop_travel
 
 
 def test_parsed_peak_equals_raw_table_maximum(small_crush):
@@ -144,6 +147,5 @@ def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
     cfg = load_config(overrides=["seed=7685702204746748236", 'grain.size_class="6-9"', "packing.spheres=120",
                                  "bonds.strength_scale=20"])
     row = run_lammps(render(cfg, tmp_path), engine)
-    assert row["broken_peak"] >= 0.02 * row["bonds"]  # bonds broke on the way to the peak
-    assert row["broken_end"] >= cfg.loading.stop_broken * row["bonds"]  # and the rule waited for the crush
+    assert row["broken_peak"] >= cfg.loading.stop_broken * row["bonds"]
     assert row["sigma"] > 5e6, row["sigma"]

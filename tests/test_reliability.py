@@ -588,7 +588,9 @@ def _tmpfs_bytes(*folders: Path, free: int) -> int:
 
 @pytest.mark.lammps
 def test_run_on_a_full_disk_is_an_error_not_a_result(small_crush, tmp_path, engine):
-    """A real ENOSPC: the run directory on a tmpfs with room for ~32 KB of output (a tiny crush writes about 130 KB) (private mount namespace).
+    """A real ENOSPC: the run directory on a tmpfs (private mount namespace) with room for ~32 KB of output.
+
+    A tiny crush writes about 130 KB; at 100 KB of room a crush at time-step factor 0.2 still fitted.
 
     LAMMPS ignores its failed writes and exits 0; crushgen sees the log without CRUSHGEN_DONE and
     raises instead of summarising the truncated tables.  The finished run on the same disk is intact.
