@@ -47,13 +47,19 @@ def test_null_case_is_called_null(bench):
     assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
     text = write_benchmark_report(root).read_text()
     assert "| false_alarm_rate | 0.00 |" in text and "| case001 | null |" in text
-    # the power curve: the injected effect's signature predicts a clear gap (λ well above 0), and the
-    # gap the laboratory file showed is a plausible draw of χ²_k(λ); the null case has no λ
+    # the power curve: the injected effect's signature predicts a gap above the noise (λ > 1), its
+    # detection power is the gap test's (P(χ²_k(λ) > the 5 % critical value)), and the gap the laboratory
+    # file showed is a plausible draw of χ²_k(λ); the null case has no λ.  λ stays small here (about 3):
+    # the signature is measured on 8 tiny grains, so its own error on ln σ0 (0.12-0.15) is as large as
+    # the gap se, and λ saturates near (Δ/se_Δ)² whatever θ is injected.
     from scipy import stats
 
     power = pd.read_csv(root / "power.csv", keep_default_na=False, na_values=[""]).set_index("case")
     injected = power.loc["case000"]
-    assert injected["noncentrality"] > 4 and 0.05 < injected["detection_power"] <= 1
+    k, lam = int(injected["statistics"]), float(injected["noncentrality"])
+    assert lam > 1
+    assert injected["detection_power"] == pytest.approx(stats.ncx2.sf(stats.chi2.isf(0.05, k), k, lam))
+    assert injected["observed_chi2"] > stats.chi2.isf(0.05, k)  # and the test did see it
     assert 0.005 < stats.ncx2.cdf(injected["observed_chi2"], injected["statistics"], injected["noncentrality"]) < 0.995
     assert pd.isna(power.loc["case001", "noncentrality"]) and power.loc["case001", "truth"] == "null"
     assert (root / "power.png").stat().st_size > 10_000 and "Power curve" in text
