@@ -49,6 +49,43 @@ def test_packing_is_inside_dense_and_overlap_free(grain):
     assert grain.n_spheres >= 240
 
 
+def test_relaxation_lists_hold_every_contact_until_a_sphere_moves_half_the_skin():
+    """The Verlet lists of the packing miss no contact and no face crossing while each sphere has moved
+    less than half the skin since they were built, and are rebuilt once one has moved farther."""
+    from scipy.spatial import cKDTree
+
+    from crushgen.generator.packing import _Neighbours, inscribed_sphere
+
+    cfg = small_config()
+    rng = np.random.default_rng(5)
+    poly = make_polyhedron(cfg.grain, rng)
+    _, inradius = inscribed_sphere(poly)
+    # centres anywhere inside the grain, so spheres near a face cross it
+    cand = rng.uniform(poly.vertices.min(axis=0), poly.vertices.max(axis=0), (4000, 3))
+    x = cand[poly.signed_distance(cand) < 0][:600]
+    n, skin = len(x), 0.3
+    final = np.full(n, 0.08 * inradius)  # equal: the skin is all that covers a pair closing in
+    nb = _Neighbours(poly, final, skin * final.mean())
+    nb.update(x)
+    listed = set(zip(nb.i.tolist(), nb.j.tolist()))
+    assert np.all(nb.i < nb.j) and np.all(np.diff(nb.i) >= 0)  # sorted: sums do not depend on the tree
+    step = rng.normal(size=(n, 3))
+    step *= (0.499 * nb.skin * rng.uniform(0, 1, n) / np.linalg.norm(step, axis=1))[:, None]
+    moved = x + step
+    nb.update(moved)
+    assert nb.builds == 1  # nobody moved half the skin: the lists stand
+    touching = cKDTree(moved).query_pairs(2 * final.max(), output_type="ndarray")
+    d = np.linalg.norm(moved[touching[:, 0]] - moved[touching[:, 1]], axis=1)
+    touching = touching[d < final[touching[:, 0]] + final[touching[:, 1]]]
+    assert len(touching) > n // 10 and {tuple(p) for p in np.sort(touching, axis=1).tolist()} <= listed
+    crossing = np.flatnonzero((moved @ poly.normals.T + poly.offsets).max(axis=1) + final > 0)
+    assert len(crossing) and set(crossing) <= set(nb.near_wall.tolist())
+    assert len(nb.near_wall) < n  # the interior is skipped
+    moved[0] += 0.51 * nb.skin
+    nb.update(moved)
+    assert nb.builds == 2
+
+
 def test_default_resolution_gives_at_least_2500_spheres():
     cfg = load_config(overrides=["seed=3"])
     from crushgen.generator.packing import sphere_count_and_radius

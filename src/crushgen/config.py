@@ -305,8 +305,9 @@ class CrushConfig(Strict):
 #: directories and sweeps made by an older generator are never mistaken for current ones.
 #: 1: up to crushgen commit f48862b; 2: projection packing (a32da5d) and a stop rule that waits
 #: for broken bonds (generation-1 campaigns hold a few "crushes" stopped by a seating transient
-#: at under 1 MPa with no bond broken).
-GENERATION = 2
+#: at under 1 MPa with no bond broken); 3: the relaxation sums each sphere's pushes over Verlet lists
+#: in sorted order (round-off differences that a jammed packing amplifies to other sphere positions).
+GENERATION = 3
 
 #: fields (and their defaults) that the digest omits at their default: the effect library's knobs
 DIGEST_OPTIONAL: dict[str, Any] = {

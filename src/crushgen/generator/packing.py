@@ -4,8 +4,8 @@ The PFC-style approach of the study: place spheres at random inside the
 boundary walls, then relax their overlaps until the assembly is in
 equilibrium.  Here the relaxation is geometric (each overlapping pair is
 pushed apart along its normal, each sphere crossing a face is projected back
-onto the plane of the face it crosses most) and fully vectorised over KD-tree
-pair lists, so 10,000 spheres pack in seconds.  Radii grow from 80 % to their
+onto the plane of the face it crosses most) and fully vectorised over Verlet
+lists from a KD-tree, so 10,000 spheres pack in seconds.  Radii grow from 80 % to their
 final size during the first sweeps (radius expansion), which avoids jamming at
 a low density.
 """
@@ -101,24 +101,50 @@ def _random_inside(poly: Polyhedron, radii: np.ndarray, rng: np.random.Generator
     return out
 
 
-def _push_pairs(x: np.ndarray, r: np.ndarray, tree_radius: float) -> tuple[np.ndarray, float]:
-    pairs = cKDTree(x).query_pairs(tree_radius, output_type="ndarray")
-    if len(pairs) == 0:
-        return np.zeros_like(x), 0.0
-    i, j = pairs[:, 0], pairs[:, 1]
+class _Neighbours:
+    """Verlet lists of the relaxation: the pairs that may overlap and the spheres that may cross a face.
+
+    Built with a skin beyond the largest possible contact (final radii), and rebuilt only once some
+    sphere has moved more than half the skin since, so a pair or a sphere left out cannot touch before
+    the next rebuild: every sweep sees exactly the overlaps a fresh KD-tree search would, at a fraction
+    of its cost (a search per sweep was three quarters of the packing time).
+    """
+
+    def __init__(self, poly: Polyhedron, final: np.ndarray, skin: float):
+        self.poly, self.skin = poly, skin
+        self.cutoff = 2.0 * float(final.max()) + skin
+        self.final = final
+        self.builds = 0
+        self.x_ref = None
+
+    def update(self, x: np.ndarray) -> None:
+        if self.x_ref is not None:
+            moved = x - self.x_ref
+            if np.einsum("ij,ij->i", moved, moved).max() <= (0.5 * self.skin) ** 2:
+                return
+        pairs = cKDTree(x).query_pairs(self.cutoff, output_type="ndarray")
+        # lexicographic order: the sums over each sphere's pairs do not depend on the tree's traversal
+        pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs.reshape(0, 2)
+        self.i, self.j = pairs[:, 0], pairs[:, 1]
+        depth = (x @ self.poly.normals.T + self.poly.offsets[None, :]).max(axis=1) + self.final
+        self.near_wall = np.flatnonzero(depth > -self.skin)
+        self.x_ref = x.copy()
+        self.builds += 1
+
+
+def _push_pairs(x: np.ndarray, r: np.ndarray, nb: _Neighbours) -> tuple[np.ndarray, float]:
+    i, j = nb.i, nb.j
     dvec = x[j] - x[i]
-    dist = np.linalg.norm(dvec, axis=1)
+    dist = np.sqrt(np.einsum("ij,ij->i", dvec, dvec))
     overlap = r[i] + r[j] - dist
     hit = overlap > 0
     if not hit.any():
         return np.zeros_like(x), 0.0
     i, j, dvec, dist, overlap = i[hit], j[hit], dvec[hit], dist[hit], overlap[hit]
-    n = dvec / np.maximum(dist, 1e-30)[:, None]
-    push = 0.5 * overlap[:, None] * n
+    push = (0.5 * overlap / np.maximum(dist, 1e-30))[:, None] * dvec
     disp = np.zeros_like(x)
     for k in range(3):
-        disp[:, k] -= np.bincount(i, push[:, k], len(x))
-        disp[:, k] += np.bincount(j, push[:, k], len(x))
+        disp[:, k] = np.bincount(j, push[:, k], len(x)) - np.bincount(i, push[:, k], len(x))
     worst = float((overlap / np.minimum(r[i], r[j])).max())
     return disp, worst
 
@@ -135,6 +161,10 @@ def _push_walls(x: np.ndarray, r: np.ndarray, poly: Polyhedron) -> np.ndarray:
     depth = np.maximum(s[np.arange(len(x)), worst], 0.0)
     return -depth[:, None] * poly.normals[worst]
 
+
+#: Verlet skin of the relaxation's neighbour lists, in mean radii: at 2,500 spheres 0.6 rebuilds 28-45
+#: times in about 1,400 sweeps (0.15: 3.5 s, 0.4: 2.1 s, 0.6-1.0: 1.9 s; a fresh search every sweep: 4.7 s)
+_SKIN = 0.6
 
 #: projection sweeps at most that bring every sphere wholly inside after the relaxation
 _WALL_SWEEPS = 100
@@ -199,11 +229,14 @@ def pack_spheres(poly: Polyhedron, cfg: PackingConfig, rng: np.random.Generator)
         raise _too_thin(cfg, str(exc)) from None
     grow = max(50, cfg.max_iterations // 10)
     worst = np.inf
+    nb = _Neighbours(poly, final, _SKIN * r_mean)
     for it in range(1, cfg.max_iterations + 1):
         r = final * min(1.0, 0.8 + 0.2 * it / grow)
-        disp, worst = _push_pairs(x, r, 2.0 * r.max())
+        nb.update(x)
+        disp, worst = _push_pairs(x, r, nb)
         x += 1.2 * disp  # slight over-relaxation speeds convergence
-        x += _push_walls(x, r, poly)
+        near = nb.near_wall
+        x[near] += _push_walls(x[near], r[near], poly)
         if it >= grow and worst < cfg.max_overlap:
             break
     # final wall projections: no sphere may cross the boundary
