@@ -31,6 +31,8 @@ import subprocess
 import time
 from pathlib import Path
 
+from crushgen.layout import RESULT, read_manifest
+
 YADE_SCRIPT = r'''
 import json, math, time, sys
 from yade import utils
@@ -128,7 +130,7 @@ sys.exit(0)
 
 
 def run_yade(run_dir: Path, out: Path, factor: float, timeout: float, threads: int = 1) -> dict:
-    manifest = json.loads((run_dir / "crushgen.json").read_text())
+    manifest = read_manifest(run_dir)
     cfg, deck = manifest["config"], manifest["deck"]
     out.mkdir(parents=True, exist_ok=True)
     tag = f"f{factor:.4g}"
@@ -167,11 +169,11 @@ def main(argv=None) -> dict:
     ap.add_argument("--lammps-cpu", type=float, help="CPU seconds of the LAMMPS run (from performance.py)")
     a = ap.parse_args(argv)
     run_dir, out = Path(a.run_dir).resolve(), Path(a.out).resolve()
-    lmp = json.loads((run_dir / "result.json").read_text())
+    lmp = json.loads((run_dir / RESULT).read_text())
     lmp_side = {"peak_force": lmp["peak_force"], "travel_at_peak": lmp["travel_at_peak"], "final_travel": lmp["final_travel"],
                 "steps": lmp["steps"], "wall": lmp["wall_time"], "s_per_mm": lmp["wall_time"] / (1e3 * lmp["final_travel"]),
                 "s_per_1000_steps": 1000 * lmp["wall_time"] / lmp["steps"],
-                "dt": json.loads((run_dir / "crushgen.json").read_text())["deck"]["dt"], "spheres": lmp["spheres"],
+                "dt": read_manifest(run_dir)["deck"]["dt"], "spheres": lmp["spheres"],
                 "cpu": a.lammps_cpu, "cpu_s_per_mm": a.lammps_cpu / (1e3 * lmp["final_travel"]) if a.lammps_cpu else None}
     runs = [run_yade(run_dir, out, 1.0, a.timeout, a.threads)]
     if a.calibrate and runs[0]["peak_force"] > 0 and not runs[0]["timed_out"]:

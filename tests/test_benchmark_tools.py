@@ -8,7 +8,7 @@ import pytest
 from crushgen.layout import read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-import performance
+from stop_replay import replay_stop_rules
 from convergence import early_breaks
 
 pytestmark = pytest.mark.lammps
@@ -19,7 +19,7 @@ def test_replaying_the_decks_rule_stops_where_lammps_stopped(small_crush):
     cfg = read_manifest(run_dir)["config"]["loading"]
     own = (cfg["stop_drop"], cfg["stop_travel"], cfg["stop_broken"])
     looser = (own[0] + 0.2, own[1] / 2, 0.0)  # stops no later than the deck's rule
-    replay = performance.replay_stop_rules([str(run_dir)], [own, looser])
+    replay = replay_stop_rules([str(run_dir)], [own, looser])
     mine, other = replay["per_run"]
     assert mine["steps"] == row["steps"] and not mine["beyond_table"]
     assert mine["peak_kept"] and mine["peak_force"] == pytest.approx(row["peak_force"])
