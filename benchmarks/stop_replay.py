@@ -14,18 +14,46 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from crushgen.layout import LOAD_CELL, read_manifest
 
 
 #: (stop_drop, stop_travel, stop_broken): crushgen's default, the strength-only setting, then other drops and guards
+DEFAULT = (0.3, 0.03, 0.02)
 STOP_RULES = [(0.3, 0.03, 0.02), (0.6, 0.01, 0.15), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
+
+
+class _Split:
+    """Largest fragment's mass fraction of one crush at any step (bond graph after the breaks up to it)."""
+
+    def __init__(self, run_dir: str):
+        from crushgen.layout import BOND_TABLE
+        from crushgen.postproc.crush import bond_breaks
+        from crushgen.postproc.fragments import _read_spheres
+
+        self.radii = _read_spheres(Path(run_dir))["radius"].to_numpy()
+        bonds = pd.read_csv(Path(run_dir) / BOND_TABLE)
+        self.id1, self.id2 = bonds["id1"].to_numpy(), bonds["id2"].to_numpy()
+        breaks = bond_breaks(run_dir).set_index("bond")["step"]
+        self.broken_at = bonds["bond"].map(breaks).fillna(np.inf).to_numpy()
+
+    def largest(self, step: int) -> float:
+        from crushgen.postproc.fragments import fragment_labels, fragment_table
+
+        labels = fragment_labels(len(self.radii), self.id1, self.id2, self.broken_at > step)
+        return float(fragment_table(self.radii, labels)["mass_fraction"].max())
 
 
 def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
     """Where other stop rules would have ended each recorded crush (the trajectory up to a stop does not
     depend on the rule, so replaying the platen table at the deck's chunk ends is exact up to the end of
-    the recorded table; a rule that would have run longer than the crush did is reported as such)."""
+    the recorded table; a rule that would have run longer than the crush did is reported as such).
+
+    A rule is (drop, travel past the peak, broken bonds) or, with a fourth element ``split``, a split-aware
+    rule: it stops early only once the grain has also split (its largest fragment holds less than
+    ``split`` of the mass), and otherwise at crushgen's default rule (``DEFAULT``).
+    """
     from crushgen.postproc.crush import force_displacement
 
     rows = []
@@ -42,19 +70,32 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
         broken = table["broken"].to_numpy()
         gap, chunk, max_travel = deck["gap0"], deck["chunk"], deck["max_travel"]
         i_peak = int(crushing.argmax())
-        for drop, past, need in rules:
+        split_of = None
+        for rule in rules:
+            drop, past, need = rule[:3]
+            split = rule[3] if len(rule) > 3 else None
+            if split is not None and split_of is None:
+                split_of = _Split(d)
             peak = peak_travel = 0.0
             stop, beyond = len(step) - 1, True
+
+            def holds(i, drop, past, need):
+                return (travel[i] - peak_travel > past * gap and F[i] < drop * peak
+                        and broken[i] >= math.ceil(need * n_bonds))
+
             for i in np.flatnonzero(step % chunk == 0):
                 if step[i] == 0:
                     continue
                 if F[i] > peak:
                     peak, peak_travel = F[i], travel[i]
-                if travel[i] > max_travel or (travel[i] - peak_travel > past * gap and F[i] < drop * peak
-                                              and broken[i] >= math.ceil(need * n_bonds)):
+                if split is None:
+                    done = holds(i, drop, past, need)
+                else:  # early once split, else crushgen's default rule
+                    done = (holds(i, drop, past, need) and split_of.largest(int(step[i])) < split) or holds(i, *DEFAULT)
+                if travel[i] > max_travel or done:
                     stop, beyond = i, False
                     break
-            rows.append({"run_dir": d, "rule": [drop, past, need], "steps": int(step[stop]), "beyond_table": beyond,
+            rows.append({"run_dir": d, "rule": list(rule), "steps": int(step[stop]), "beyond_table": beyond,
                          "size_class": manifest.get("size_class"), "gap0": gap, "spheres": manifest["grain"]["spheres"],
                          "peak_force": float(crushing[: stop + 1].max()),
                          "ratio": float(step[stop] / max(1, step[i_peak])),
@@ -64,7 +105,8 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
     for rule in rules:
         rs = [r for r in rows if tuple(r["rule"]) == rule]
         if rs:
-            summary.append({"stop_drop": rule[0], "stop_travel": rule[1], "stop_broken": rule[2], "runs": len(rs),
+            summary.append({"stop_drop": rule[0], "stop_travel": rule[1], "stop_broken": rule[2],
+                            "split": rule[3] if len(rule) > 3 else None, "runs": len(rs),
                             "mean_ratio": float(np.mean([r["ratio"] for r in rs])),
                             "median_ratio": float(np.median([r["ratio"] for r in rs])),
                             "max_ratio": float(np.max([r["ratio"] for r in rs])),
@@ -80,7 +122,9 @@ MIN_GRAINS = 8
 #: rules replayed on a whole campaign: the default, the economical ones of the quick run, and stricter guards
 CAMPAIGN_RULES = [(0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.05), (0.5, 0.01, 0.1),
                   (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.6, 0.01, 0.1), (0.6, 0.01, 0.15), (0.6, 0.01, 0.2),
-                  (0.7, 0.01, 0.02), (0.7, 0.01, 0.15)]
+                  (0.7, 0.01, 0.02), (0.7, 0.01, 0.15),
+                  # split-aware: early once the largest fragment is below Mode III's grinding share (75 %) or half
+                  (0.6, 0.01, 0.02, 0.75), (0.6, 0.01, 0.15, 0.75), (0.5, 0.01, 0.02, 0.75), (0.6, 0.01, 0.02, 0.5)]
 
 
 def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: bool = False) -> dict:
@@ -115,14 +159,14 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
               ("| rule (x, y, z) | classes | σ0 / first rule's: mean | min | max | classes off by > 3 % "
               "| m / first rule's: mean | min |"), "|---|---|---|---|---|---|---|---|"]
         for w in report["weibull_summary"]:
-            L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['groups']} | {w['sigma0_ratio_mean']:.3f} "
+            L.append(f"| {rule_label(w['rule'])} | {w['groups']} | {w['sigma0_ratio_mean']:.3f} "
                      f"| {w['sigma0_ratio_min']:.3f} | {w['sigma0_ratio_max']:.3f} | {w['sigma0_off_3pct']} "
                      f"| {w['m_ratio_mean']:.3f} | {w['m_ratio_min']:.3f} |")
         if len({w["campaign"] for w in report["weibull"]}) == 1:
             L += ["", "| rule (x, y, z) | class | grains | σ0 (MPa) | σ0 / first rule's | m | m / first rule's |",
                   "|---|---|---|---|---|---|---|"]
             for w in report["weibull"]:
-                L.append(f"| {w['rule'][0]}, {w['rule'][1]}, {w['rule'][2]:.0%} | {w['size_class']} | {w['grains']} "
+                L.append(f"| {rule_label(w['rule'])} | {w['size_class']} | {w['grains']} "
                          f"| {w['sigma0'] / 1e6:.2f} | {w['sigma0_ratio']:.3f} | {w['m']:.2f} | {w['m_ratio']:.3f} |")
     if report.get("modes"):
         L += ["", "Failure modes as each rule would see them (default `ModeCriteria`: the curve up to the stop, the "
@@ -130,7 +174,7 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
               "| rule (x, y, z) | crushes | Mode I | II | III | fragment vote I |", "|---|---|---|---|---|---|"]
         for m in report["modes"]:
             n = m["I"] + m["II"] + m["III"]
-            L.append(f"| {m['rule'][0]}, {m['rule'][1]}, {m['rule'][2]:.0%} | {n} | {m['I']} ({m['I'] / n:.0%}) "
+            L.append(f"| {rule_label(m['rule'])} | {n} | {m['I']} ({m['I'] / n:.0%}) "
                      f"| {m['II']} | {m['III']} | {m['fragments_I']} |")
     (results / f"{name}.md").write_text("\n".join(L) + "\n")
     print("\n".join(L))
@@ -212,8 +256,17 @@ def replay_table(rules: list[dict]) -> list[str]:
          "| mean steps/steps-to-peak | median | worst | peak kept | lost by > 1 % | worst peak ratio |"),
          "|---|---|---|---|---|---|---|---|---|---|"]
     for x in rules:
-        L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%} | {x['runs']} | {x['mean_ratio']:.2f} "
+        L.append(f"| {x['stop_drop']} | {x['stop_travel']} | {x['stop_broken']:.0%}{_split_text(x.get('split'))} | {x['runs']} | {x['mean_ratio']:.2f} "
                  f"| {x.get('median_ratio', float('nan')):.2f} | {x['max_ratio']:.2f} | {x['peak_kept']}/{x['runs']} "
                  f"| {x.get('peak_lost_1pct', 'n/a')} | {x['worst_peak_ratio']:.3f} |"
                  + (f" ({x['beyond_table']} would run past the recorded end)" if x["beyond_table"] else ""))
     return L
+
+
+def _split_text(split) -> str:
+    return "" if split is None else f"; split: largest < {split:.0%} (else the default rule)"
+
+
+def rule_label(rule) -> str:
+    """A rule as the tables print it: drop, travel, bonds[, split]."""
+    return f"{rule[0]}, {rule[1]}, {rule[2]:.0%}{_split_text(rule[3] if len(rule) > 3 else None)}"

@@ -27,6 +27,20 @@ def test_replaying_the_decks_rule_stops_where_lammps_stopped(small_crush):
     assert replay["rules"][0]["mean_ratio"] == pytest.approx(row["steps"] / row["step_at_peak"])
 
 
+def test_a_split_aware_rule_lies_between_its_early_rule_and_the_default(small_crush):
+    """A grain always split (largest fragment < 101 %) stops at the early rule; one never split (< 0 %)
+    at the default rule; a real threshold stops no earlier than the first and no later than the second."""
+    from stop_replay import DEFAULT
+
+    run_dir, _ = small_crush
+    early = (0.6, 0.01, 0.0)
+    replay = replay_stop_rules([str(run_dir)], [DEFAULT, early, (*early, 1.01), (*early, 0.0), (*early, 0.75)])
+    default, plain, always, never, real = (r["steps"] for r in replay["per_run"])
+    assert always == plain and never == default
+    assert plain <= real <= default
+    assert plain < default  # the fixture's crush gives the early rule something to save
+
+
 def test_early_breaks_is_a_small_share_for_a_stable_step(small_crush):
     run_dir, row = small_crush
     share = early_breaks(str(run_dir))
