@@ -22,6 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from crushgen.postproc.crush import check_same_measure, summary_version
 from crushgen.postproc.weibull import class_table
 
 TOLERANCE = 0.03
@@ -39,6 +40,8 @@ def _paired(ref: pd.Series, fast: pd.Series) -> tuple[float, float, float]:
 
 
 def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
+    # a moving-platen table against a support table would "find" a 15-20 % difference
+    check_same_measure(summary_version(ref), summary_version(fast), "the reference", "the fast campaign")
     joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
     if (joined["seed_ref"] != joined["seed_fast"]).any():
         raise ValueError("the campaigns crushed different grains (seeds differ for the same class and index)")

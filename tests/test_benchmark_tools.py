@@ -46,3 +46,17 @@ def test_early_breaks_is_a_small_share_for_a_stable_step(small_crush):
     share = early_breaks(str(run_dir))
     assert 0.0 <= share < 0.05  # the default step breaks (almost) no bond before the grain is loaded
     assert share * row["bonds"] <= row["broken_peak"]
+
+
+def test_campaigns_summarised_on_different_platens_are_not_compared():
+    """The moving platen's peak is 15-20 % above the support's: comparing the two would report a bias."""
+    import pandas as pd
+    from campaign_equivalence import compare
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    top = pd.read_parquet(root / "campaign-400x35-gen2" / "results.parquet")  # summary version 1
+    support = pd.read_parquet(root / "campaign-400x35-gen2" / "support" / "results.parquet")
+    with pytest.raises(ValueError, match="not the same measure"):
+        compare(top, support)
+    assert len(compare(support, pd.read_parquet(root / "campaign-400x35-gen3" / "results.parquet"))) == 5
+
