@@ -550,7 +550,8 @@ def quasi_static_summary(results: Path) -> dict | None:
     if not qs.exists():
         return None
     q = json.loads(qs.read_text())
-    return {"mean_ratio": q.get("mean_ratio"), "mean_ratio_top": q.get("mean_ratio_top"), "grains": q.get("grains"), "overrides": q.get("overrides"),
+    return {"mean_ratio": q.get("mean_ratio"), "mean_ratio_ci95": q.get("mean_ratio_ci95"), "mean_ratio_top": q.get("mean_ratio_top"),
+            "grains": q.get("grains"), "overrides": q.get("overrides"),
             "profile": q.get("profile"), "quasi_static_number": q.get("default_quasi_static_number", 0.01),
             "per_grain": [{k: g.get(k) for k in ("seed", "spheres", "steps", "steps_slow", "peak_force", "peak_force_slow")}
                           for g in q.get("per_grain", [])]}
@@ -687,9 +688,11 @@ def markdown(r: dict) -> str:
     if "quasi_static_benchmark" in e:
         q = e["quasi_static_benchmark"]
         top = q.get("mean_ratio_top")
-        L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, profile {q.get('profile')}, "
-              f"{q['overrides']}) found the support's peak force (the crushing force) at "
-              f"I = {q.get('quasi_static_number', 0.01):g} a mean {q['mean_ratio']:.3f}× that at a 4× slower platen"
+        ci = q.get("mean_ratio_ci95") or [float("nan")] * 2
+        L += ["", f"Not rerun here: `benchmarks/results/quasi_static.md` ({q['grains']} grains, profile {q.get('profile')}"
+              f"{', ' + ', '.join(q['overrides']) if q.get('overrides') else ''}) found the support's peak force (the "
+              f"crushing force) at I = {q.get('quasi_static_number', 0.01):g} a mean {q['mean_ratio']:.3f}× "
+              f"(95 % CI {ci[0]:.2f}-{ci[1]:.2f}) that at a 4× slower platen"
               + (f" (the moving platen's {top:.2f}×)" if top is not None else "")
               + f"; the slower platen costs a mean {np.mean([g['steps_slow'] for g in q['per_grain']]):.0f} "
               f"instead of {np.mean([g['steps'] for g in q['per_grain']]):.0f} steps."]
@@ -817,9 +820,9 @@ def levers_section(r: dict, results: Path) -> list[str]:
         c0, c1 = (eq["cost"][k] for k in eq["labels"])
         worst = max(eq["classes"], key=lambda x: abs(x["sigma0_ratio"] - 1))
         L += [(f"On a whole campaign (`{f.with_suffix('.md').name}`): {eq['labels'][1]} against "
-              f"{eq['labels'][0]}, the same {c1['crushes']} grains: **{ok}** (σ0 within 3 % and inside each other's "
-              f"intervals; largest σ0 change {worst['sigma0_ratio']:.3f}× in {worst['size_class']}), with "
-              f"{c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush."), ""]
+              f"{eq['labels'][0]}, {c1['crushes']} grains of the same seeds: **{ok}** by the test (every class's σ0 "
+              f"within 3 % and σ0, m inside each other's intervals); largest σ0 change {worst['sigma0_ratio']:.3f}× "
+              f"in {worst['size_class']}; {c1['mean_steps'] / c0['mean_steps']:.2f}× the steps per crush."), ""]
     return L
 
 
