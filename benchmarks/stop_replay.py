@@ -14,35 +14,21 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 
-from crushgen.layout import LOAD_CELL, read_manifest
+from crushgen.config import LoadingConfig
+from crushgen.layout import LOAD_CELL, RESULT, read_manifest
+from crushgen.postproc.fragments import FragmentHistory
 
 
 #: (stop_drop, stop_travel, stop_broken): crushgen's default, the strength-only setting, then other drops and guards
-DEFAULT = (0.3, 0.03, 0.02)
-STOP_RULES = [(0.3, 0.03, 0.02), (0.6, 0.01, 0.15), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
+_LOADING = LoadingConfig()
+DEFAULT = (_LOADING.stop_drop, _LOADING.stop_travel, _LOADING.stop_broken)
+STOP_RULES = [DEFAULT, (0.6, 0.01, 0.15), (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.7, 0.01, 0.15)]
 
 
-class _Split:
-    """Largest fragment's mass fraction of one crush at any step (bond graph after the breaks up to it)."""
-
-    def __init__(self, run_dir: str):
-        from crushgen.layout import BOND_TABLE
-        from crushgen.postproc.crush import bond_breaks
-        from crushgen.postproc.fragments import _read_spheres
-
-        self.radii = _read_spheres(Path(run_dir))["radius"].to_numpy()
-        bonds = pd.read_csv(Path(run_dir) / BOND_TABLE)
-        self.id1, self.id2 = bonds["id1"].to_numpy(), bonds["id2"].to_numpy()
-        breaks = bond_breaks(run_dir).set_index("bond")["step"]
-        self.broken_at = bonds["bond"].map(breaks).fillna(np.inf).to_numpy()
-
-    def largest(self, step: int) -> float:
-        from crushgen.postproc.fragments import fragment_labels, fragment_table
-
-        labels = fragment_labels(len(self.radii), self.id1, self.id2, self.broken_at > step)
-        return float(fragment_table(self.radii, labels)["mass_fraction"].max())
+def largest(history: FragmentHistory, step: int) -> float:
+    """Mass share of the largest fragment at ``step``."""
+    return float(history.at(step)["mass_fraction"].max())
 
 
 def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
@@ -70,12 +56,12 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
         broken = table["broken"].to_numpy()
         gap, chunk, max_travel = deck["gap0"], deck["chunk"], deck["max_travel"]
         i_peak = int(crushing.argmax())
-        split_of = None
+        history = None  # the bond graph, read only when a split-aware rule needs it
         for rule in rules:
             drop, past, need = rule[:3]
             split = rule[3] if len(rule) > 3 else None
-            if split is not None and split_of is None:
-                split_of = _Split(d)
+            if split is not None and history is None:
+                history = FragmentHistory(d)
             peak = peak_travel = 0.0
             stop, beyond = len(step) - 1, True
 
@@ -91,7 +77,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
                 if split is None:
                     done = holds(i, drop, past, need)
                 else:  # early once split, else crushgen's default rule
-                    done = (holds(i, drop, past, need) and split_of.largest(int(step[i])) < split) or holds(i, *DEFAULT)
+                    done = (holds(i, drop, past, need) and largest(history, int(step[i])) < split) or holds(i, *DEFAULT)
                 if travel[i] > max_travel or done:
                     stop, beyond = i, False
                     break
@@ -120,7 +106,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
 #: a class needs this many crushes for a Weibull fit in the replay
 MIN_GRAINS = 8
 #: rules replayed on a whole campaign: the default, the economical ones of the quick run, and stricter guards
-CAMPAIGN_RULES = [(0.3, 0.03, 0.02), (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.05), (0.5, 0.01, 0.1),
+CAMPAIGN_RULES = [DEFAULT, (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.05), (0.5, 0.01, 0.1),
                   (0.5, 0.01, 0.15), (0.6, 0.01, 0.02), (0.6, 0.01, 0.1), (0.6, 0.01, 0.15), (0.6, 0.01, 0.2),
                   (0.7, 0.01, 0.02), (0.7, 0.01, 0.15),
                   # split-aware: early once the largest fragment is below Mode III's grinding share (75 %) or half
@@ -185,23 +171,23 @@ def modes_by_rule(per_run: list[dict]) -> list[dict]:
     """Failure modes (crushgen.postproc.modes, default criteria) as each replayed rule would see them: the curve up
     to its stop and the fragments at its stop step.  The study's Fig. 10 compares these frequencies."""
     from crushgen.postproc.crush import force_displacement
-    from crushgen.postproc.fragments import fragment_summary, fragments_at
+    from crushgen.postproc.fragments import fragment_summary
     from crushgen.postproc.modes import ModeCriteria, classify, curve_features, votes
 
     c = ModeCriteria()
     counts: dict[tuple, dict] = {}
-    tables: dict[str, object] = {}  # each run's platen table, read once for all its rules
+    runs: dict[str, tuple] = {}  # each run's platen table and bond graph, read once for all its rules
     for r in per_run:
         if r["beyond_table"]:
             continue
         d = r["run_dir"]
-        if d not in tables:
-            tables[d] = force_displacement(d)
-        t = tables[d]
+        if d not in runs:
+            runs[d] = (force_displacement(d), FragmentHistory(d))
+        t, history = runs[d]
         last = int(t["step"].iloc[-1])
         upto = t[t["step"] <= r["steps"]]
         features = curve_features(upto["travel"], upto[LOAD_CELL], c)
-        features.update(fragment_summary(fragments_at(d, None if r["steps"] >= last else r["steps"]),
+        features.update(fragment_summary(history.at(None if r["steps"] >= last else r["steps"]),
                                          c.min_spheres, c.min_mass))
         mode = classify(features, c)
         row = counts.setdefault(tuple(r["rule"]), {"rule": list(r["rule"]), "I": 0, "II": 0, "III": 0, "fragments_I": 0})
@@ -245,7 +231,7 @@ def weibull_summary(weibull: list[dict]) -> list[dict]:
 
 def engine_of(dirs: list[str]) -> str:
     for d in dirs:
-        result = Path(d) / "result.json"
+        result = Path(d) / RESULT
         if result.exists():
             return json.loads(result.read_text()).get("engine", {}).get("version", "unknown")
     return "unknown"

@@ -100,6 +100,29 @@ def _read_spheres(run_dir: Path) -> pd.DataFrame:
     return spheres
 
 
+class FragmentHistory:
+    """A run's bond graph with the step each bond broke: its fragments at any step, the files read once.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        A crushgen run directory (``spheres.csv``, ``bonds.csv``, breaks, manifest).
+    """
+
+    def __init__(self, run_dir: str | Path):
+        run_dir = Path(run_dir)
+        self.radii = _read_spheres(run_dir)["radius"].to_numpy()
+        bonds = pd.read_csv(run_dir / BOND_TABLE)
+        self.id1, self.id2 = bonds["id1"].to_numpy(), bonds["id2"].to_numpy()
+        first_break = bond_breaks(run_dir).groupby("bond")["step"].min()
+        self.broken_at = bonds["bond"].map(first_break).astype(float).fillna(np.inf).to_numpy()
+
+    def at(self, step: int | None = None) -> pd.DataFrame:
+        """Fragment table after the bonds broken up to ``step`` (None: every recorded break)."""
+        intact = ~np.isfinite(self.broken_at) if step is None else self.broken_at > step
+        return fragment_table(self.radii, fragment_labels(len(self.radii), self.id1, self.id2, intact))
+
+
 def fragments_at(run_dir: str | Path, step: int | None = None) -> pd.DataFrame:
     """Fragment table of a run after the bonds broken up to ``step``.
 
@@ -114,17 +137,10 @@ def fragments_at(run_dir: str | Path, step: int | None = None) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        As :func:`fragment_table`.
+        As :func:`fragment_table`.  For many steps of one run, :class:`FragmentHistory`
+        reads its files once.
     """
-    run_dir = Path(run_dir)
-    spheres = _read_spheres(run_dir)
-    bonds = pd.read_csv(run_dir / BOND_TABLE)
-    breaks = bond_breaks(run_dir)
-    if step is not None:
-        breaks = breaks[breaks["step"] <= step]
-    intact = ~bonds["bond"].isin(breaks["bond"]).to_numpy()
-    labels = fragment_labels(len(spheres), bonds["id1"], bonds["id2"], intact)
-    return fragment_table(spheres["radius"].to_numpy(), labels)
+    return FragmentHistory(run_dir).at(step)
 
 
 def fragment_summary(table: pd.DataFrame, min_spheres: int = MIN_SPHERES, min_mass: float = MIN_MASS) -> dict:
