@@ -78,7 +78,7 @@ def test_relaxation_lists_hold_every_contact_until_a_sphere_moves_half_the_skin(
     d = np.linalg.norm(moved[touching[:, 0]] - moved[touching[:, 1]], axis=1)
     touching = touching[d < final[touching[:, 0]] + final[touching[:, 1]]]
     assert len(touching) > n // 10 and {tuple(p) for p in np.sort(touching, axis=1).tolist()} <= listed
-    crossing = np.flatnonzero((moved @ poly.normals.T + poly.offsets).max(axis=1) + final > 0)
+    crossing = np.flatnonzero(poly.signed_distance(moved) + final > 0)
     assert len(crossing) and set(crossing) <= set(nb.near_wall.tolist())
     assert len(nb.near_wall) < n  # the interior is skipped
     moved[0] += 0.51 * nb.skin

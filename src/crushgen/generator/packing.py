@@ -126,7 +126,7 @@ class _Neighbours:
         # lexicographic order: the sums over each sphere's pairs do not depend on the tree's traversal
         pairs = pairs[np.lexsort((pairs[:, 1], pairs[:, 0]))] if len(pairs) else pairs.reshape(0, 2)
         self.i, self.j = pairs[:, 0], pairs[:, 1]
-        depth = (x @ self.poly.normals.T + self.poly.offsets[None, :]).max(axis=1) + self.final
+        depth = self.poly.signed_distance(x) + self.final  # > 0: crosses a face
         self.near_wall = np.flatnonzero(depth > -self.skin)
         self.x_ref = x.copy()
         self.builds += 1
