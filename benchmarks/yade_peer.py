@@ -31,7 +31,8 @@ import subprocess
 import time
 from pathlib import Path
 
-from crushgen.layout import RESULT, read_manifest
+from crushgen.layout import read_manifest
+from crushgen.runs.launch import read_result
 
 YADE_SCRIPT = r'''
 import json, math, time, sys
@@ -169,7 +170,9 @@ def main(argv=None) -> dict:
     ap.add_argument("--lammps-cpu", type=float, help="CPU seconds of the LAMMPS run (from performance.py)")
     a = ap.parse_args(argv)
     run_dir, out = Path(a.run_dir).resolve(), Path(a.out).resolve()
-    lmp = json.loads((run_dir / RESULT).read_text())
+    lmp = read_result(run_dir)  # in the current summary version (the support's force)
+    if lmp is None:
+        raise SystemExit(f"{run_dir}: no finished crush (result.json missing or damaged)")
     lmp_side = {"peak_force": lmp["peak_force"], "travel_at_peak": lmp["travel_at_peak"], "final_travel": lmp["final_travel"],
                 "steps": lmp["steps"], "wall": lmp["wall_time"], "s_per_mm": lmp["wall_time"] / (1e3 * lmp["final_travel"]),
                 "s_per_1000_steps": 1000 * lmp["wall_time"] / lmp["steps"],
