@@ -22,8 +22,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from crushgen.postproc.crush import check_same_measure, summary_version
-from crushgen.postproc.weibull import class_table
+from crushgen.store import check_same_measure, summary_version
+from crushgen.analysis.weibull import class_table
 
 TOLERANCE = 0.03
 KEYS = ["size_class", "grain_index"]

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import load_config
-from crushgen.layout import LOAD_CELL, read_manifest
+from crushgen.store import LOAD_CELL, read_manifest
 from crushgen.postproc.crush import force_displacement
 
 sys.path.insert(0, str(Path(__file__).parent))

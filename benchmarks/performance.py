@@ -42,7 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crushgen.layout import LOAD_CELL, read_manifest
+from crushgen.store import LOAD_CELL, read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from convergence import early_breaks

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import LoadingConfig
-from crushgen.layout import LOAD_CELL, RESULT, read_manifest
+from crushgen.store import LOAD_CELL, RESULT, read_manifest
 from crushgen.postproc.fragments import FragmentHistory
 
 
@@ -168,11 +168,11 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
 
 
 def modes_by_rule(per_run: list[dict]) -> list[dict]:
-    """Failure modes (crushgen.postproc.modes, default criteria) as each replayed rule would see them: the curve up
+    """Failure modes (crushgen.analysis.modes, default criteria) as each replayed rule would see them: the curve up
     to its stop and the fragments at its stop step.  The study's Fig. 10 compares these frequencies."""
     from crushgen.postproc.crush import force_displacement
     from crushgen.postproc.fragments import fragment_summary
-    from crushgen.postproc.modes import ModeCriteria, classify, curve_features, votes
+    from crushgen.analysis.modes import ModeCriteria, classify, curve_features, votes
 
     c = ModeCriteria()
     counts: dict[tuple, dict] = {}
@@ -198,7 +198,7 @@ def modes_by_rule(per_run: list[dict]) -> list[dict]:
 
 def weibull_by_rule(per_run: list[dict]) -> list[dict]:
     """σ0 and m per size class under each replayed rule, with their ratios to the first rule's."""
-    from crushgen.postproc.weibull import linear_fit
+    from crushgen.analysis.weibull import linear_fit
 
     groups: dict[tuple, list[float]] = {}
     for r in per_run:

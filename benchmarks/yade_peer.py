@@ -31,7 +31,7 @@ import subprocess
 import time
 from pathlib import Path
 
-from crushgen.layout import read_manifest
+from crushgen.store import read_manifest
 from crushgen.runs.launch import read_result
 
 YADE_SCRIPT = r'''

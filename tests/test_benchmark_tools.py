@@ -5,7 +5,7 @@ from pathlib import Path
 
 import pytest
 
-from crushgen.layout import read_manifest
+from crushgen.store import read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stop_replay import replay_stop_rules

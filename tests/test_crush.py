@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from crushgen.generator.deck import render
-from crushgen.layout import BREAKS, DECK, LOAD_CELL, PLATEN_TABLE, RESULT
+from crushgen.store import BREAKS, DECK, LOAD_CELL, PLATEN_TABLE, RESULT
 from crushgen.postproc.crush import bond_breaks, force_displacement
 from crushgen.postproc.tables import PLATEN_COLUMNS
 from crushgen.runs.launch import LammpsError, run_lammps

@@ -9,7 +9,7 @@ import pytest
 
 from crushgen.config import ConfigError, load_config
 from crushgen.generator.deck import _ENV, render
-from crushgen.layout import DECK, LOAD_CELL, MANIFEST, PLATEN_TABLE
+from crushgen.store import DECK, LOAD_CELL, MANIFEST, PLATEN_TABLE
 
 from .conftest import small_config
 

@@ -8,9 +8,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crushgen.layout import BOND_TABLE, BREAKS, MANIFEST, PLATEN_TABLE, SPHERES
+from crushgen.store import BOND_TABLE, BREAKS, MANIFEST, PLATEN_TABLE, SPHERES
 from crushgen.postproc.fragments import fragment_labels, fragment_summary, fragment_table, fragments_at
-from crushgen.postproc.modes import (
+from crushgen.analysis.modes import (
     ModeCriteria,
     classify,
     classify_run,

@@ -16,7 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from crushgen.layout import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, SPHERES, read_manifest
+from crushgen.store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, SPHERES, read_manifest
 from crushgen.postproc.export import export_vtk
 from crushgen.postproc.fragments import fragment_labels
 from crushgen.postproc.inspect import (

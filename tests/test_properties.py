@@ -42,7 +42,7 @@ from pydantic import BaseModel
 
 from crushgen.config import ConfigError, CrushConfig, load_config
 from crushgen.generator.deck import render, run_dir_name
-from crushgen.layout import DECK, MANIFEST
+from crushgen.store import DECK, MANIFEST
 from crushgen.units import UNITS, to_si
 
 TEMPLATE = Path(__file__).parents[1] / "src/crushgen/templates/in.crush.j2"

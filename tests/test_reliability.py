@@ -34,13 +34,13 @@ from hypothesis import strategies as st
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.layout import (BOND_TABLE, BREAKS, DECK, LOAD_CELL, LOG, MANIFEST, PLATEN_TABLE, RESULT, read_manifest,
-                             read_table)
+from crushgen.store import (BOND_TABLE, BREAKS, DECK, LOAD_CELL, LOG, MANIFEST, PLATEN_TABLE, RESULT, RESULTS, Sweep,
+                             read_manifest, read_parquet)
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import BREAK_COLUMNS, PLATEN_COLUMNS, TruncatedOutput, read_breaks, read_platen_table
 from crushgen.runs.engine import Engine, find_engine
 from crushgen.runs.launch import LammpsError, run_lammps
-from crushgen.runs.sweep import RESULTS, SweepSpec, make_client, run_sweep
+from crushgen.runs.sweep import SweepSpec, make_client, run_sweep
 
 CI = settings(database=None, deadline=None, derandomize=True, max_examples=120,
               suppress_health_check=[HealthCheck.too_slow])
@@ -296,8 +296,9 @@ def test_resume_on_a_corrupt_results_table_is_a_clear_error(tmp_path):
 
 
 def test_results_table_read_while_being_replaced_is_always_whole(tmp_path):
-    """read_table pins one inode; a plain read_parquet(path) on the same race fails (checked here too)."""
-    from crushgen.runs.sweep import write_table
+    """read_parquet pins one inode; a plain read_parquet(path) on the same race fails (checked here too)."""
+    def write_table(rows, path):
+        Sweep(path.parent).write_results(rows)
 
     path, stop, done = tmp_path / RESULTS, threading.Event(), []
 
@@ -315,7 +316,7 @@ def test_results_table_read_while_being_replaced_is_always_whole(tmp_path):
     deadline = time.monotonic() + 4
     while time.monotonic() < deadline:
         try:
-            table = read_table(path)
+            table = read_parquet(path)
             assert table["digest"].is_unique and table["sigma"].tolist() == sorted(table["sigma"])
             reads += 1
         except Exception as exc:  # noqa: BLE001 - any failed read is the finding
@@ -644,7 +645,7 @@ def _finished(root: Path) -> dict[str, int]:
 
 def _table_digests(root: Path) -> list[str]:
     path = root / RESULTS
-    return read_table(path)["digest"].tolist() if path.exists() else []
+    return read_parquet(path)["digest"].tolist() if path.exists() else []
 
 
 class TablePoller(threading.Thread):
@@ -658,7 +659,7 @@ class TablePoller(threading.Thread):
         while not self.stop.is_set():
             if self.path.exists():
                 try:
-                    table = read_table(self.path)
+                    table = read_parquet(self.path)
                     assert table["digest"].is_unique
                     self.reads += 1
                 except FileNotFoundError:

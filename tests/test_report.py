@@ -15,8 +15,8 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from crushgen.postproc.report import FIGURES, GRAINS_CSV, write_report
-from crushgen.postproc.weibull import class_table
+from crushgen.analysis.report import FIGURES, GRAINS_CSV, write_report
+from crushgen.analysis.weibull import class_table
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 SIZES = ["6-9", "12-15"]
@@ -107,7 +107,7 @@ def test_class_table_rows_carry_the_study_values(report):
 
 
 @pytest.mark.lammps
-@pytest.mark.filterwarnings("ignore::crushgen.postproc.weibull.DroppedValues")  # 4 grains: some resamples tie
+@pytest.mark.filterwarnings("ignore::crushgen.analysis.weibull.DroppedValues")  # 4 grains: some resamples tie
 def test_reported_numbers_are_those_of_the_results_table(sweep, report):
     md = (report.parent / "report.md").read_text()
     expected = class_table(results_of(sweep), n_boot=2000, seed=0).set_index("size_class")

@@ -14,8 +14,9 @@ import pandas as pd
 import pytest
 
 from crushgen.config import ConfigError
-from crushgen.layout import read_table
-from crushgen.runs.sweep import LOCK, RESULTS, SweepLocked, SweepSpec, read_results, run_sweep, sweep_lock
+from crushgen.errors import DataError
+from crushgen.runs.sweep import SweepSpec, read_results, run_sweep
+from crushgen.store import LOCK, RESULTS, Sweep, SweepLocked, read_parquet
 
 pytestmark = pytest.mark.lammps
 
@@ -82,8 +83,9 @@ def _as_summary_version_1(root: Path) -> None:
 def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_sweep, tmp_path):
     import shutil
 
-    from crushgen.postproc.crush import SUMMARY_VERSION, force_displacement
-    from crushgen.layout import LOAD_CELL
+    from crushgen.postproc.crush import force_displacement
+    from crushgen.store import SUMMARY_VERSION
+    from crushgen.store import LOAD_CELL
 
     root = tmp_path / "moved"  # a copied sweep: its rows still name the old run directories
     shutil.copytree(finished_sweep[0], root)
@@ -99,12 +101,12 @@ def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_
     # an old row whose run directory holds nothing to re-summarise is refused, not kept
     _as_summary_version_1(root)
     next((root / "runs").glob("*/result.json")).unlink()
-    with pytest.raises(ConfigError, match="summary version 1, now 2.*no result to re-summarise"):
+    with pytest.raises(DataError, match="summary version 1, now 2.*no result to re-summarise"):
         run_sweep(root, tiny_spec(), workers=1)
 
 
 def test_second_sweep_on_the_same_directory_is_refused(tmp_path):
-    with sweep_lock(tmp_path):
+    with Sweep(tmp_path).lock():
         with pytest.raises(SweepLocked, match="another sweep is running"):
             run_sweep(tmp_path, tiny_spec(grains=1), workers=1)
     assert not (tmp_path / RESULTS).exists()
@@ -133,7 +135,7 @@ def _sweep_command(root: Path, grains: int) -> list[str]:
 
 def _rows(root: Path) -> int:
     try:
-        return len(read_table(root / RESULTS))
+        return len(read_parquet(root / RESULTS))
     except (FileNotFoundError, OSError):
         return 0
 
@@ -184,35 +186,47 @@ def test_sweep_of_an_older_grain_generator_is_not_extended(tmp_path):
         run_sweep(tmp_path, spec, workers=1)
     assert not (tmp_path / "runs").exists() or not any((tmp_path / "runs").iterdir())
     with pytest.raises(ConfigError, match="grains are of generator generation 1"):
-        SweepSpec.from_json(json.dumps(old)).validate()
+        SweepSpec.from_dict(old).validate()
 
 
-def test_readers_of_a_sweep_get_its_current_summary_and_mixed_measures_are_refused(finished_sweep, tmp_path):
+def test_readers_never_write_and_an_explicit_upgrade_resummarises(finished_sweep, tmp_path):
+    """Reading an old sweep (report, diagnose) labels its rows' summary version and writes nothing;
+    `crushgen upgrade` re-summarises them from their runs; a table without its runs cannot be."""
     import shutil
 
+    from crushgen.analysis.sweep_stats import load_sweep
+    from crushgen.cli import app
     from crushgen.diagnose.data import from_sweep
-    from crushgen.postproc.crush import SUMMARY_VERSION, check_same_measure, summary_version
-    from crushgen.runs.sweep import current_results
+    from crushgen.runs.sweep import upgrade_sweep
+    from crushgen.store import SUMMARY_VERSION, check_same_measure, summary_version
+    from typer.testing import CliRunner
 
     root = tmp_path / "old"
     shutil.copytree(finished_sweep[0], root)
+    (root / LOCK).unlink(missing_ok=True)
     _as_summary_version_1(root)
-    stale = read_table(root / RESULTS)
+    stale = read_parquet(root / RESULTS)
     with pytest.raises(ValueError, match="summary version 1 .*moving.*version 2 .*support"):
         check_same_measure(summary_version(stale), summary_version(finished_sweep[1]), "old", "new")
-    data = from_sweep(root)  # what the diagnosis reads: re-summarised from the runs, and written back
-    assert data.summary_version == SUMMARY_VERSION
-    assert (read_table(root / RESULTS)["summary_version"] == SUMMARY_VERSION).all()
-    # a published table without its runs stays as it is, says so, and gets no lock file written into it
-    (root / "runs").rename(tmp_path / "runs-elsewhere")
-    (root / LOCK).unlink(missing_ok=True)
-    _as_summary_version_1_table(root)
-    assert "summary_version" not in current_results(root)
-    assert from_sweep(root).summary_version == 1
+    files = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in root.rglob("*") if p.is_file()}
+    assert from_sweep(root).summary_version == 1  # as stored
+    assert summary_version(load_sweep(root).results) == 1
+    assert {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in root.rglob("*") if p.is_file()} == files
     assert not (root / LOCK).exists()
+    # the explicit step: the command line, then the same through the library (nothing left to do)
+    res = CliRunner().invoke(app, ["upgrade", str(root)])
+    assert res.exit_code == 0 and "4 row(s) re-summarised" in res.output, res.output
+    assert upgrade_sweep(root) == 0
+    assert from_sweep(root).summary_version == SUMMARY_VERSION
+    # a published table without its runs stays as it is and cannot be upgraded
+    (root / "runs").rename(tmp_path / "runs-elsewhere")
+    _as_summary_version_1_table(root)
+    assert from_sweep(root).summary_version == 1
+    with pytest.raises(DataError, match="no result to re-summarise"):
+        upgrade_sweep(root)
 
 
 def _as_summary_version_1_table(root: Path) -> None:
-    table = read_table(root / RESULTS).drop(columns=["summary_version"])
+    table = read_parquet(root / RESULTS).drop(columns=["summary_version"])
     table["peak_force"] = table.pop("peak_force_top")
     table.to_parquet(root / RESULTS, index=False)

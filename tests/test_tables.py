@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 
-from crushgen.layout import LOG, PLATEN_TABLE
+from crushgen.store import LOG, PLATEN_TABLE
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import TruncatedOutput, read_breaks, read_log_thermo, read_platen_table
 

@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 from scipy import stats
 
-from crushgen.postproc.weibull import (
+from crushgen.analysis.weibull import (
     DroppedValues,
     class_table,
     eq23_fit,

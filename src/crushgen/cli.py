@@ -9,10 +9,11 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from .cli_common import console, fail
-from .config import SIZE_CLASSES, ConfigError, CrushConfig, load_config, shipped_profiles
+from .cli_common import Typer, console, fail
+from .config import SIZE_CLASSES, CrushConfig, load_config, shipped_profiles
+from .store import RESULTS, write_text
 
-app = typer.Typer(
+app = Typer(
     add_completion=False,
     no_args_is_help=True,
     help="DEM crushing of single rock grains (LAMMPS BPM) with Weibull bond strength. All quantities in SI units "
@@ -29,24 +30,11 @@ PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS D
 _fail = fail
 
 
-def _os_error(exc: OSError) -> str:
-    """An OSError as one line: the file and the system's reason (PermissionError, ENOSPC, EFBIG...)."""
-    if exc.strerror and exc.filename:
-        return f"{exc.filename}: {exc.strerror}"
-    return str(exc)
-
-
 def _render(cfg: CrushConfig, out: Path) -> Path:
-    """Render the run directory of ``cfg`` under ``out``; a clean error (no traceback) when that fails."""
+    """Render the run directory of ``cfg`` under ``out``."""
     from .generator.deck import render as render_dir
 
-    try:
-        return render_dir(cfg, out)
-    except OSError as exc:  # unwritable or full output folder
-        _fail(f"cannot write {out}: {_os_error(exc)}")
-    except ValueError as exc:  # ConfigError from packing or the deck's derived numbers
-        _fail(str(exc))
-    raise AssertionError  # unreachable
+    return render_dir(cfg, out)
 
 
 def _config(
@@ -59,11 +47,7 @@ def _config(
         extra.insert(0, f'grain.size_class="{size}"')
     if seed is not None:
         extra.insert(0, f"seed={seed}")
-    try:
-        return load_config(config, extra, profile=profile)
-    except ConfigError as exc:
-        _fail(str(exc))
-    raise AssertionError  # unreachable
+    return load_config(config, extra, profile=profile)
 
 
 def _with_packer(overrides: list[str], packer: Optional[str]) -> list[str]:
@@ -73,22 +57,16 @@ def _with_packer(overrides: list[str], packer: Optional[str]) -> list[str]:
     if packer not in ("crushgen", "liggghts"):
         _fail(f"--packer {packer!r}: unknown packing engine; valid: crushgen, liggghts")
     if packer == "liggghts":
-        from .generator.liggghts_packer import LiggghtsNotFound, find_liggghts
+        from .generator.liggghts_packer import find_liggghts
 
-        try:
-            find_liggghts()
-        except LiggghtsNotFound as exc:
-            _fail(str(exc), code=3)
+        find_liggghts()
     return [*overrides, f"packing.packer={packer}"]
 
 
 def _engine(lmp: Optional[str]):
-    from .runs.engine import EngineNotFound, find_engine
+    from .runs.engine import find_engine
 
-    try:
-        return find_engine(lmp)
-    except EngineNotFound as exc:
-        _fail(str(exc), code=3)
+    return find_engine(lmp)
 
 
 def _psi(psi) -> str:
@@ -127,8 +105,10 @@ def render(
 ) -> None:
     """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
+    from .store import RunDir
+
     path = _render(cfg, out)
-    manifest = json.loads((path / "crushgen.json").read_text())
+    manifest = RunDir(path).manifest()
     g = manifest["grain"]
     console.print(
         f"{path}\n  {g['spheres']} spheres, {g['bonds']} bonds, porosity {g['porosity']:.3f}, "
@@ -145,19 +125,11 @@ def run(
     json_out: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
     """Run LAMMPS on a rendered run directory and print the crush's result."""
-    from .runs.launch import LammpsError, run_lammps
+    from .runs.launch import run_lammps
+    from .store import RunDir
 
-    if not (run_dir / "crushgen.json").exists():
-        _fail(f"{run_dir}: not a crushgen run directory (no crushgen.json)")
-    engine = _engine(lmp)
-    try:
-        row = run_lammps(run_dir, engine, ranks)
-    except LammpsError as exc:
-        _fail(str(exc), code=4)
-    except OSError as exc:  # a missing or unreadable file, an unwritable run directory
-        _fail(_os_error(exc))
-    except ValueError as exc:  # a manifest from a newer crushgen, a corrupt manifest or table
-        _fail(str(exc))
+    RunDir(run_dir).manifest()  # not a run directory, or a damaged one: said before LAMMPS is looked for
+    row = run_lammps(run_dir, _engine(lmp), ranks)
     console.print_json(json.dumps(row)) if json_out else _print_result(row)
 
 
@@ -174,19 +146,11 @@ def crush(
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
 ) -> None:
     """Render, run and summarise one crush: σ (MPa), F (N), d, spheres, bonds, p, Ψ, wall time."""
-    from .runs.launch import LammpsError, run_lammps
+    from .runs.launch import run_lammps
 
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
     engine = _engine(lmp)
-    path = _render(cfg, out)
-    try:
-        row = run_lammps(path, engine)
-    except LammpsError as exc:
-        _fail(str(exc), code=4)
-    except OSError as exc:
-        _fail(_os_error(exc))
-    except ValueError as exc:
-        _fail(str(exc))
+    row = run_lammps(_render(cfg, out), engine)
     console.print_json(json.dumps(row)) if json_out else _print_result(row)
 
 
@@ -215,7 +179,7 @@ def sweep(
     """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-    from .runs.sweep import QUICK, SweepLocked, SweepSpec, run_sweep
+    from .runs.sweep import QUICK, SweepSpec, run_sweep
 
     overrides = _with_packer(set_, packer)
     if quick:
@@ -223,18 +187,15 @@ def sweep(
         grains = grains or QUICK["grains"]
         if profile is None and QUICK["profile"] in shipped_profiles():
             profile = QUICK["profile"]  # calibrated at the quick resolution
-    try:
-        spec = SweepSpec.with_profile(
-            profile,
-            sizes=[s.strip() for s in sizes.split(",") if s.strip()],
-            grains=grains or 35,
-            seed=seed,
-            overrides=overrides,
-            config_file=str(config) if config else None,
-        )
-        spec.validate()
-    except ConfigError as exc:
-        _fail(str(exc))
+    spec = SweepSpec.with_profile(
+        profile,
+        config_file=config,
+        sizes=[s.strip() for s in sizes.split(",") if s.strip()],
+        grains=grains or 35,
+        seed=seed,
+        overrides=overrides,
+    )
+    spec.validate()
     _engine(None)  # a missing engine is reported before any cluster starts
     slurm_opts = None
     if slurm:
@@ -250,16 +211,30 @@ def sweep(
     def show(p) -> None:
         bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running)
 
-    try:
-        with bar:
-            table = run_sweep(out, spec, workers=workers, scheduler=scheduler, slurm=slurm_opts, on_progress=show)
-    except (SweepLocked, ConfigError) as exc:
-        _fail(str(exc))
-    console.print(f"{len(table)} crushes in {out / 'results.parquet'}")
+    with bar:
+        table = run_sweep(out, spec, workers=workers, scheduler=scheduler, slurm=slurm_opts, on_progress=show)
+    console.print(f"{len(table)} crushes in {out / RESULTS}")
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
         console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
+
+
+@app.command()
+def upgrade(
+    target: Path = typer.Argument(..., help="a sweep directory or a run directory"),
+) -> None:
+    """Re-summarise results an older crushgen wrote, from the runs' own outputs (reading never does this)."""
+    from .runs.launch import upgrade_run
+    from .runs.sweep import upgrade_sweep
+    from .store import Sweep
+
+    if Sweep(target).is_sweep():
+        changed = upgrade_sweep(target)
+        console.print(f"{target}: {changed} row(s) re-summarised")
+    else:
+        row = upgrade_run(target)
+        console.print(f"{target}: " + ("no result yet" if row is None else f"σ = {row['sigma'] / 1e6:.3f} MPa (current)"))
 
 
 @app.command()
@@ -271,12 +246,9 @@ def report(
     seed: int = typer.Option(0, help="seed of the bootstrap"),
 ) -> None:
     """Weibull statistics, size effect, failure modes and damage ratios of a sweep, next to the study's tables."""
-    from .postproc.report import write_report
+    from .analysis.report import write_report
 
-    try:
-        index = write_report(sweep_dir, out, study=study, n_boot=n_boot, seed=seed)
-    except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+    index = write_report(sweep_dir, out, study=study, n_boot=n_boot, seed=seed)
     console.print(f"report: {index}  (Markdown: {index.with_name('report.md')})")
 
 
@@ -290,22 +262,20 @@ def inspect(
     """Per dump frame: platen gap, force, broken bonds and fragments (sizes as fractions of the grain's mass)."""
     from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary
 
-    try:
-        if json_out or not target.is_dir():  # a bare dump has no platen table: its summary is the answer
-            console.print_json(json.dumps(inspect_summary(target, frame), default=float))
-        else:
-            table = frame_table(target).drop(columns=["fragment_sizes"], errors="ignore")
-            if frame is not None:
-                table = table.iloc[[frame]]
-                console.print(fragments_of_frame(target, frame).to_string(index=False))
-            console.print(table.to_string(index=False))
-        if pictures is not None:
-            from .postproc.pictures import run_pictures
+    if json_out or not target.is_dir():  # a bare dump has no platen table: its summary is the answer
+        console.print_json(json.dumps(inspect_summary(target, frame), default=float))
+    else:
+        table = frame_table(target).drop(columns=["fragment_sizes"], errors="ignore")
+        if frame is not None:
+            fragments = fragments_of_frame(target, frame)  # refuses a frame the dump does not have
+            table = table.iloc[[frame]]
+            console.print(fragments.to_string(index=False))
+        console.print(table.to_string(index=False))
+    if pictures is not None:
+        from .postproc.pictures import run_pictures
 
-            for path in run_pictures(target, pictures):
-                console.print(f"picture: {path}")
-    except (FileNotFoundError, ValueError, IndexError) as exc:
-        _fail(str(exc))
+        for path in run_pictures(target, pictures):
+            console.print(f"picture: {path}")
 
 
 @app.command()
@@ -318,10 +288,7 @@ def export(
     """Export spheres (radius, fragment) and bonds (state, strength) for ParaView; OVITO opens dump.atoms directly."""
     from .postproc.export import export_vtk
 
-    try:
-        files = export_vtk(run_dir, out_dir=out, binary=not ascii_)
-    except (FileNotFoundError, ValueError) as exc:
-        _fail(str(exc))
+    files = export_vtk(run_dir, out_dir=out, binary=not ascii_)
     console.print(f"{files[-1]}  ({len(files) - 1} frame(s))")
 
 
@@ -347,20 +314,17 @@ def calibrate(
     from .calibrate.profile import write_profile
 
     fit_classes = [c.strip() for c in classes.split(",") if c.strip()]
-    try:
-        full = load_target(target)
-        fit_target = full.restrict(fit_classes)
-        cal = Calibration(fit_target, out, [p.strip() for p in params.split(",") if p.strip()], grains=grains,
-                          seed=seed, base_overrides=list(set_), config_file=str(config) if config else None,
-                          profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False))
-    except (ConfigError, ValueError) as exc:
-        _fail(str(exc))
+    full = load_target(target)
+    fit_target = full.restrict(fit_classes)
+    cal = Calibration(fit_target, out, [p.strip() for p in params.split(",") if p.strip()], grains=grains,
+                      seed=seed, base_overrides=list(set_), config_file=str(config) if config else None,
+                      profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False))
     engine = _engine(None)
     result = cal.fit(max_evals=max_evals)
     held_out = [c for c in full.classes if c not in fit_classes] if predict else []
     cal.predict(result, full, held_out)
     path = write_profile(result, {"version": engine.version, "path": str(engine.path)}, save, save.stem)
-    (out / "calibration.json").write_text(result.to_json())
+    write_text(out / "calibration.json", result.to_json())
     for name, p in result.params.items():
         console.print(f"{name} = {p['value']:.4g}  (95 % CI {p['ci95'][0]:.4g}-{p['ci95'][1]:.4g})")
     for pr in result.predictions:
@@ -375,7 +339,9 @@ def calibrate(
 @app.command()
 def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
     """Say which LAMMPS crushgen uses, and which required styles each candidate lacks."""
-    from .runs.engine import ENV_VAR, REQUIRED_STYLES, EngineNotFound, candidates, find_engine, inspect
+    from rich.text import Text
+
+    from .runs.engine import ENV_VAR, REQUIRED_STYLES, candidates, find_engine, inspect
 
     t = Table(title="LAMMPS candidates")
     for col in ("origin", "path", "version", "status"):
@@ -384,17 +350,14 @@ def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
         inspect(e)
         lacks = [f"no {pkg} package" for pkg in ("BPM", "GRANULAR") if e.packages and pkg not in e.packages]
         reason = e.error or "; ".join([*lacks, "lacks " + ", ".join(e.missing)])
-        status = "[green]usable[/]" if e.usable else f"[red]{reason}[/]"
+        status = Text("usable", style="green") if e.usable else Text(reason, style="red")
         t.add_row(e.origin, str(e.path), e.version or "?", status)
     console.print(t)
     need = "; ".join(f"{k.lower()}: {', '.join(v)}" for k, v in REQUIRED_STYLES.items())
     console.print(f"required styles — {need}", highlight=False)
-    try:
-        chosen = find_engine(lmp)
-    except EngineNotFound as exc:
-        _fail(str(exc), code=3)
+    chosen = find_engine(lmp)
     extra = f" (LD_LIBRARY_PATH += {chosen.env['LD_LIBRARY_PATH']})" if chosen.env.get("LD_LIBRARY_PATH") else ""
-    console.print(f"crushgen uses: [bold]{chosen.path}[/] — {chosen.version}{extra}")
+    console.print(f"crushgen uses: {chosen.path} — {chosen.version}{extra}")
     console.print(f"override with --lmp PATH or {ENV_VAR}=PATH")
 
 

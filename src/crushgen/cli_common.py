@@ -1,15 +1,60 @@
-"""What every crushgen command shares: the consoles and the one-line error exit."""
+"""What every crushgen command shares: the consoles, the one error path and the exit codes.
+
+Every command runs inside :func:`guarded`: a :class:`crushgen.errors.CrushgenError`, a
+file-system error or a bad value becomes one ``error:`` line naming the path or field, with exit
+code 2 (3 for engine problems: LAMMPS, MPI, the Dask scheduler), never a traceback.  User text
+(paths, values, LAMMPS output) is printed as it is: rich markup is off on both consoles.
+"""
 
 from __future__ import annotations
 
+import functools
+from typing import Any, Callable
+
 import typer
 from rich.console import Console
+from rich.text import Text
 
-console = Console()
-err = Console(stderr=True)
+from .errors import CrushgenError
+
+console = Console(markup=False)
+err = Console(stderr=True, markup=False)
 
 
 def fail(message: str, code: int = 2) -> None:
-    """Print ``error: message`` on one line (not wrapped) and exit with ``code``."""
-    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    """Print ``error: message`` on one line (not wrapped, no markup read in it) and exit with ``code``."""
+    err.print(Text.assemble(("error:", "bold red"), " ", str(message)), highlight=False, soft_wrap=True)
     raise typer.Exit(code)
+
+
+def os_error(exc: OSError) -> str:
+    """An OSError as one line: the file and the system's reason (PermissionError, ENOSPC, EFBIG...)."""
+    if exc.strerror and exc.filename:
+        other = f" -> {exc.filename2}" if getattr(exc, "filename2", None) else ""
+        return f"{exc.filename}{other}: {exc.strerror}"
+    return str(exc) or type(exc).__name__
+
+
+def guarded(command: Callable[..., Any]) -> Callable[..., Any]:
+    """``command`` with crushgen's one error path (see the module docstring)."""
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        try:
+            return command(*args, **kwargs)
+        except CrushgenError as exc:
+            fail(str(exc), exc.exit_code)
+        except OSError as exc:  # a missing, unreadable or unwritable file or folder; a full disk
+            fail(os_error(exc))
+        except (ValueError, IndexError, KeyError) as exc:  # a reader's refusal of a damaged file
+            fail(f"{type(exc).__name__}: {exc}" if isinstance(exc, KeyError) else str(exc))
+
+    return run
+
+
+class Typer(typer.Typer):
+    """A typer app whose every command runs through :func:`guarded`."""
+
+    def command(self, *args, **kwargs):
+        register = super().command(*args, **kwargs)
+        return lambda fn: register(guarded(fn))

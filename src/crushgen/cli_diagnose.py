@@ -9,10 +9,10 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from .cli_common import console, fail
-from .config import SIZE_CLASSES, ConfigError
+from .cli_common import Typer, console, fail
+from .config import SIZE_CLASSES
 
-app = typer.Typer(no_args_is_help=True, help="Where simulation and laboratory disagree, why, and how far it shrinks.")
+app = Typer(no_args_is_help=True, help="Where simulation and laboratory disagree, why, and how far it shrinks.")
 
 SIM_HELP = "simulated campaign: a crushgen sweep directory"
 REAL_HELP = "laboratory data: qiu2023 (Table 3, experiment), a per-grain or per-class CSV, or another sweep directory"
@@ -48,13 +48,6 @@ def _show(df, title: str) -> None:
     console.print(t)
 
 
-def _guard(fn, *args, **kw):
-    try:
-        return fn(*args, **kw)
-    except (ConfigError, ValueError, FileNotFoundError, RuntimeError) as exc:
-        _fail(str(exc))
-
-
 @app.command()
 def effects() -> None:
     """List the effect library: name, what θ means, its probes and range."""
@@ -83,11 +76,11 @@ def gap(
     from .diagnose.stages import run_gap
 
     out = out or sim / "diagnosis"
-    result = _guard(run_gap, sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
+    result = run_gap(sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
     _show(result.table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]], "gap map")
     from .diagnose.report import write_diagnosis
 
-    console.print(f"[bold]{result.verdict}[/]  →  {out / 'gap.csv'}, {out / 'gap.png'}, {write_diagnosis(out)}")
+    console.print(f"{result.verdict}  →  {out / 'gap.csv'}, {out / 'gap.png'}, {write_diagnosis(out)}")
 
 
 @app.command()
@@ -109,13 +102,13 @@ def explain(
     out = out or sim / "diagnosis"
     if probes not in ("all", "first"):
         _fail(f"--probes {probes!r}; valid: all, first")
-    result = _guard(run_explain, sim, real, out, _effects(effects), grains,
+    result = run_explain(sim, real, out, _effects(effects), grains,
                     _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes,
                     free_level=free_level)
     _show(result.table(), "attribution (best first)")
     from .diagnose.report import write_diagnosis
 
-    console.print(f"[bold]verdict: {result.verdict}[/]  " + " ".join(result.notes) + f"  →  {write_diagnosis(out)}")
+    console.print(f"verdict: {result.verdict}  " + " ".join(result.notes) + f"  →  {write_diagnosis(out)}")
 
 
 @app.command()
@@ -131,7 +124,7 @@ def confirm(
     from .diagnose.stages import run_confirm
 
     out = out or sim / "diagnosis"
-    result = _guard(run_confirm, sim, real, out, grains, workers)
+    result = run_confirm(sim, real, out, grains, workers)
     _show(result.summary, "remaining share of the gap (after / before)")
     console.print(f"report: {write_diagnosis(out)}")
 
@@ -141,7 +134,7 @@ def report(out: Path = typer.Argument(..., help="a diagnosis directory")) -> Non
     """Write diagnosis.md from the stages found in a diagnosis directory."""
     from .diagnose.report import write_diagnosis
 
-    console.print(str(_guard(write_diagnosis, out)))
+    console.print(str(write_diagnosis(out)))
 
 
 @app.command()
@@ -162,7 +155,7 @@ def benchmark(
 
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes)
-    scored = _guard(run_benchmark, out, plan, workers)
+    scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")
     console.print(f"report: {write_benchmark_report(out)}")

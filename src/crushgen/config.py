@@ -23,7 +23,8 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, ValidationError, model_validator
 
-from .units import to_si
+from .errors import ConfigError, DataError
+from .units import parse_number, to_si
 
 #: Sieve classes of the study, in mm.
 SIZE_CLASSES: dict[str, tuple[float, float]] = {
@@ -42,6 +43,8 @@ def _si(dimension: str):
 def _finite(v: Any) -> Any:
     if isinstance(v, bool):
         raise ValueError("expected a number, got a boolean")
+    if isinstance(v, str):  # strictly: pydantic's lax mode reads "nan", "1_5" and full-width digits
+        return parse_number(v)
     try:
         finite = not isinstance(v, (int, float)) or math.isfinite(v)
     except OverflowError:  # an integer too large for a float (TOML integers have any length)
@@ -55,6 +58,8 @@ def _integer(v: Any) -> Any:
     # pydantic's lax mode would read true/false as 1/0
     if isinstance(v, bool):
         raise ValueError("expected an integer, got a boolean")
+    if isinstance(v, str):
+        return parse_number(v, integer=True)
     return v
 
 
@@ -320,10 +325,6 @@ DIGEST_OPTIONAL: dict[str, Any] = {
 }
 
 
-class ConfigError(ValueError):
-    """A configuration value is invalid; the message names the field and the valid range."""
-
-
 def _describe(err: ValidationError) -> str:
     lines = []
     for e in err.errors():
@@ -363,6 +364,11 @@ def _parse_override(item: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+    except ValueError:  # an integer of more digits than Python converts
+        raise ConfigError(f"--set {key}: the number has {len(raw)} characters; not a configuration value") from None
+    if isinstance(value, (int, float)) and not isinstance(value, bool) and "_" in raw:
+        # TOML reads 1_5 as 15; on a command line that is a typo far more often than a digit separator
+        raise ConfigError(f"--set {key}={raw}: write the number without '_' (TOML would read it as {value!r})")
     return key, value
 
 
@@ -394,12 +400,22 @@ def profile_path(name: str | Path) -> Path:
     raise ConfigError(f"--profile {name!s}: no such profile file or shipped profile; shipped: {', '.join(shipped_profiles()) or 'none'}")
 
 
-def _read_toml(p: Path) -> dict[str, Any]:
+def read_toml(p: str | Path) -> dict[str, Any]:
+    """A configuration file or profile as a nested dict (its ``[profile]`` provenance block left out).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file when it is missing, not a regular file, unreadable, not UTF-8 or not TOML.
+    """
+    from .store import read_text  # the one guarded reader of small text files
+
+    p = Path(p)
     try:
-        data = tomllib.loads(p.read_text())
-    except FileNotFoundError:
-        raise ConfigError(f"config file not found: {p}") from None
-    except tomllib.TOMLDecodeError as exc:
+        data = tomllib.loads(read_text(p, "TOML configuration file"))
+    except DataError as exc:
+        raise ConfigError(str(exc)) from None
+    except (tomllib.TOMLDecodeError, ValueError) as exc:  # ValueError: an integer of too many digits
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
     data.pop("profile", None)  # provenance block of calibrated profiles
     return data
@@ -422,19 +438,21 @@ def load_config(
     """
     tree: dict[str, Any] = json.loads(json.dumps(base)) if base else {}
     if profile is not None:
-        _merge(tree, _read_toml(profile_path(profile)))
+        merge(tree, read_toml(profile_path(profile)))
     if path is not None:
-        _merge(tree, _read_toml(Path(path)))
-    _merge(tree, overrides_tree(overrides or []))
+        merge(tree, read_toml(Path(path)))
+    merge(tree, overrides_tree(overrides or []))
     try:
         return CrushConfig.model_validate(tree)
     except ValidationError as exc:
         raise ConfigError(_describe(exc)) from None
 
 
-def _merge(into: dict, new: dict) -> None:
+def merge(into: dict, new: dict) -> dict:
+    """Merge the nested dict ``new`` into ``into`` (``new`` wins) and return ``into``."""
     for k, v in new.items():
         if isinstance(v, dict) and isinstance(into.get(k), dict):
-            _merge(into[k], v)
+            merge(into[k], v)
         else:
             into[k] = v
+    return into

@@ -20,7 +20,31 @@ UNITS: dict[str, dict[str, float]] = {
     "time": {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0},
 }
 
-_NUMBER_UNIT = re.compile(r"^\s*([-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?)\s*(\S*)\s*$")
+#: ASCII digits only: Python's float() would also read full-width digits and "1_5" as 15
+_NUMBER = r"[-+]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+_NUMBER_UNIT = re.compile(rf"^[ \t]*({_NUMBER})[ \t]*(\S*)[ \t]*$", re.ASCII)
+_PLAIN_NUMBER = re.compile(rf"^[ \t]*{_NUMBER}[ \t]*$", re.ASCII)
+_PLAIN_INTEGER = re.compile(r"^[ \t]*[-+]?[0-9]+[ \t]*$", re.ASCII)
+
+
+def parse_number(text: str, integer: bool = False) -> float | int:
+    """A number written as text: ASCII digits, an optional sign, point and exponent, nothing else.
+
+    Raises
+    ------
+    ValueError
+        For anything else (``"nan"``, ``"inf"``, ``"1_5"``, full-width digits, a unit), with the
+        reason in the message.
+    """
+    pattern = _PLAIN_INTEGER if integer else _PLAIN_NUMBER
+    kind = "an integer" if integer else "a number"
+    if len(text) > 100 or not pattern.match(text):
+        raise ValueError(f"cannot read {text[:40]!r}{'...' if len(text) > 40 else ''} as {kind}: write ASCII digits "
+                         f"({'e.g. 400' if integer else 'e.g. 1.5 or 2e-3'}); nan, inf, '_' and other digits are refused")
+    value = int(text) if integer else float(text)
+    if not integer and not math.isfinite(value):
+        raise ValueError(f"{text!r} is not a finite number")
+    return value
 
 
 def to_si(value: object, dimension: str) -> float:
@@ -41,10 +65,10 @@ def to_si(value: object, dimension: str) -> float:
         except OverflowError:  # an integer too large for a float (TOML integers have any length)
             raise ValueError(f"{dimension} must be a finite number, got an integer too large for a float") from None
     elif isinstance(value, str):
-        match = _NUMBER_UNIT.match(value)
+        match = _NUMBER_UNIT.match(value) if len(value) <= 100 else None
         if not match:
             raise ValueError(
-                f"cannot read {value!r} as a {dimension}; write a number in SI units "
+                f"cannot read {value[:40]!r} as a {dimension}; write a number in SI units "
                 f"or a number followed by one of {', '.join(table)}"
             )
         number = float(match.group(1))

@@ -281,7 +281,7 @@ class Calibration:
 
     def predict(self, result: CalibrationResult, target: Target, sizes: list[str]) -> list[dict[str, Any]]:
         """Crush held-out classes with the fitted parameters; compare with the target's σ0 and m."""
-        from ..postproc.weibull import class_table
+        from ..analysis.weibull import class_table
 
         if not sizes:
             return []

@@ -16,7 +16,7 @@ from typing import Any
 import tomli_w
 
 from ..config import overrides_tree
-from ..postproc.crush import SUMMARY_VERSION
+from ..store import SUMMARY_VERSION, write_text
 from .fit import CalibrationResult
 
 
@@ -49,10 +49,6 @@ def profile_document(result: CalibrationResult, engine: dict[str, str], name: st
 def write_profile(result: CalibrationResult, engine: dict[str, str], path: str | Path, name: str) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(
-        "# crushgen calibrated profile: a configuration file with its provenance in [profile]\n"
-        + tomli_w.dumps(profile_document(result, engine, name))
-    )
-    tmp.replace(path)
+    write_text(path, "# crushgen calibrated profile: a configuration file with its provenance in [profile]\n"
+               + tomli_w.dumps(profile_document(result, engine, name)))
     return path

@@ -66,7 +66,7 @@ class Target:
 
 def class_stats(strengths: np.ndarray, travel: np.ndarray | None = None) -> ClassStats:
     """σ0, m (maximum likelihood) and the travel at peak of one class of crushes."""
-    from ..postproc.weibull import mle_fit
+    from ..analysis.weibull import mle_fit
 
     fit = mle_fit(np.asarray(strengths, float), n_boot=0)
     t_mean = t_sd = None

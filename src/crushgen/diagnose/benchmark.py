@@ -21,6 +21,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from ..runs.sweep import SweepSpec, read_results, run_sweep
+from ..store import write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain
@@ -98,7 +99,7 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, **sweep
     results = run_sweep(sims, case_spec, workers=workers, **sweep_kw)
     lab = root / "cases" / case["case"] / "lab.csv"
     lab.parent.mkdir(parents=True, exist_ok=True)
-    _lab_table(results, case).to_csv(lab, index=False)
+    write_csv(lab, _lab_table(results, case))
     return lab
 
 
@@ -134,12 +135,12 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     cases = plan_cases(plan)
     truth = root / "truth"
     truth.mkdir(exist_ok=True)
-    (truth / "labels.json").write_text(json.dumps(cases, indent=2))
+    write_json(truth / "labels.json", cases)
     calls = {}
     for case in cases:
         lab = make_case(root, load_spec(baseline), case, workers=workers, **sweep_kw)
         calls[case["case"]] = diagnose_case(lab, baseline, root / "signatures" / SIGNATURES)
-    (root / "diagnoses.json").write_text(json.dumps(calls, indent=2))
+    write_json(root / "diagnoses.json", calls)
     scored = score(root)
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
     engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
@@ -147,7 +148,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     old = json.loads((root / "benchmark.json").read_text()) if (root / "benchmark.json").exists() else {}
     spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if old.get("plan") == asdict(plan) else 0.0)
     meta = {"plan": asdict(plan), "wall_time_s": spent, "crushes": crushes, "engine": engines}
-    (root / "benchmark.json").write_text(json.dumps(meta, indent=2))
+    write_json(root / "benchmark.json", meta)
     return scored
 
 
@@ -285,7 +286,7 @@ def write_benchmark_report(root: str | Path) -> Path:
         markdown_table(cases, ".2f"), "",
     ]
     power = power_table(root)
-    power.to_csv(root / "power.csv", index=False)
+    write_csv(root / "power.csv", power)
     curve = power_curve(scored, power)
     if len(curve) and curve["cases"].sum():
         _power_figure(scored, power, root / "power.png")
@@ -296,5 +297,5 @@ def write_benchmark_report(root: str | Path) -> Path:
             markdown_table(curve.map(_na), ".2f"), "",
         ]
     path = root / "benchmark.md"
-    path.write_text("\n".join(lines))
+    write_text(path, "\n".join(lines))
     return path

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from ..postproc.crush import check_same_measure
+from ..store import check_same_measure
 from ..runs.sweep import run_sweep
 from .data import StrengthData, from_sweep
 from .effects import get_effects

@@ -22,8 +22,8 @@ import numpy as np
 import pandas as pd
 
 from ..config import SIZE_CLASSES
-from ..postproc.crush import summary_version
-from ..runs.sweep import RESULTS, current_results
+from ..errors import DataError, MissingData
+from ..store import RESULTS, Sweep, summary_version
 from ..studies import STUDIES, weibull_rows
 
 MPA = 1e6
@@ -138,19 +138,27 @@ def from_study(name: str, source: str = "experiment") -> StrengthData:
 
 def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     """A crushgen campaign: the results table of a sweep directory (failure modes classified when asked)."""
-    root = Path(root)
-    path = root / RESULTS
+    sweep = Sweep(root).require()
+    root, path = sweep.root, sweep.results_path
     if not path.exists():
-        raise FileNotFoundError(f"{root}: no {RESULTS}; not a finished crushgen sweep")
-    table = current_results(root)
+        raise MissingData(f"{root}: no {RESULTS}; no crush of this sweep has finished", root)
+    table = sweep.results()
     grains = _grains_from_frame(table, str(path))
     if "grain_index" in table:
         grains["grain_index"] = table["grain_index"].to_numpy()
     if modes:
-        from ..postproc.modes import classify_run
+        from ..analysis.modes import classify_run
 
-        grains["mode"] = [classify_run(d)[0] for d in table["run_dir"]]
-    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains, summary_version=summary_version(table))
+        grains["mode"] = [classify_run(_run_path(sweep, d))[0] for d in table["run_dir"]]
+    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains,
+                        summary_version=summary_version(table, str(path)))
+
+
+def _run_path(sweep: Sweep, recorded) -> Path:
+    run = sweep.run_dir(recorded)
+    if run is None:
+        raise DataError(f"{sweep.results_path}: run directory {recorded!r} is not at hand; failure modes need it")
+    return run.path
 
 
 def load_data(spec: str | Path, modes: bool = False) -> StrengthData:

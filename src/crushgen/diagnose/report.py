@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pandas as pd
 
+from ..store import write_text
+
 
 def markdown_table(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
     """``df`` as a Markdown table, floats in ``floatfmt``."""
@@ -77,5 +79,5 @@ def write_diagnosis(out: str | Path) -> Path:
                   markdown_table(pd.DataFrame(c["summary"])), "",
                   markdown_table(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
     path = out / "diagnosis.md"
-    path.write_text("\n".join(parts))
+    write_text(path, "\n".join(parts))
     return path

@@ -10,16 +10,15 @@ remains.
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..config import load_config
-from ..postproc.crush import check_same_measure, summary_version
-from ..runs.sweep import SPEC, SweepSpec, current_results, run_sweep
+from ..errors import DataError
+from ..runs.sweep import SweepSpec, run_sweep
+from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
 from .stats import FIT_STATS, _rows
 
@@ -28,15 +27,16 @@ SIGNATURES = "signatures.parquet"
 
 def load_spec(sweep_dir: str | Path) -> SweepSpec:
     """The definition of the campaign in ``sweep_dir``."""
-    path = Path(sweep_dir) / SPEC
-    if not path.exists():
-        raise FileNotFoundError(f"{sweep_dir}: no {SPEC}; not a crushgen sweep directory")
-    return SweepSpec.from_json(path.read_text())
+    sweep = Sweep(sweep_dir).require()
+    spec = sweep.spec()
+    if spec is None:
+        raise DataError(f"{sweep_dir}: no {SPEC}; the campaign's definition is unknown", sweep.root)
+    return SweepSpec.from_dict(spec, str(sweep.root / SPEC))
 
 
 def base_config(spec: SweepSpec):
     """The configuration every grain of ``spec`` shares (class and seed aside)."""
-    return load_config(spec.config_file, spec.overrides, base=spec.base)
+    return spec.base_config()
 
 
 def effect_spec(spec: SweepSpec, effect: Effect, theta: float, grains: int | None = None,
@@ -79,7 +79,7 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     root = Path(root)
     spec = load_spec(baseline_dir)
     grains = min(grains, spec.grains)
-    baseline = current_results(baseline_dir)
+    baseline = Sweep(baseline_dir).require().results()
     baseline = baseline[baseline["grain_index"] < grains]
     rng = np.random.default_rng(seed)
     rows = []
@@ -95,8 +95,8 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
                                  "delta": delta, "se": se, "grains": grains, "sweep_dir": str(sweep_dir)})
     table = pd.DataFrame(rows)
     root.mkdir(parents=True, exist_ok=True)
-    table.to_parquet(root / SIGNATURES, index=False)
-    (root / "signatures.json").write_text(json.dumps(
-        {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
-         "baseline_spec": asdict(spec)}, indent=2))
+    write_parquet(root / SIGNATURES, table)
+    write_json(root / "signatures.json",
+               {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
+                "baseline_spec": asdict(spec)})
     return table

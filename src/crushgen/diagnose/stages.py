@@ -15,8 +15,7 @@ from pathlib import Path
 import pandas as pd
 
 from .. import __version__
-from ..layout import read_table, write_text_atomic
-from ..runs.sweep import RESULTS
+from ..store import Sweep, write_csv, write_json
 from .confirm import confirm
 from .data import StrengthData, from_sweep, load_data
 from .effects import get_effects
@@ -28,14 +27,10 @@ from .signatures import load_spec, measure_signatures
 
 def provenance(sim_dir: str | Path, real: StrengthData, **extra) -> dict:
     """Where the numbers come from: both data sets, the campaign's seeds and parameters, the engine."""
-    table = read_table(Path(sim_dir) / RESULTS)
+    table = Sweep(sim_dir).require().results()
     engines = sorted(set(table.get("engine_version", pd.Series(["?"])).astype(str)))
     return {"crushgen": __version__, "simulation": str(sim_dir), "campaign": asdict(load_spec(sim_dir)),
             "engine": engines, "real": real.source, **extra}
-
-
-def _write_json(path: Path, record: dict) -> None:
-    write_text_atomic(path, json.dumps(record, indent=2, default=str))
 
 
 def run_gap(sim_dir: str | Path, real_spec: str, out: str | Path, sizes: list[str] | None = None,
@@ -48,10 +43,10 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
     """The gap map written into ``out``; returns it with its provenance (reused by the later stages)."""
     out.mkdir(parents=True, exist_ok=True)
     gap = gap_map(from_sweep(sim_dir, modes=modes and real.has_modes), real, sizes, n_boot, seed, modes)
-    gap.table.to_csv(out / "gap.csv", index=False)
+    write_csv(out / "gap.csv", gap.table)
     gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
     origin = provenance(sim_dir, real, real_spec=real_spec)
-    _write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
+    write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
                                    "correction": "Holm, family-wise alpha 0.05", "provenance": origin})
     return gap, origin
 
@@ -66,7 +61,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
                                     probes=probes, **sweep_kw)
     signature_figure(signatures, out / "signatures.png")
     result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level)
-    result.table().to_csv(out / "explanation.csv", index=False)
+    write_csv(out / "explanation.csv", result.table())
     record = {
         "verdict": result.verdict, "notes": result.notes, "fit_sizes": result.sizes,
         "chosen": None if result.chosen is None else {"effects": result.chosen.effects, "theta": result.chosen.theta,
@@ -77,7 +72,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
         "signature_grains": grains, "probes": probes,
         "provenance": {**origin, "signatures": str(out / "signatures")},
     }
-    _write_json(out / "explanation.json", record)
+    write_json(out / "explanation.json", record)
     return result
 
 
@@ -94,8 +89,8 @@ def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: in
     result = confirm(sim_dir, real, tuple(record["chosen"]["effects"]), tuple(record["chosen"]["theta"]), out,
                      record["fit_sizes"], grains=grains, workers=workers,
                      free_level=bool(record.get("free_level", False)), **sweep_kw)
-    result.table.to_csv(out / "confirmation.csv", index=False)
-    _write_json(out / "confirmation.json", {
+    write_csv(out / "confirmation.csv", result.table)
+    write_json(out / "confirmation.json", {
         "effects": result.effects, "theta": result.theta, "fit_sizes": result.fit_sizes, "levels": result.levels,
         "summary": result.summary.to_dict("records"),
         "provenance": provenance(sim_dir, real, real_spec=real_spec, confirm_campaign=result.sweep_dir,

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..config import SIZE_CLASSES
-from ..postproc.weibull import _mle_rows, _slopes
+from ..analysis.weibull import _mle_rows, _slopes
 from .data import MODES, MPA, StrengthData
 
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)

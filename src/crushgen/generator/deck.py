@@ -8,10 +8,7 @@ literals of the template.
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import shutil
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -21,7 +18,7 @@ import numpy as np
 
 from .. import __version__
 from ..config import ConfigError, CrushConfig
-from ..layout import BOND_TABLE, BOND_TYPES, DATA, DECK, MANIFEST, SCHEMA, SPHERES
+from ..store import BOND_TABLE, BOND_TYPES, DATA, DECK, RESULT, SPHERES, RunDir
 from ..templates import DECKS
 from .grain import Grain, build_grain, sphere_table
 from .micro import bond_coefficients, contact_stiffness, critical_timestep
@@ -216,43 +213,31 @@ def _versions() -> dict[str, str]:
 
 
 def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
-    """Write deck, data file, bond tables and manifest into ``path`` atomically."""
+    """Write deck, data file, bond tables and manifest (with the files' digests) into ``path`` atomically."""
     p = deck_parameters(grain, cfg)
     files = _render_files(grain, cfg, p)
-    path = Path(path)
-    tmp = path.parent / f".{path.name}.tmp-{os.getpid()}"
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    try:
+    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+
+    def write_inputs(tmp: Path) -> None:
         for name, text in files.items():
             (tmp / name).write_text(text)
         grain.bonds.bonds.to_csv(tmp / BOND_TABLE, index=False, float_format="%.9g")
-        coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
         grain.bonds.types.merge(coeffs, on="type").to_csv(tmp / BOND_TYPES, index=False, float_format="%.9g")
         sphere_table(grain).to_csv(tmp / SPHERES, index=False, float_format="%.9g")
-        manifest = {
-            "schema": SCHEMA,
-            "crushgen_version": __version__,
-            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "digest": cfg.digest(),
-            "seed": cfg.seed,
-            "size_class": cfg.grain.size_class.value,
-            "config": cfg.model_dump(mode="json"),
-            "grain": grain.summary(),
-            "deck": asdict(p),
-            "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
-            "versions": _versions(),
-            "files": sorted([*files, BOND_TABLE, BOND_TYPES, SPHERES]),
-        }
-        (tmp / MANIFEST).write_text(json.dumps(manifest, indent=2))
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(tmp, path)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)  # a failed write (disk full, quota) leaves no litter
-        raise
-    return path
+
+    manifest = {
+        "crushgen_version": __version__,
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "digest": cfg.digest(),
+        "seed": cfg.seed,
+        "size_class": cfg.grain.size_class.value,
+        "config": cfg.model_dump(mode="json"),
+        "grain": grain.summary(),
+        "deck": asdict(p),
+        "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
+        "versions": _versions(),
+    }
+    return RunDir.create(path, write_inputs, manifest).path
 
 
 def run_dir_name(cfg: CrushConfig) -> str:
@@ -262,18 +247,25 @@ def run_dir_name(cfg: CrushConfig) -> str:
 def render(cfg: CrushConfig, out_root: str | Path) -> Path:
     """Generate the grain of ``cfg`` and write its run directory under ``out_root``.
 
-    The directory is named by the configuration's hash; an existing directory
-    with a complete manifest for the same hash is reused as it is.
+    The directory is named by the configuration's hash.  An existing directory rendered for the
+    same hash is reused when its files still match the digests recorded at render time; one made
+    before digests were recorded is rendered again unless it holds a finished crush.
+
+    Raises
+    ------
+    ConfigError
+        When the configuration cannot make a grain or a deck (nothing is written).
+    DataError
+        When the existing directory's deck or data changed since rendering (naming the file).
     """
     root = Path(out_root)
-    path = root / run_dir_name(cfg)
-    manifest = path / MANIFEST
-    if manifest.exists():
-        try:
-            if json.loads(manifest.read_text()).get("digest") == cfg.digest():
-                return path
-        except (OSError, json.JSONDecodeError):
-            pass
+    run = RunDir(root / run_dir_name(cfg))
+    if run.config_digest() == cfg.digest():
+        if run.has_digests():
+            run.verify()
+            return run.path
+        if (run / RESULT).exists():
+            return run.path  # a finished crush of an older crushgen: kept for reading, never run again
     grain = build_grain(cfg)  # a refused configuration (ConfigError) creates no directory
     root.mkdir(parents=True, exist_ok=True)
-    return write_run_dir(grain, cfg, path)
+    return write_run_dir(grain, cfg, run.path)

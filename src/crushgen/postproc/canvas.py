@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+
+from ..store import write_png
 
 
 def new_figure(width: float = 6.4, height: float = 4.6, ncols: int = 1):
@@ -17,8 +18,6 @@ def new_figure(width: float = 6.4, height: float = 4.6, ncols: int = 1):
     return fig, axes
 
 
-def save_png(fig: Figure, path: Path) -> None:
-    """Write ``fig`` to ``path`` through a temporary file, so a reader never sees half a PNG."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    fig.savefig(tmp, format="png", dpi=120)
-    os.replace(tmp, path)
+def save_png(fig: Figure, path: Path, dpi: int = 120) -> None:
+    """Write ``fig`` to ``path`` atomically, so a reader never sees half a PNG."""
+    write_png(path, fig, dpi)

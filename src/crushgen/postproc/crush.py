@@ -24,34 +24,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..layout import BOND_TABLE, BREAKS, LOAD_CELL, LOG, PLATEN_TABLE, read_manifest
+from ..store import BOND_TABLE, BREAKS, DONE, LOAD_CELL, PLATEN_TABLE, MANIFEST_KEYS, SUMMARY_VERSION, RunDir
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
-
-#: how a result row was summarised; a sweep re-summarises rows of another version from their run
-#: directories.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
-SUMMARY_VERSION = 2
-PEAK_FORCE_MEANING = {1: "the peak force on the moving (top) platen",
-                      2: "the peak force on the support (fixed bottom platen)"}
-
-
-def summary_version(results: pd.DataFrame) -> int:
-    """The summary version of a results table (1 for tables written before the column existed)."""
-    if "summary_version" not in results.columns or results["summary_version"].isna().all():
-        return 1
-    versions = set(results["summary_version"].dropna().astype(int))
-    if len(versions) > 1:
-        raise ValueError(f"results mix summary versions {sorted(versions)}: re-summarise them (crushgen sweep resumes)")
-    return versions.pop()
-
-
-def check_same_measure(version_a: int | None, version_b: int | None, name_a: str, name_b: str) -> None:
-    """Refuse to compare two campaigns whose strengths were summarised differently."""
-    if version_a != version_b:
-        raise ValueError(
-            f"{name_a} holds summary version {version_a} ({PEAK_FORCE_MEANING.get(version_a, '?')}) and {name_b} "
-            f"version {version_b} ({PEAK_FORCE_MEANING.get(version_b, '?')}): not the same measure; re-summarise "
-            "the older one (`crushgen sweep` on it resumes and re-summarises its runs) before comparing"
-        )
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
     """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke."""
@@ -61,7 +35,7 @@ def force_displacement(run_dir: str | Path) -> pd.DataFrame:
 def bond_breaks(run_dir: str | Path, manifest: dict | None = None) -> pd.DataFrame:
     """Every broken bond with its strength, the step it broke and the platen travel then."""
     run_dir = Path(run_dir)
-    manifest = manifest or read_manifest(run_dir)
+    manifest = manifest or RunDir(run_dir).manifest("deck", "weak_strong_threshold")
     breaks = read_breaks(run_dir / BREAKS)
     bonds = pd.read_csv(run_dir / BOND_TABLE)
     joined = breaks.merge(bonds, on=["id1", "id2"], how="left", validate="one_to_one")
@@ -141,12 +115,19 @@ def _breaks_agree_with_table(
 def summarise(run_dir: str | Path) -> dict:
     """The result row of one crush (a halted run yields what it has, with ``complete = False``).
 
-    A break file that disagrees with the platen table's count of broken bonds (lost, emptied,
-    cut) gives a ``TruncatedOutput`` warning and ``complete = False``, never silent damage ratios.
+    A platen table cut mid-row, or a break file that disagrees with the platen table's count of
+    broken bonds (lost, emptied, cut), gives a ``TruncatedOutput`` warning and ``complete = False``:
+    never a silently wrong peak or damage ratio.
     """
-    run_dir = Path(run_dir)
-    manifest = read_manifest(run_dir)
-    table = force_displacement(run_dir)
+    run = RunDir(run_dir)
+    run_dir = run.path
+    manifest = run.manifest(*MANIFEST_KEYS)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        table = force_displacement(run_dir)
+    for w in caught:  # shown to the caller, and a cut table is never a complete result
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
+    table_cut = any(issubclass(w.category, TruncatedOutput) for w in caught)
     if table.empty:
         raise ValueError(f"{run_dir}: the platen table has no rows")
     bonds = pd.read_csv(run_dir / BOND_TABLE)
@@ -158,9 +139,9 @@ def summarise(run_dir: str | Path) -> dict:
     at_end = damage_ratios(breaks, bonds, threshold)
     gap0 = manifest["deck"]["gap0"]
     d_nominal = manifest["grain"]["sieve_size"]
-    log_text = (run_dir / LOG).read_text(errors="replace") if (run_dir / LOG).exists() else ""
-    complete = "CRUSHGEN_DONE" in log_text
-    if not complete:
+    log_text = run.log_text()
+    complete = DONE in log_text and not table_cut
+    if DONE not in log_text:
         warnings.warn(f"{run_dir}: the run did not finish; results cover the part that ran", stacklevel=2)
     lost = lost_spheres(log_text, manifest["grain"]["spheres"])
     if not _breaks_agree_with_table(run_dir, breaks, table, bonds, lost):

@@ -36,7 +36,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pandas as pd
 
-from ..layout import ATOM_DUMP, BOND_TABLE, SPHERES, read_manifest
+from ..store import ATOM_DUMP, BOND_TABLE, SPHERES, read_manifest, write_text
 from .crush import bond_breaks
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
@@ -93,9 +93,7 @@ def write_vtp(path: str | Path, points: np.ndarray, lines: np.ndarray, point_dat
         f"{_data_array('offsets', offsets, binary)}</Lines>\n"
         "</Piece>\n</PolyData>\n</VTKFile>\n"
     )
-    path = Path(path)
-    path.write_text(text)
-    return path
+    return write_text(path, text)
 
 
 def write_pvd(path: str | Path, files: list[Path], times: list[float]) -> Path:
@@ -105,11 +103,8 @@ def write_pvd(path: str | Path, files: list[Path], times: list[float]) -> Path:
         f'<DataSet timestep="{t:.9g}" part="0" file={quoteattr(str(Path(f).relative_to(path.parent)))}/>'
         for f, t in zip(files, times)
     )
-    path.write_text(
-        '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
-        f"<Collection>\n{entries}\n</Collection>\n</VTKFile>\n"
-    )
-    return path
+    return write_text(path, '<?xml version="1.0"?>\n<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">\n'
+                      f"<Collection>\n{entries}\n</Collection>\n</VTKFile>\n")
 
 
 def export_vtk(run_dir: str | Path, out_dir: str | Path | None = None, binary: bool = True) -> list[Path]:
@@ -131,9 +126,9 @@ def export_vtk(run_dir: str | Path, out_dir: str | Path | None = None, binary: b
         The ``.vtp`` files in frame order, then the ``.pvd``.
     """
     run_dir = Path(run_dir)
+    manifest = read_manifest(run_dir)  # a clear error for a dump or a folder that is not a run directory
     out = Path(out_dir) if out_dir is not None else run_dir / "vtk"
     out.mkdir(parents=True, exist_ok=True)
-    manifest = read_manifest(run_dir)
     spheres = pd.read_csv(run_dir / SPHERES).sort_values("id").reset_index(drop=True)
     bonds = pd.read_csv(run_dir / BOND_TABLE)
     breaks = bond_breaks(run_dir, manifest)

@@ -21,7 +21,7 @@ import pandas as pd
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..layout import BOND_TABLE, SPHERES
+from ..store import BOND_TABLE, SPHERES
 from .crush import bond_breaks
 
 #: Default smallest fragment, in spheres: 1-2 spheres are surface debris.

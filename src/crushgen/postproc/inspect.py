@@ -41,7 +41,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..layout import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, read_manifest
+from ..errors import DataError
+from ..store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
 
@@ -430,13 +431,20 @@ def fragments_of_frame(run_dir: str | Path, frame: int) -> pd.DataFrame:
     ``frame`` counts from 0; negative values count from the last frame. The
     step is kept in ``table.attrs["step"]``.
     """
-    frames = scan_dump(_dump_path(run_dir))
-    if not -len(frames) <= frame < len(frames):
-        raise IndexError(f"frame {frame} out of range: the dump has {len(frames)} frame(s)")
-    step = frames[frame].step
+    dump = _dump_path(run_dir)
+    frames = scan_dump(dump)
+    step = frames[check_frame(frame, len(frames), dump)].step
     table = fragments_at(run_dir, step)
     table.attrs["step"] = step
     return table
+
+
+def check_frame(frame: int, n_frames: int, dump: Path) -> int:
+    """``frame`` (negative counts from the end) if the dump has it, else a DataError giving the valid range."""
+    if not -n_frames <= frame < n_frames:
+        valid = f"0 to {n_frames - 1}, or -{n_frames} to -1 from the end" if n_frames else "none"
+        raise DataError(f"frame {frame}: out of range; {dump} has {n_frames} frame(s) (valid: {valid})", dump)
+    return frame
 
 
 def _plain(value):
@@ -495,7 +503,8 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
         info = {"source": str(target), **_dump_info(_dump_path(target))}
         if frame is not None:
             frames = scan_dump(target)
-            info["frame"] = {"step": frames[frame].step, "atoms": frames[frame].rows}
+            chosen = frames[check_frame(frame, len(frames), target)]
+            info["frame"] = {"step": chosen.step, "atoms": chosen.rows}
         return info
     manifest = read_manifest(target)
     platen = force_displacement(target)
@@ -518,7 +527,7 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
     if frame is None:
         info["frames"] = _records(table)
     else:
-        row = _records(table.iloc[[frame]])[0]
+        row = _records(table.iloc[[check_frame(frame, len(table), dump)]])[0]
         row["fragment_table"] = _records(fragments_of_frame(target, frame))
         info["frame"] = row
     return info

@@ -26,7 +26,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..layout import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, read_manifest
+from ..store import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, read_manifest
+from .canvas import save_png
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
@@ -42,7 +43,7 @@ def _save(fig: Figure, path: str | Path) -> Path:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     FigureCanvasAgg(fig)
-    fig.savefig(path, dpi=110)
+    save_png(fig, path, dpi=110)
     return path
 
 

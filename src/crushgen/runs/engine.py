@@ -24,6 +24,8 @@ import subprocess
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..errors import EngineError
+
 ENV_VAR = "CRUSHGEN_LMP"
 
 #: style kind (as in ``lmp -h``) -> styles the crushing deck uses
@@ -36,7 +38,7 @@ REQUIRED_STYLES: dict[str, tuple[str, ...]] = {
 }
 
 
-class EngineNotFound(RuntimeError):
+class EngineNotFound(EngineError):
     """No usable LAMMPS; the message carries ``crushgen doctor``'s advice."""
 
 
@@ -100,12 +102,23 @@ def _is_python_wrapper(path: Path) -> bool:
     return head.startswith(b"#!") and (b"python" in head or b"pyenv" in head or b"bash" in head)
 
 
+def _given(text: str | os.PathLike) -> Path:
+    """A binary named by the user, as an absolute path: LAMMPS starts in the run directory, where
+    ``./lmp`` would name another file, and ``Path("./lmp")`` drops the ``./`` that keeps it off PATH."""
+    text = os.fspath(text)
+    if os.sep not in text:
+        hit = shutil.which(text)
+        if hit:
+            return Path(hit)
+    return Path(os.path.abspath(os.path.expanduser(text)))
+
+
 def candidates(explicit: str | os.PathLike | None = None) -> list[Engine]:
     found: list[Engine] = []
     if explicit:
-        found.append(Engine(Path(explicit), "option"))
+        found.append(Engine(_given(explicit), "option"))
     elif os.environ.get(ENV_VAR):
-        found.append(Engine(Path(os.environ[ENV_VAR]), "environment"))
+        found.append(Engine(_given(os.environ[ENV_VAR]), "environment"))
     wheel = _wheel_candidate()
     if wheel:
         found.append(wheel)

@@ -5,12 +5,12 @@ timeout, a stall (no output for ``run.stall_timeout`` seconds) or output that
 could not be written completely (disk full, file-size limit) raises
 :class:`LammpsError` quoting the error line and the last lines of the log,
 never a silent partial result.  A run that finished leaves ``result.json``;
-running a directory that has one does nothing (resume).
+running a directory that has one does nothing (resume).  Before LAMMPS starts, the
+deck and data are checked against the digests recorded when they were rendered.
 """
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 import signal
@@ -21,13 +21,14 @@ import warnings
 from pathlib import Path
 
 from ..config import RunConfig
-from ..layout import ATOM_DUMP, BOND_DUMP, BREAKS, DECK, LOG, PLATEN_TABLE, RESULT, SCREEN, read_manifest
-from ..postproc.crush import SUMMARY_VERSION, summarise
+from ..errors import DataError, EngineError
+from ..postproc.crush import summarise
+from ..store import DECK, DONE, LOG, OUTPUTS, RESULT, SCREEN, SUMMARY_VERSION, RunDir
 from ..postproc.tables import TruncatedOutput
 from .engine import Engine, find_engine, mpiexec
 
 
-class LammpsError(RuntimeError):
+class LammpsError(EngineError):
     """LAMMPS failed; ``str()`` carries the error line and the log's tail."""
 
     def __init__(self, message: str, run_dir: Path, tail: str):
@@ -55,10 +56,6 @@ def _error_line(run_dir: Path) -> str | None:
     return None
 
 
-#: files a run writes; cleared before a (re)run so no stale output survives
-OUTPUTS = (LOG, SCREEN, PLATEN_TABLE, BREAKS, ATOM_DUMP, BOND_DUMP)
-
-
 def _die_with_parent() -> None:
     """In the child: ask Linux to kill LAMMPS if the process that launched it dies (no orphans)."""
     try:
@@ -75,7 +72,7 @@ def command(engine: Engine, ranks: int) -> list[str]:
     if ranks > 1:
         launcher = mpiexec()
         if launcher is None:
-            raise RuntimeError("mpi_ranks > 1 needs mpiexec (pip install mpich)")
+            raise EngineError("mpi_ranks > 1 needs mpiexec (pip install mpich)")
         return [launcher, "-n", str(ranks), *base]
     return base
 
@@ -133,37 +130,33 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def _read_result(path: Path) -> dict | None:
-    """A finished run's summary; None (with a warning) if the file is damaged, so the run is redone.
-
-    A summary written by an older post-processing (another ``SUMMARY_VERSION``) is re-made from the
-    run's own output files, keeping its wall time and engine, so that tables never mix two measures.
-    """
-    try:
-        done = json.loads(path.read_text())
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        warnings.warn(f"{path}: unreadable result ({exc}); running the crush again", stacklevel=3)
-        return None
-    if done.get("summary_version") != SUMMARY_VERSION:
-        done = {**summarise(path.parent), **{k: done[k] for k in ("wall_time", "engine") if k in done}}
-        _write_result(path, done)
-    return done
-
-
 def read_result(run_dir: str | Path) -> dict | None:
-    """The summary of a finished run (None: not finished or damaged), in the current summary version."""
-    path = Path(run_dir) / RESULT
-    return _read_result(path) if path.exists() else None
+    """The current result of a finished run (None: not finished); reading never writes.
+
+    Raises
+    ------
+    DataError
+        When ``result.json`` is damaged, or older (``crushgen upgrade`` re-summarises it).
+    """
+    return RunDir(run_dir).result()
 
 
-def _write_result(path: Path, summary: dict) -> None:
-    tmp = path.with_suffix(".tmp")
+def upgrade_run(run_dir: str | Path) -> dict | None:
+    """Re-summarise a result written by an older crushgen from the run's own outputs (an explicit step)."""
+    return RunDir(run_dir).upgrade(summarise)
+
+
+def _stored_result(run: RunDir) -> dict | None:
+    """The result a run already has, upgraded when older; None when the crush must be run (again)."""
     try:
-        tmp.write_text(json.dumps(summary, indent=2))
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)  # never a partial result.json
-        raise
+        if run.result_version() not in (None, SUMMARY_VERSION):
+            return run.upgrade(summarise)
+        return run.result()
+    except DataError as exc:
+        if exc.path != run / RESULT:
+            raise
+        warnings.warn(f"{exc}; running the crush again", stacklevel=3)
+        return None
 
 
 def run_lammps(
@@ -178,22 +171,20 @@ def run_lammps(
     ``timeout`` (default ``run.timeout``) limits the wall-clock time; ``stall_timeout`` (default
     ``run.stall_timeout``) kills LAMMPS when none of its output files changed for that long.
     """
-    run_dir = Path(run_dir)
-    manifest = read_manifest(run_dir)
-    result_path = run_dir / RESULT
-    if result_path.exists():
-        done = _read_result(result_path)
-        if done is not None:
-            return done
-        result_path.unlink()
+    run = RunDir(run_dir)
+    run_dir = run.path
+    manifest = run.manifest()
+    done = _stored_result(run)
+    if done is not None:
+        return done
+    run.verify()  # the deck and data that run are the rendered ones
     engine = engine or find_engine()
     run_cfg = manifest["config"]["run"]
     ranks = ranks or int(run_cfg["mpi_ranks"])
     timeout = timeout or float(run_cfg["timeout"])
     # manifests written before the watchdog existed carry no stall_timeout
     stall = stall_timeout or float(run_cfg.get("stall_timeout", RunConfig.model_fields["stall_timeout"].default))
-    for name in OUTPUTS:
-        (run_dir / name).unlink(missing_ok=True)
+    run.clear_outputs()
     start = time.monotonic()
     # stderr goes to an unnamed file, not a pipe: a pipe nobody drains while we poll could fill and block LAMMPS
     with tempfile.TemporaryFile() as err_file:
@@ -237,7 +228,7 @@ def run_lammps(
             warnings.warn_explicit(w.message, w.category, w.filename, w.lineno)
     if truncated or not summary["complete"]:
         # LAMMPS ignores failed writes (disk full, file-size limit) and exits 0: its output is not a result
-        what = "; ".join(truncated) or f"{LOG} has no CRUSHGEN_DONE line (the deck did not reach its end)"
+        what = "; ".join(truncated) or f"{LOG} has no {DONE} line (the deck did not reach its end)"
         raise LammpsError(
             f"LAMMPS exited normally but its output is incomplete (disk full or file-size limit?): {what}"
             + _disk_note(run_dir),
@@ -245,5 +236,5 @@ def run_lammps(
         )
     summary["wall_time"] = wall
     summary["engine"] = {**engine.describe(), "ranks": ranks}
-    _write_result(result_path, summary)
-    return summary
+    run.write_result(summary)
+    return run.result()

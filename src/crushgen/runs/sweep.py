@@ -1,51 +1,36 @@
 """Campaigns: many grains of many sieve classes, on a Dask cluster, resumable.
 
-Layout of a sweep directory::
-
-    SWEEP/sweep.json          the campaign's definition (classes, grains, seed, overrides)
-    SWEEP/runs/<run dir>/     one hash-named run directory per grain (see crushgen.layout)
-    SWEEP/results.parquet     one row per finished crush (rewritten atomically after each)
-    SWEEP/failures.parquet    crushes that failed twice, with their error
-    SWEEP/.lock               held while a sweep runs on the directory
-
-Only the process that drives the sweep writes the tables (Dask workers return
-rows), and every write goes to a temporary file renamed over the old one, so
-the tables are readable at every moment.  A sweep started again skips every
-grain whose result is in the table or in its run directory: it reruns nothing
-that finished and loses nothing.
+The sweep directory's files are :class:`crushgen.store.Sweep`'s (see there for the layout).
+Only the process that drives the sweep writes the tables (Dask workers return rows), through the
+store's atomic writer, so the tables are readable at every moment.  A sweep started again skips
+every grain whose result is in the table or in its run directory: it reruns nothing that finished
+and loses nothing.  It refuses a table that is not its own (rows of another definition, run
+directories elsewhere, a grain twice) and re-summarises, explicitly, rows an older crushgen wrote.
 """
 
 from __future__ import annotations
 
-import fcntl
+import copy
 import json
-import os
 import time
-import warnings
-from contextlib import contextmanager
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Iterator
+from typing import Any, Callable
 
 import numpy as np
 import pandas as pd
 
-from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_config
-from ..layout import read_table
-from ..postproc.crush import SUMMARY_VERSION
-from .launch import read_result
+from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_config, merge, profile_path, read_toml
+from ..errors import DataError, EngineError
+from ..generator.deck import render, run_dir_name
+from ..store import SUMMARY_VERSION, RunDir, Sweep, SweepLocked
+from .launch import run_lammps, upgrade_run
 
-RESULTS = "results.parquet"
-FAILURES = "failures.parquet"
-SPEC = "sweep.json"
-LOCK = ".lock"
+__all__ = ["QUICK", "Progress", "SweepLocked", "SweepSpec", "make_client", "read_results", "run_sweep", "upgrade_sweep"]
 
 #: A quick campaign that finishes in minutes on a laptop: what the README's main job runs.
 QUICK = {"grains": 8, "overrides": ["packing.spheres=400"], "profile": "qiu2023-basalt-quick"}
-
-
-class SweepLocked(RuntimeError):
-    """Another sweep holds this directory."""
 
 
 @dataclass
@@ -54,26 +39,43 @@ class SweepSpec:
     grains: int = 35
     seed: int = 1
     overrides: list[str] = field(default_factory=list)
+    #: where the configuration file was read (provenance only: ``config`` holds what it said)
     config_file: str | None = None
     #: a calibrated profile's configuration (copied in, so the sweep stays the same if the profile changes)
     profile: str | None = None
     base: dict = field(default_factory=dict)
+    #: the configuration file's content, read once when the sweep is defined: editing the file later
+    #: makes another definition, which a resume refuses
+    config: dict = field(default_factory=dict)
     #: grain generator that made (or makes) this campaign; a sweep.json without it is generation 1
     generation: int = GENERATION
 
     @classmethod
-    def from_json(cls, text: str) -> "SweepSpec":
-        """A spec as written to sweep.json (older files lack ``generation``: they are generation 1)."""
-        return cls(**{"generation": 1, **json.loads(text)})
+    def from_dict(cls, spec: dict, where: str = "sweep.json") -> "SweepSpec":
+        """A spec as written to sweep.json.
+
+        Older files lack ``generation`` (they are generation 1) and ``config`` (their configuration
+        file is read again, so a resume still refuses rows the file no longer makes).
+        """
+        spec = {"generation": 1, **spec}
+        unknown = sorted(set(spec) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise DataError(f"{where}: damaged sweep definition: unknown key(s) {', '.join(unknown)}")
+        if "config" not in spec and spec.get("config_file"):
+            spec["config"] = read_toml(spec["config_file"])
+        try:
+            return cls(**spec)
+        except TypeError as exc:
+            raise DataError(f"{where}: damaged sweep definition ({exc})") from None
 
     @classmethod
-    def with_profile(cls, profile: str | None, **kw) -> "SweepSpec":
-        from ..config import _read_toml, profile_path
-
+    def with_profile(cls, profile: str | None, config_file: str | Path | None = None, **kw) -> "SweepSpec":
+        """A spec whose profile and configuration file are copied in (their content, not their paths)."""
+        if config_file is not None:
+            kw.update(config_file=str(config_file), config=read_toml(config_file))
         if profile is None:
             return cls(**kw)
-        path = profile_path(profile)
-        return cls(profile=str(profile), base=_read_toml(path), **kw)
+        return cls(profile=str(profile), base=read_toml(profile_path(profile)), **kw)
 
     def validate(self) -> None:
         if self.generation != GENERATION:
@@ -83,6 +85,9 @@ class SweepSpec:
                 "start a new sweep directory"
             )
         bad = [s for s in self.sizes if s not in SIZE_CLASSES]
+        twice = [s for s, n in Counter(self.sizes).items() if n > 1]
+        if twice:
+            raise ConfigError(f"sizes: {', '.join(twice)} given more than once; give each sieve class once")
         if bad:
             raise ConfigError(f"sizes: unknown sieve class(es) {', '.join(bad)}; valid: {', '.join(SIZE_CLASSES)}")
         if not self.sizes:
@@ -97,35 +102,29 @@ class SweepSpec:
         state = np.random.SeedSequence([self.seed, klass, index]).generate_state(2, dtype=np.uint32)
         return int(state[0]) << 31 | int(state[1]) >> 1
 
+    def base_tree(self) -> dict:
+        """The profile and the configuration file's content, merged (the file wins)."""
+        return merge(copy.deepcopy(self.base), self.config)
+
+    def base_config(self) -> CrushConfig:
+        """The configuration every grain shares (class and seed aside)."""
+        return load_config(None, self.overrides, base=self.base_tree())
+
     def configs(self) -> list[tuple[str, int, CrushConfig]]:
+        """Every grain's configuration (validated); a :class:`ConfigError` when two grains are one."""
         out = []
+        base = self.base_tree()
         for size in self.sizes:
             for i in range(self.grains):
                 extra = [f'grain.size_class="{size}"', f"seed={self.grain_seed(size, i)}", *self.overrides]
-                out.append((size, i, load_config(self.config_file, extra, base=self.base)))
+                out.append((size, i, load_config(None, extra, base=base)))
+        digests = Counter(cfg.digest() for _, _, cfg in out)
+        if len(digests) < len(out):
+            raise ConfigError(
+                f"{len(out) - len(digests)} grain(s) of this sweep would repeat another's configuration "
+                "(an override such as --set seed=N gives every grain of a class the same seed); remove it"
+            )
         return out
-
-
-@contextmanager
-def sweep_lock(root: Path) -> Iterator[None]:
-    root.mkdir(parents=True, exist_ok=True)
-    fh = open(root / LOCK, "a+")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.seek(0)
-        owner = fh.read().strip() or "?"
-        fh.close()
-        raise SweepLocked(f"{root}: another sweep is running on this directory (pid {owner}); wait for it or use another --out")
-    fh.seek(0)
-    fh.truncate()
-    fh.write(str(os.getpid()))
-    fh.flush()
-    try:
-        yield
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
 
 
 def _flatten(row: dict[str, Any]) -> dict[str, Any]:
@@ -139,99 +138,82 @@ def _flatten(row: dict[str, Any]) -> dict[str, Any]:
     return flat
 
 
-def write_table(rows: list[dict], path: Path) -> None:
-    """Write ``rows`` to Parquet atomically (temporary file, then rename)."""
-    df = pd.DataFrame(rows)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
-
-
 def read_results(root: str | Path) -> pd.DataFrame:
-    """The results table of a sweep (empty if nothing finished yet)."""
-    root = Path(root)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such sweep directory")
-    path = root / RESULTS
-    return read_table(path) if path.exists() else pd.DataFrame()
-
-
-def current_results(root: str | Path) -> pd.DataFrame:
-    """The results table of a finished sweep, its rows re-summarised first where an older crushgen
-    summarised them and their run directories are at hand (a table whose runs are gone, such as a
-    published one, is returned as it is: check its ``summary_version``)."""
-    root = Path(root)
-    table = read_results(root)
-    if not len(table) or ("summary_version" in table and (table["summary_version"] == SUMMARY_VERSION).all()):
-        return table
-    if not (root / "runs").is_dir():  # a published table: nothing to re-summarise, and nothing to write
-        return table
-    try:
-        with sweep_lock(root):
-            rows, changed = _current_rows(root, read_results(root).to_dict("records"), strict=False)
-            if changed:
-                write_table(rows, root / RESULTS)
-    except SweepLocked:  # a sweep is running here and will re-summarise them itself
-        return table
-    return read_results(root)
+    """The results table of a sweep, as stored (empty if nothing finished yet)."""
+    return Sweep(root).require().results()
 
 
 def crush_task(config_json: str, runs_root: str) -> dict:
     """Render and crush one grain (runs on a Dask worker); returns its flat result row."""
-    from ..generator.deck import render
-    from .launch import run_lammps
-
     cfg = CrushConfig.model_validate_json(config_json)
-    run_dir = render(cfg, runs_root)
-    return _flatten(run_lammps(run_dir))
+    return _flatten(run_lammps(render(cfg, runs_root)))
 
 
-def _finished_row(runs_root: Path, cfg: CrushConfig) -> dict | None:
-    from ..generator.deck import run_dir_name
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")  # a damaged result.json: the crush is simply run again
-        done = read_result(runs_root / run_dir_name(cfg))
+def _finished_row(run: RunDir) -> dict | None:
+    """The row of a grain that finished but is not in the table yet (upgraded when older); None to run it."""
+    try:
+        if run.result_version() not in (None, SUMMARY_VERSION):
+            done = upgrade_run(run.path)
+        else:
+            done = run.result()
+    except DataError as exc:
+        if exc.path is None or Path(exc.path).parent != run.path:
+            raise
+        return None  # a damaged result.json: the crush is simply run again
     return _flatten(done) if done is not None else None
 
 
-def _current_rows(root: Path, rows: list[dict], strict: bool = True) -> tuple[list[dict], bool]:
-    """``rows`` in the current summary version, re-summarised from their run directories where older.
-
-    A stale row whose run directory holds no result is an error when ``strict``, else kept as it is.
-    """
-    fresh, changed = [], False
+def _current_rows(sweep: Sweep, rows: list[dict]) -> tuple[list[dict], int]:
+    """``rows`` in the current summary version (older ones re-summarised from their run directories),
+    and how many were re-summarised."""
+    fresh, changed = [], 0
     for row in rows:
         if row.get("summary_version") == SUMMARY_VERSION:
             fresh.append(row)
             continue
-        run_dir = root / "runs" / Path(row["run_dir"]).name  # the sweep may have been moved
-        done = read_result(run_dir)
-        if done is None and not strict:
-            fresh.append(row)
-            continue
+        run = sweep.run_dir(row["run_dir"])
+        done = upgrade_run(run.path) if run is not None else None
         if done is None:
-            raise ConfigError(
-                f"{root / RESULTS}: the row of {run_dir.name} was summarised by an older crushgen (summary "
-                f"version {row.get('summary_version', 1)}, now {SUMMARY_VERSION}) and {run_dir} holds no "
-                "result to re-summarise; re-run the sweep into another --out"
+            raise DataError(
+                f"{sweep.results_path}: the row of {Path(str(row['run_dir'])).name} was summarised by an older "
+                f"crushgen (summary version {row.get('summary_version', 1)}, now {SUMMARY_VERSION}) and its run "
+                "directory holds no result to re-summarise; re-run the sweep into another --out",
+                sweep.results_path,
             )
         fresh.append({**_flatten(done), "grain_index": row["grain_index"]})
-        changed = True
+        changed += 1
     return fresh, changed
 
 
-def make_client(workers: int, scheduler: str | None = None, slurm: dict | None = None):
+def upgrade_sweep(root: str | Path) -> int:
+    """Re-summarise a sweep's rows written by an older crushgen from their run directories.
+
+    Returns how many rows changed.  A table whose runs are gone (a published one) cannot be
+    upgraded: that is a :class:`DataError`.
+    """
+    sweep = Sweep(root).require()
+    with sweep.lock():
+        rows, changed = _current_rows(sweep, sweep.results().to_dict("records"))
+        if changed:
+            sweep.write_results(rows)
+    return changed
+
+
+def make_client(workers: int, scheduler: str | None = None, slurm: dict | None = None, connect_timeout: float = 10.0):
     """A Dask client: an existing scheduler, a SLURM cluster, or a loopback-only LocalCluster."""
     from dask.distributed import Client, LocalCluster
 
     if scheduler:
-        return Client(scheduler)
+        try:
+            return Client(scheduler, timeout=connect_timeout)
+        except (OSError, TimeoutError) as exc:
+            raise EngineError(f"--scheduler {scheduler}: no Dask scheduler answered within {connect_timeout:g} s "
+                              f"({type(exc).__name__}: {exc})") from None
     if slurm is not None:
         try:
             from dask_jobqueue import SLURMCluster
         except ImportError:  # pragma: no cover - depends on the cluster
-            raise RuntimeError("--slurm needs dask-jobqueue: pip install dask-jobqueue") from None
+            raise EngineError("--slurm needs dask-jobqueue: pip install dask-jobqueue") from None
         jobs = int(slurm.pop("jobs", 1))
         cluster = SLURMCluster(**slurm)
         cluster.scale(jobs=jobs)
@@ -257,6 +239,21 @@ class Progress:
     running: int = 0
 
 
+def _check_same_definition(sweep: Sweep, old: SweepSpec, new: SweepSpec) -> None:
+    if old.generation != new.generation:
+        raise ConfigError(
+            f"{sweep.root} holds generation-{old.generation} grains; this crushgen makes generation "
+            f"{new.generation} (other packings for the same seeds): use another --out"
+        )
+    if asdict(old) != asdict(new):
+        differ = [k for k, v in asdict(old).items() if asdict(new)[k] != v]
+        raise ConfigError(
+            f"{sweep.root} holds a sweep with another definition (differs in {', '.join(differ)}; see "
+            f"{sweep.root / 'sweep.json'}); use another --out, or the same sizes, grains, seed, overrides, "
+            "profile and configuration file content"
+        )
+
+
 def run_sweep(
     root: str | Path,
     spec: SweepSpec,
@@ -271,32 +268,24 @@ def run_sweep(
 
     spec.validate()
     configs = spec.configs()  # validates every grain's configuration before anything runs
-    root = Path(root)
-    with sweep_lock(root):
-        spec_path = root / SPEC
-        if spec_path.exists():
-            old = asdict(SweepSpec.from_json(spec_path.read_text()))
-            if old["generation"] != spec.generation:
-                raise ConfigError(
-                    f"{root} holds generation-{old['generation']} grains; this crushgen makes generation "
-                    f"{spec.generation} (other packings for the same seeds): use another --out"
-                )
-            if old != asdict(spec):
-                raise ConfigError(
-                    f"{root} holds a sweep with another definition ({spec_path}); use another --out "
-                    "or the same sizes, grains, seed and overrides"
-                )
-        else:
-            spec_path.write_text(json.dumps(asdict(spec), indent=2))
-        runs_root = root / "runs"
-        runs_root.mkdir(exist_ok=True)
-        table = read_results(root)
-        if len(table) and "digest" not in table.columns:
-            raise ConfigError(f"{root / RESULTS}: no 'digest' column; not a crushgen results table")
-        rows, resummarised = _current_rows(root, table.to_dict("records") if len(table) else [])
+    expected = {cfg.digest(): run_dir_name(cfg) for _, _, cfg in configs}
+    sweep = Sweep(root)
+    if sweep.root.exists() and not sweep.root.is_dir():
+        raise DataError(f"{sweep.root}: exists and is not a directory; give --out a folder", sweep.root)
+    with sweep.lock():
+        old = sweep.spec()
+        if old is not None:
+            _check_same_definition(sweep, SweepSpec.from_dict(old, str(sweep.root / "sweep.json")), spec)
+        # everything read and checked before anything is written
+        table = sweep.results()
+        failures: list[dict] = sweep.failures().to_dict("records")
+        stored = table.to_dict("records") if len(table) else []
+        sweep.check_rows(stored, expected)
+        rows, resummarised = _current_rows(sweep, stored)
+        if old is None:
+            sweep.write_spec(asdict(spec))
+        sweep.runs.mkdir(exist_ok=True)
         have = {r["digest"] for r in rows}
-        old_failures = root / FAILURES
-        failures: list[dict] = read_table(old_failures).to_dict("records") if old_failures.exists() else []
         todo = []
         progress = Progress(total=len(configs))
         for size, index, cfg in configs:
@@ -304,7 +293,7 @@ def run_sweep(
             if digest in have:
                 progress.skipped += 1
                 continue
-            row = _finished_row(runs_root, cfg)  # finished but not yet in the table
+            row = _finished_row(sweep.own_run_dir(expected[digest]))  # finished but not yet in the table
             if row is not None:
                 rows.append({**row, "grain_index": index})
                 have.add(digest)
@@ -312,7 +301,7 @@ def run_sweep(
                 continue
             todo.append((size, index, cfg))
         if (progress.skipped or resummarised) and rows:
-            write_table(rows, root / RESULTS)
+            sweep.write_results(rows)
         progress.done = progress.skipped
         if on_progress:
             on_progress(progress)
@@ -320,7 +309,7 @@ def run_sweep(
             client = make_client(workers, scheduler, slurm)
             try:
                 submit = lambda cfg: client.submit(  # noqa: E731
-                    crush_task, cfg.model_dump_json(), str(runs_root), pure=False
+                    crush_task, cfg.model_dump_json(), str(sweep.runs), pure=False
                 )
                 futures = {}
                 for size, index, cfg in todo:
@@ -341,14 +330,14 @@ def run_sweep(
                             {"digest": cfg.digest(), "size_class": size, "grain_index": index,
                              "seed": cfg.seed, "error": str(exc)[-4000:], "time": time.time()}
                         )
-                        write_table(failures, root / FAILURES)
+                        sweep.write_failures(failures)
                         progress.failed += 1
                     else:
                         rows.append({**row, "grain_index": index})
-                        write_table(rows, root / RESULTS)
+                        sweep.write_results(rows)
                         if any(f["digest"] == row["digest"] for f in failures):
                             failures = [f for f in failures if f["digest"] != row["digest"]]
-                            write_table(failures, root / FAILURES)
+                            sweep.write_failures(failures)
                         progress.done += 1
                     progress.running = len(futures)
                     if on_progress:

@@ -36,7 +36,7 @@ import numpy as np
 import pandas as pd
 from scipy import optimize, special, stats
 
-from crushgen.config import SIZE_CLASSES
+from ..config import SIZE_CLASSES
 
 ESTIMATORS = ("rank", "median", "mean")
 MIN_STRENGTHS = 3

@@ -38,9 +38,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..layout import LOAD_CELL
-from .crush import force_displacement
-from .fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
+from ..store import LOAD_CELL
+from ..postproc.crush import force_displacement
+from ..postproc.fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
 
 MODES = ("I", "II", "III")
 

@@ -36,8 +36,8 @@ import pandas as pd
 from markupsafe import Markup, escape
 
 from .. import __version__
-from ..layout import write_text_atomic
-from .crush import PEAK_FORCE_MEANING, summary_version
+from ..store import write_csv, write_text
+from ..store import PEAK_FORCE_MEANING, summary_version
 from .modes import MODES
 from .report_figures import FIGURES, draw_figures
 from .sweep_stats import (DASH, FAILURES, RESULTS, SPEC, Eq23Summary, SizeEffectSummary, SweepData, diff_text,
@@ -218,7 +218,7 @@ def mode_blocks(data: SweepData, modes: pd.DataFrame) -> list[dict]:
     blocks = [
         heading("Failure modes"),
         para("Mode of each crush from its force-displacement curve and its fragments "
-             "(crushgen.postproc.modes.classify_run, default thresholds): I brittle, II quasi-brittle, III ductile."),
+             "(crushgen.analysis.modes.classify_run, default thresholds): I brittle, II quasi-brittle, III ductile."),
         table("Crushes per mode", ["class (mm)", "I", "II", "III", "unclassified", "total"], rows),
     ]
     if skipped:
@@ -352,7 +352,7 @@ def _write_grains(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
     keep = [c for c in ("size_class", "grain_index", "seed", "digest", "run_dir") if c in data.results.columns]
     grains = data.results[keep].assign(sigma_mpa=data.results["sigma"] / MPA, psi_peak=data.results["psi_peak"],
                                        mode=modes["mode"], mode_note=modes["mode_note"])
-    write_text_atomic(path, grains.to_csv(index=False))
+    write_csv(path, grains)
 
 
 # ------------------------------------------------------------------------- driver
@@ -435,7 +435,7 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None, study
         *diagnosis_blocks(data.root, out),
     ]
     title = f"Crushing sweep {data.root.name}: Weibull size effect against {study}"
-    write_text_atomic(out / "report.md", render_markdown(title, blocks))
+    write_text(out / "report.md", render_markdown(title, blocks))
     index = out / "index.html"
-    write_text_atomic(index, render_html(title, blocks))
+    write_text(index, render_html(title, blocks))
     return index

@@ -9,7 +9,6 @@ and Eq. 23.
 
 from __future__ import annotations
 
-import json
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -19,17 +18,12 @@ import numpy as np
 import pandas as pd
 
 from ..config import SIZE_CLASSES
-from ..layout import read_table
+from ..errors import DataError
+from ..store import FAILURES, RESULTS, SPEC, Sweep
 from ..studies import load_study, weibull_table
 from .modes import classify_run
 from .weibull import DroppedValues, MPA, class_table, eq23_fit, size_effect
 
-
-#: File names of the sweep layout (duplicated from crushgen.runs.sweep: postproc must not import it).
-SPEC = "sweep.json"
-RESULTS = "results.parquet"
-FAILURES = "failures.parquet"
-RUNS = "runs"
 
 #: Columns of results.parquet the report reads.
 REQUIRED_COLUMNS = (
@@ -55,41 +49,14 @@ class SweepData:
     notes: list[str] = field(default_factory=list)
 
 
-def _read_spec(root: Path, notes: list[str]) -> dict | None:
-    path = root / SPEC
-    if not path.exists():
-        notes.append(f"{SPEC} is missing: the sweep's definition is unknown; classes are those found in {RESULTS}.")
-        return None
-    return json.loads(path.read_text())
-
-
 def check_columns(results: pd.DataFrame, required=REQUIRED_COLUMNS) -> None:
-    """Raise ValueError naming the first missing column of ``results`` and listing those present."""
+    """Raise DataError naming the first missing column of ``results`` and listing those present."""
     missing = [c for c in required if c not in results.columns]
     if missing:
-        raise ValueError(
+        raise DataError(
             f"{RESULTS} has no column {missing[0]!r} (missing: {', '.join(missing)}); "
             f"columns present: {', '.join(map(str, results.columns)) or 'none'}"
         )
-
-
-def _read_results(root: Path) -> pd.DataFrame:
-    path = root / RESULTS
-    table = read_table(path) if path.exists() else pd.DataFrame()
-    if table.empty and not len(table.columns):
-        # nothing finished yet (no file, or a table written from no rows): a report of empty classes
-        return pd.DataFrame({c: pd.Series(dtype=float) for c in REQUIRED_COLUMNS}).astype({"size_class": object})
-    check_columns(table)
-    return table.reset_index(drop=True)
-
-
-def _read_failures(root: Path) -> pd.DataFrame:
-    path = root / FAILURES
-    table = read_table(path) if path.exists() else pd.DataFrame()
-    for col in ("size_class", "error", "seed", "grain_index"):
-        if col not in table.columns:
-            table[col] = pd.Series(dtype=object)
-    return table
 
 
 def order_classes(*labels) -> list[str]:
@@ -99,37 +66,33 @@ def order_classes(*labels) -> list[str]:
 
 
 def load_sweep(sweep_dir: str | Path) -> SweepData:
-    """Read a sweep directory's definition and tables.
+    """Read a sweep directory's definition and tables (through :class:`crushgen.store.Sweep`; nothing is written).
 
     Raises
     ------
-    FileNotFoundError
-        When the directory does not exist or holds neither ``sweep.json`` nor ``results.parquet``.
-    ValueError
-        When the results table lacks a column the report needs.
+    DataError
+        When the directory does not exist, holds neither ``sweep.json`` nor ``results.parquet``, or
+        its results table is damaged or lacks a column the report needs.
     """
-    root = Path(sweep_dir)
-    if not root.is_dir():
-        raise FileNotFoundError(f"{root}: no such sweep directory")
-    if not (root / SPEC).exists() and not (root / RESULTS).exists():
-        raise FileNotFoundError(f"{root}: not a crushgen sweep directory (it holds neither {SPEC} nor {RESULTS})")
+    sweep = Sweep(sweep_dir).require()
     notes: list[str] = []
-    spec = _read_spec(root, notes)
-    results, failures = _read_results(root), _read_failures(root)
+    spec = sweep.spec()
+    if spec is None:
+        notes.append(f"{SPEC} is missing: the sweep's definition is unknown; classes are those found in {RESULTS}.")
+    results = sweep.results()
+    if not len(results):
+        # nothing finished yet (no file, or a table written from no rows): a report of empty classes
+        results = pd.DataFrame({c: pd.Series(dtype=float) for c in REQUIRED_COLUMNS}).astype({"size_class": object})
+    check_columns(results)
+    failures = sweep.failures()
     labels = (spec or {}).get("sizes", []), results["size_class"].dropna(), failures["size_class"].dropna()
-    classes = order_classes(*labels)
-    return SweepData(root, spec, results, failures, classes, notes)
+    return SweepData(sweep.root, spec, results, failures, order_classes(*labels), notes)
 
 
 def resolve_run_dir(root: Path, run_dir) -> Path | None:
-    """The run directory of a result row: as recorded, else under ``root/runs`` (a moved sweep), else None."""
-    if not isinstance(run_dir, str) or not run_dir:
-        return None
-    recorded = Path(run_dir)
-    for candidate in (recorded, root / RUNS / recorded.name):
-        if candidate.is_dir():
-            return candidate
-    return None
+    """The run directory of a result row (the store's rule: this sweep's ``runs/<name>``, else as recorded)."""
+    run = Sweep(root).run_dir(run_dir)
+    return None if run is None else run.path
 
 
 # ----------------------------------------------------------------------- numbers

@@ -11,9 +11,9 @@ import pandas as pd
 from matplotlib import ticker
 
 from ..config import SIZE_CLASSES
-from ..layout import LOAD_CELL
-from .canvas import new_figure, save_png
-from .crush import force_displacement
+from ..store import LOAD_CELL
+from ..postproc.canvas import new_figure, save_png
+from ..postproc.crush import force_displacement
 from .modes import MODES
 from .sweep_stats import (Eq23Summary, SizeEffectSummary, SweepData, fittable, fmt, fmt_ci, mid_size,
                           order_classes, study_size_effect)

@@ -1,0 +1,300 @@
+"""A run directory: the contract between floors, and the only code that knows its files.
+
+A run directory holds everything a later step needs (deck, data, bond table,
+manifest, LAMMPS outputs, the crush's result), so any step can be rerun alone,
+on this machine or on files copied from a cluster.  :class:`RunDir` owns the
+file names, the end-of-run sentinel, the manifest's schema, the digests of the
+rendered files and the stored result; reading it never writes.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from numbers import Real
+from pathlib import Path
+from typing import Callable
+
+from ..errors import DataError, MissingData
+from .io import read_json_object, replace_dir, write_json
+
+MANIFEST = "crushgen.json"
+DECK = "in.crush"
+DATA = "grain.data"
+BOND_TABLE = "bonds.csv"
+BOND_TYPES = "bond_types.csv"
+SPHERES = "spheres.csv"
+LOG = "log.lammps"
+SCREEN = "screen.txt"
+PLATEN_TABLE = "platen.txt"
+BREAKS = "breaks.txt"
+RESULT = "result.json"
+ATOM_DUMP = "dump.atoms"
+BOND_DUMP = "dump.bonds"
+
+#: files a rendered run directory holds, each with its digest in the manifest
+INPUTS = (DECK, DATA, BOND_TABLE, BOND_TYPES, SPHERES)
+#: files a run writes; cleared before a (re)run so no stale output survives
+OUTPUTS = (LOG, SCREEN, PLATEN_TABLE, BREAKS, ATOM_DUMP, BOND_DUMP)
+
+#: the line the deck prints as its last command (templates/in.crush.j2): a log without it did not finish
+DONE = "CRUSHGEN_DONE"
+
+#: the platen table's column that is the crushing force (the deck's stop rule watches the other): the
+#: fixed (bottom) platen's, the load the grain transmits to its support.  The moving platen also
+#: pushes the local-damping drag and the momentum of the grain's moving part, which grow with
+#: platen speed and never reach the support (benchmarks/results/quasi_static.md).
+LOAD_CELL = "F_bottom"
+
+#: manifest schema this version writes; 1 lacks the digests of the rendered files
+SCHEMA = 2
+#: what a manifest crushgen rendered holds (a summary needs all of it)
+MANIFEST_KEYS = ("digest", "seed", "size_class", "config", "grain", "deck", "weak_strong_threshold")
+
+#: how a result was summarised; an older one is re-summarised from the run's outputs by an explicit
+#: upgrade.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
+SUMMARY_VERSION = 2
+PEAK_FORCE_MEANING = {1: "the peak force on the moving (top) platen",
+                      2: "the peak force on the support (fixed bottom platen)"}
+#: numbers every current result holds (what the command line prints and a sweep's table needs)
+RESULT_NUMBERS = (
+    "sigma", "sigma_nominal", "peak_force", "d_gap", "d_nominal", "travel_at_peak", "steps", "spheres", "bonds",
+    "broken_peak", "broken_end", "p_peak", "p_w_peak", "p_h_peak",
+)
+RESULT_KEYS = ("summary_version", "digest", "seed", "size_class", "complete", "psi_peak", *RESULT_NUMBERS)
+
+
+def file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+
+
+class RunDir:
+    """One crush's directory.
+
+    Parameters
+    ----------
+    path : str or Path
+        The directory (it need not exist yet).
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
+
+    def __truediv__(self, name: str) -> Path:
+        return self.path / name
+
+    @property
+    def name(self) -> str:
+        return self.path.name
+
+    def is_run_dir(self) -> bool:
+        return (self.path / MANIFEST).is_file()
+
+    # ------------------------------------------------------------------ manifest
+
+    def manifest(self, *required: str) -> dict:
+        """The validated manifest; a :class:`DataError` naming the file when missing, damaged, newer, or
+        without one of the ``required`` keys (a hand-made manifest need only hold what its reader uses)."""
+        path = self.path / MANIFEST
+        if not self.path.is_dir():
+            raise MissingData(f"{self.path}: no such run directory", self.path)
+        if not path.exists():
+            raise MissingData(f"{self.path}: no {MANIFEST}; not a crushgen run directory", self.path)
+        manifest = read_json_object(path, "manifest", required)
+        schema = manifest.get("schema", 1)
+        if not isinstance(schema, int) or isinstance(schema, bool):
+            raise DataError(f"{path}: damaged manifest: schema {schema!r} is not an integer", path)
+        if schema > SCHEMA:
+            raise DataError(
+                f"{path}: manifest schema {schema} was written by a newer crushgen "
+                f"({manifest.get('crushgen_version')}); this one reads schema {SCHEMA} and older", path
+            )
+        for key in ("config", "grain", "deck"):
+            if key in manifest and not isinstance(manifest[key], dict):
+                raise DataError(f"{path}: damaged manifest: {key!r} is not an object", path)
+        if "digest" in manifest and not isinstance(manifest["digest"], str):
+            raise DataError(f"{path}: damaged manifest: 'digest' is not a string", path)
+        return manifest
+
+    def config_digest(self) -> str | None:
+        """The configuration digest the directory was rendered for; None when it holds no readable manifest."""
+        try:
+            return self.manifest("digest")["digest"]
+        except DataError:
+            return None
+
+    # ----------------------------------------------------------------- rendering
+
+    @classmethod
+    def create(cls, path: str | Path, write_inputs: Callable[[Path], None], manifest: dict) -> "RunDir":
+        """Write a run directory atomically: ``write_inputs(tmp)`` writes the :data:`INPUTS`, then the
+        manifest is written with their digests.  A directory already at ``path`` is replaced whole."""
+
+        def fill(tmp: Path) -> None:
+            write_inputs(tmp)
+            missing = [name for name in INPUTS if not (tmp / name).is_file()]
+            if missing:
+                raise RuntimeError(f"rendering wrote no {', '.join(missing)}")
+            files = {name: file_digest(tmp / name) for name in INPUTS}
+            write_json(tmp / MANIFEST, {"schema": SCHEMA, **manifest, "files": files})
+
+        return cls(replace_dir(path, fill))
+
+    def verify(self) -> None:
+        """Check the rendered files against the digests recorded at render time.
+
+        Raises
+        ------
+        DataError
+            Naming the first file that changed or is gone, or when the manifest predates digests.
+        """
+        manifest = self.manifest()
+        files = manifest.get("files")
+        if not isinstance(files, dict):
+            raise DataError(
+                f"{self.path}: its manifest (schema {manifest.get('schema', 1)}) records no digests of the rendered "
+                "files, so the deck cannot be checked before it runs; render the grain again (crushgen render)",
+                self.path,
+            )
+        for name in INPUTS:
+            path = self.path / name
+            if not path.is_file():
+                raise MissingData(f"{path}: missing from the run directory (rendered at {manifest.get('created', '?')})", path)
+            if files.get(name) != file_digest(path):
+                raise DataError(
+                    f"{path}: changed since it was rendered (its digest differs from the manifest's): refusing to "
+                    "run a deck crushgen did not write; render the grain again into a new folder", path
+                )
+
+    def has_digests(self) -> bool:
+        try:
+            return isinstance(self.manifest().get("files"), dict)
+        except DataError:
+            return False
+
+    # ------------------------------------------------------------------- outputs
+
+    def clear_outputs(self) -> None:
+        for name in (*OUTPUTS, RESULT):
+            (self.path / name).unlink(missing_ok=True)
+
+    def log_text(self) -> str:
+        path = self.path / LOG
+        return path.read_text(errors="replace") if path.exists() else ""
+
+    def finished(self) -> bool:
+        """Whether the log holds the deck's last line (the run reached its end)."""
+        return DONE in self.log_text()
+
+    # -------------------------------------------------------------------- result
+
+    def stored_result(self) -> dict | None:
+        """``result.json`` as a JSON object, of any summary version (None when there is none).
+
+        Raises
+        ------
+        DataError
+            When the file is damaged: not JSON, not an object, an unknown summary version.
+        """
+        path = self.path / RESULT
+        if not path.exists():
+            return None
+        result = read_json_object(path, "result")
+        version = result.get("summary_version", 1)
+        if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= SUMMARY_VERSION:
+            raise DataError(f"{path}: damaged result: summary version {version!r} (this crushgen writes 1-{SUMMARY_VERSION})", path)
+        return result
+
+    def result_version(self) -> int | None:
+        result = self.stored_result()
+        return None if result is None else result.get("summary_version", 1)
+
+    def result(self) -> dict | None:
+        """The crush's result in the current summary version (None when the run has not finished).
+
+        ``run_dir`` is this directory's path, wherever the run was made.
+
+        Raises
+        ------
+        DataError
+            When ``result.json`` is damaged, belongs to another configuration, is incomplete, or was
+            summarised by an older crushgen (``upgrade`` re-summarises it).
+        """
+        result = self.stored_result()
+        if result is None:
+            return None
+        path = self.path / RESULT
+        version = result.get("summary_version", 1)
+        if version != SUMMARY_VERSION:
+            raise StaleResult(
+                f"{path}: summarised by an older crushgen (summary version {version}: "
+                f"{PEAK_FORCE_MEANING.get(version, '?')}; now {SUMMARY_VERSION}); `crushgen upgrade {self.path}` "
+                "re-summarises it from the run's outputs", path
+            )
+        check_result(result, path)
+        digest = self.config_digest()
+        if digest is not None and result["digest"] != digest:
+            raise DataError(f"{path}: damaged result: digest {result['digest']!r} is not the run's {digest!r}", path)
+        return {**result, "run_dir": str(self.path)}
+
+    def write_result(self, summary: dict) -> None:
+        """Store a complete, current result (anything else is refused: a result is never partial)."""
+        check_result(summary, self.path / RESULT)
+        write_json(self.path / RESULT, {**summary, "run_dir": str(self.path)})
+
+    def upgrade(self, summarise: Callable[[Path], dict]) -> dict | None:
+        """Re-summarise an older result from the run's own outputs, keeping its wall time and engine.
+
+        Returns the current result (None when the run has none).  The stored result is replaced only
+        by a complete one: outputs that are cut or gone now leave it as it was and raise.
+
+        Raises
+        ------
+        DataError
+            When the outputs no longer give a complete result.
+        """
+        old = self.stored_result()
+        if old is None or old.get("summary_version", 1) == SUMMARY_VERSION:
+            return self.result()
+        fresh = summarise(self.path)
+        if not fresh.get("complete"):
+            raise DataError(
+                f"{self.path}: its result (summary version {old.get('summary_version', 1)}) cannot be re-summarised: "
+                f"the run's outputs are incomplete now ({PLATEN_TABLE}, {BREAKS} or {LOG} cut or missing); "
+                f"{RESULT} is left as it was. Run the grain again in a new folder", self.path
+            )
+        keep = {k: old[k] for k in ("wall_time", "engine") if k in old}
+        self.write_result({**fresh, **keep})
+        return self.result()
+
+
+class StaleResult(DataError):
+    """A result summarised by an older crushgen: an explicit upgrade re-summarises it."""
+
+
+def check_result(result: dict, path: Path) -> None:
+    """Refuse a result that is not a complete, current summary (a :class:`DataError` naming ``path``)."""
+    missing = [k for k in RESULT_KEYS if k not in result]
+    if missing:
+        raise DataError(f"{path}: damaged result: no {', '.join(map(repr, missing))}", path)
+    if result["summary_version"] != SUMMARY_VERSION:
+        raise DataError(f"{path}: summary version {result['summary_version']!r}, not {SUMMARY_VERSION}", path)
+    if result["complete"] is not True:
+        raise DataError(f"{path}: an incomplete summary ('complete' is {result['complete']!r}) is not a result", path)
+    bad = [k for k in RESULT_NUMBERS if not _is_number(result[k])]
+    if bad:
+        raise DataError(f"{path}: damaged result: {', '.join(f'{k} = {result[k]!r}' for k in bad)} (finite numbers expected)", path)
+    if result["psi_peak"] is not None and not _is_number(result["psi_peak"]):
+        raise DataError(f"{path}: damaged result: psi_peak = {result['psi_peak']!r}", path)
+
+
+def read_manifest(run_dir: str | Path, *required: str) -> dict:
+    """The validated manifest of ``run_dir`` (see :meth:`RunDir.manifest`)."""
+    return RunDir(run_dir).manifest(*required)
