@@ -239,7 +239,7 @@ def _solve_shape(y: np.ndarray, tol: float = 1e-10, max_iter: int = 200) -> np.n
     return m
 
 
-def _mle_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def mle_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Shape and scale MLE of each row of ``x`` (NaN for rows without spread)."""
     lx = np.log(x)
     mean_lx = lx.mean(axis=1)
@@ -271,7 +271,7 @@ def weibull_mle(strengths) -> tuple[float, float]:
     """
     x = _validate(strengths)
     _require_spread(x)
-    m, s0 = _mle_rows(x[None, :])
+    m, s0 = mle_rows(x[None, :])
     return float(m[0]), float(s0[0])
 
 
@@ -284,7 +284,7 @@ def _percentile_ci(values: np.ndarray, ci: float) -> tuple[float, float]:
 def _bootstrap(x: np.ndarray, n_boot: int, ci: float, seed) -> tuple[tuple, tuple]:
     """Percentile bootstrap CIs of ``(m, σ0)``; resamples without spread are skipped."""
     rng = np.random.default_rng(seed)
-    m, s0 = _mle_rows(x[rng.integers(0, x.size, size=(n_boot, x.size))])
+    m, s0 = mle_rows(x[rng.integers(0, x.size, size=(n_boot, x.size))])
     flat = int(np.isnan(m).sum())
     if flat:
         msg = f"{flat} of {n_boot} bootstrap resamples had all strengths equal and were skipped"
@@ -402,7 +402,7 @@ def _lognormal_draws(rng, centre: np.ndarray, interval: np.ndarray, n_boot: int,
     return np.exp(np.log(centre) + s * rng.standard_normal((n_boot, centre.size)))
 
 
-def _slopes(ld: np.ndarray, ls: np.ndarray) -> np.ndarray:
+def ls_slopes(ld: np.ndarray, ls: np.ndarray) -> np.ndarray:
     """Least-squares slope of each row of ``ls`` on the common abscissa ``ld``."""
     dc = ld - ld.mean()
     return (ls - ls.mean(axis=1, keepdims=True)) @ dc / np.sum(dc**2)
@@ -463,7 +463,7 @@ def size_effect(d, sigma0, sigma0_ci=None, m=None, m_ci=None, n_boot: int = 2000
     boot = None
     if sigma0_ci is not None:
         draws = _lognormal_draws(rng, s0, _interval_array("sigma0_ci", sigma0_ci, n), n_boot, ci)
-        boot = _percentile_ci(-_slopes(ld, np.log(draws)), ci)
+        boot = _percentile_ci(-ls_slopes(ld, np.log(draws)), ci)
     m_mean = aw = aw_ci = None
     if m is not None:
         mm = _positive_vector("m", m, n)

@@ -20,7 +20,7 @@ from ..errors import DataError
 from ..runs.sweep import SweepSpec, run_sweep
 from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
-from .stats import FIT_STATS, _rows
+from .stats import FIT_STATS, row_statistics
 
 SIGNATURES = "signatures.parquet"
 
@@ -56,8 +56,8 @@ def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng
         raise RuntimeError(f"class {size}: only {len(common)} grains crushed in both baseline and probe")
     xb, xp = b.loc[common].to_numpy(float), p.loc[common].to_numpy(float)
     idx = rng.integers(0, len(common), size=(n_boot, len(common)))
-    point_b, point_p = _rows(xb[None, :]), _rows(xp[None, :])
-    reps_b, reps_p = _rows(xb[idx]), _rows(xp[idx])
+    point_b, point_p = row_statistics(xb[None, :]), row_statistics(xp[None, :])
+    reps_b, reps_p = row_statistics(xb[idx]), row_statistics(xp[idx])
     inflate = np.sqrt(len(common) / (len(common) - 1))  # the bootstrap's small-sample shortfall, as in the gap map
     # a resample that drew one grain over and over has no Weibull modulus (m → ∞): leave it out
     return {s: (float(point_p[s][0] - point_b[s][0]), float(np.nanstd(reps_p[s] - reps_b[s], ddof=1)) * inflate)

@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ..config import SIZE_CLASSES
-from ..analysis.weibull import _mle_rows, _slopes
+from ..analysis.weibull import mle_rows, ls_slopes
 from .data import MODES, MPA, StrengthData
 
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
@@ -28,9 +28,9 @@ def midpoint(size: str) -> float:
     return 0.5 * (lo + hi) * 1e-3
 
 
-def _rows(x: np.ndarray) -> dict[str, np.ndarray]:
+def row_statistics(x: np.ndarray) -> dict[str, np.ndarray]:
     """Every class statistic of each row of ``x`` (replicates × grains)."""
-    m, s0 = _mle_rows(x)
+    m, s0 = mle_rows(x)
     ln = np.log(x)
     mean = x.mean(axis=1)
     return {
@@ -52,9 +52,9 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
                      modes: bool = False) -> tuple[dict[str, float], dict[str, np.ndarray]]:
     """Point values and ``n_boot`` bootstrap replicates of every statistic of one class."""
     boot, idx = data.resample(size, n_boot, rng)
-    reps = _rows(boot)
+    reps = row_statistics(boot)
     if data.grains is not None:
-        point = {k: float(v[0]) for k, v in _rows(data.strengths(size)[None, :]).items()}
+        point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :]).items()}
     else:
         row = data.summary.loc[data.summary["size_class"] == size].iloc[0]
         point = _summary_point(float(row.sigma0), float(row.m))
@@ -72,7 +72,7 @@ def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | floa
     sizes = list(ln_sigma0)
     ld = np.log([midpoint(s) for s in sizes])
     ls = np.stack([np.asarray(ln_sigma0[s], float) for s in sizes], axis=-1)
-    alpha = -_slopes(ld, np.atleast_2d(ls))  # the size-effect fit's own slope, one per replicate
+    alpha = -ls_slopes(ld, np.atleast_2d(ls))  # the size-effect fit's own slope, one per replicate
     return alpha if ls.ndim > 1 else float(alpha[0])
 
 

@@ -1,0 +1,137 @@
+"""The floors of crushgen stay in place: each package imports only the floors below it.
+
+Data flows one way (configuration → grain → run directory → LAMMPS → parsed tables → statistics
+→ calibration and diagnosis → command line); an import that runs back up, or a private name
+(``_x``) taken from another module, fails here with the file and line.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from pathlib import Path
+
+import crushgen
+
+ROOT = Path(crushgen.__file__).parent
+
+#: floor of each top-level module or package of crushgen (lower numbers are lower floors)
+FLOORS = {
+    "__init__": 0, "errors": 0, "units": 0, "config": 0, "studies": 0, "store": 0, "data": 0, "templates": 0,
+    "postproc": 1,
+    "generator": 2,
+    "runs": 3,
+    "analysis": 4,
+    "calibrate": 5,
+    "diagnose": 6,
+    "cli_common": 7, "cli_diagnose": 7, "cli": 7,
+}
+#: floor 0 is ordered too: units < errors < store < config (config reads files through the store)
+BASE = {"units": 0, "errors": 0, "store": 1, "config": 2, "studies": 2, "templates": 0, "data": 0, "__init__": 0}
+
+
+def _modules():
+    for path in sorted(ROOT.rglob("*.py")):
+        rel = path.relative_to(ROOT).with_suffix("")
+        yield path, rel.parts
+
+
+def _target(parts: tuple[str, ...], node: ast.ImportFrom) -> tuple[str, ...] | None:
+    """The crushgen module an import names, as parts below the package (None: not crushgen)."""
+    if node.level == 0:
+        name = (node.module or "").split(".")
+        return tuple(name[1:]) if name[0] == "crushgen" else None
+    package = parts[:-1]  # the importing module's package
+    base = package[: len(package) - (node.level - 1)] if node.level > 1 else package
+    return tuple(base) + tuple((node.module or "").split(".")) if node.module else tuple(base)
+
+
+def _imports():
+    for path, parts in _modules():
+        tree = ast.parse(path.read_text(), str(path))
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom):
+                target = _target(parts, node)
+                if target is not None:
+                    yield path, node, parts, target, [a.name for a in node.names]
+            elif isinstance(node, ast.Import):
+                for alias in node.names:
+                    name = alias.name.split(".")
+                    if name[0] == "crushgen":
+                        yield path, node, parts, tuple(name[1:]), []
+
+
+def _floor(parts: tuple[str, ...]) -> int:
+    return FLOORS[parts[0]] if parts else 0
+
+
+def test_every_module_has_a_floor():
+    tops = {parts[0] for _, parts in _modules()}
+    assert tops <= set(FLOORS), f"give these a floor in FLOORS: {sorted(tops - set(FLOORS))}"
+
+
+def test_no_import_runs_back_up():
+    wrong = []
+    for path, node, parts, target, _ in _imports():
+        if not target or target[0] == parts[0]:
+            continue
+        src, dst = _floor(parts), _floor(target)
+        if dst > src or (src == dst == 0 and BASE.get(target[0], 0) > BASE.get(parts[0], 0)):
+            wrong.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {'.'.join(target)} (floor {dst} above {src})")
+    assert not wrong, "\n".join(wrong)
+
+
+def test_postproc_reads_files_only():
+    """Parsing never starts LAMMPS or builds grains, so it works on runs made elsewhere."""
+    bad = [f"{path.relative_to(ROOT)}:{node.lineno}" for path, node, parts, target, _ in _imports()
+           if parts[0] == "postproc" and target and target[0] in ("runs", "generator", "analysis")]
+    assert not bad, bad
+
+
+def test_no_private_name_crosses_modules():
+    crossing = []
+    for path, node, parts, target, names in _imports():
+        private = [n for n in names if n.startswith("_") and not n.startswith("__")]
+        if private and target != parts:
+            crossing.append(f"{path.relative_to(ROOT)}:{node.lineno} takes {', '.join(private)} from {'.'.join(target)}")
+    assert not crossing, "\n".join(crossing)
+
+
+def test_only_the_store_renames_files_into_place():
+    """One atomic writer: no other module renames a file into place (os.replace, os.rename, shutil.move,
+    or ``tmp.replace(path)``)."""
+    found = []
+    for path, parts in _modules():
+        if parts[0] == "store":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute)):
+                continue
+            owner, attr = node.func.value, node.func.attr
+            name = owner.id if isinstance(owner, ast.Name) else ""
+            if (name, attr) in {("os", "replace"), ("os", "rename"), ("shutil", "move")} or (
+                    "tmp" in name and attr in ("replace", "rename")):
+                found.append(f"{path.relative_to(ROOT)}:{node.lineno}")
+    assert not found, found
+
+
+def test_the_checks_see_a_violation(tmp_path, monkeypatch):
+    """The contract can fail: a module of floor 1 importing floor 3 is reported."""
+    pkg = tmp_path / "crushgen"
+    (pkg / "postproc").mkdir(parents=True)
+    (pkg / "postproc" / "bad.py").write_text("from ..runs.launch import run_lammps\nfrom .crush import _secret\n")
+    monkeypatch.setattr(sys.modules[__name__], "ROOT", pkg)
+    rows = list(_imports())
+    assert [r[3] for r in rows] == [("runs", "launch"), ("postproc", "crush")]
+    try:
+        test_no_import_runs_back_up()
+    except AssertionError as exc:
+        assert "postproc/bad.py:1 imports runs.launch" in str(exc)
+    else:
+        raise AssertionError("the floor check did not see postproc importing runs")
+    try:
+        test_no_private_name_crosses_modules()
+    except AssertionError as exc:
+        assert "takes _secret" in str(exc)
+    else:
+        raise AssertionError("the private-name check did not see _secret")
