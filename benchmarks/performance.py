@@ -42,7 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from crushgen.store import LOAD_CELL, read_manifest
+from crushgen import store
+from crushgen.store import LOAD_CELL, RunDir, read_manifest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from convergence import early_breaks
@@ -51,7 +52,7 @@ from stop_replay import replay_campaign, replay_stop_rules, replay_table
 HERE = Path(__file__).resolve().parent
 PROFILE = "qiu2023-basalt-quick"
 SIZE = "9-12"
-INPUTS = ("in.crush", "grain.data", "crushgen.json", "bonds.csv", "bond_types.csv", "spheres.csv")
+INPUTS = (*store.INPUTS, store.MANIFEST)
 CAMPAIGN = 5 * 35  # crushes in a full campaign
 
 # ---------------------------------------------------------------------------------------------
@@ -116,6 +117,7 @@ def edit_deck(run_dir: str, edits: list[list[str]]) -> None:
             raise RuntimeError(f"deck edit {pattern!r} matched nothing")
         text = new
     deck.write_text(text)
+    RunDir(run_dir).accept_inputs()  # an edit made on purpose: the deck that runs is this one
 
 
 def crush(spec: dict) -> dict:
@@ -467,13 +469,7 @@ def main(argv: list[str] | None = None) -> dict:
                 dst.mkdir(parents=True)
                 for f in INPUTS:
                     shutil.copy2(Path(src[s]["run_dir"]) / f, dst / f)
-                text = (dst / "in.crush").read_text()
-                for pattern, repl in edits:
-                    new = re.sub(pattern, repl, text, count=1, flags=re.M)
-                    if new == text:
-                        raise RuntimeError(f"tuning edit {pattern} matched nothing")
-                    text = new
-                (dst / "in.crush").write_text(text)
+                edit_deck(str(dst), edits)
                 specs.append({"run_dir": str(dst), "engine": engine, "seed": s, "label": name})
         log(f"tuning: {len(specs)} crushes, 2 at a time")
         with _pool(2) as pool:

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from crushgen.generator.deck import render
-from crushgen.store import BREAKS, DECK, LOAD_CELL, PLATEN_TABLE, RESULT
+from crushgen.store import BREAKS, DECK, LOAD_CELL, PLATEN_TABLE, RESULT, RunDir
 from crushgen.postproc.crush import bond_breaks, force_displacement
 from crushgen.postproc.tables import PLATEN_COLUMNS
 from crushgen.runs.launch import LammpsError, run_lammps
@@ -88,6 +88,7 @@ def test_lammps_error_is_reported_with_the_log(tmp_path, engine):
     run_dir = render(small_config(seed=8), tmp_path)
     deck = (run_dir / DECK).read_text().replace("pair_style      granular", "pair_style      no_such_style")
     (run_dir / DECK).write_text(deck)
+    RunDir(run_dir).accept_inputs()  # edited on purpose
     with pytest.raises(LammpsError) as info:
         run_lammps(run_dir, engine)
     msg = str(info.value)

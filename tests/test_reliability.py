@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from crushgen.config import load_config
 from crushgen.generator.deck import render
-from crushgen.store import (BOND_TABLE, BREAKS, DECK, LOAD_CELL, LOG, MANIFEST, PLATEN_TABLE, RESULT, RESULTS, Sweep,
+from crushgen.store import (BOND_TABLE, BREAKS, DECK, LOAD_CELL, LOG, MANIFEST, PLATEN_TABLE, RESULT, RESULTS, RunDir, Sweep,
                              read_manifest, read_parquet)
 from crushgen.postproc.crush import summarise
 from crushgen.postproc.tables import BREAK_COLUMNS, PLATEN_COLUMNS, TruncatedOutput, read_breaks, read_platen_table
@@ -396,6 +396,7 @@ def test_busy_silent_lammps_is_killed_by_the_stall_watchdog(tmp_path, engine):
     deck = (run_dir / DECK).read_text()
     first_run = re.search(r"^run\s+\d+\s*$", deck, flags=re.M)
     (run_dir / DECK).write_text(deck[: first_run.end()] + "\necho none\nlabel spin\njump SELF spin\n" + deck[first_run.end():])
+    RunDir(run_dir).accept_inputs()  # edited on purpose
     start = time.monotonic()
     with pytest.raises(LammpsError, match=r"no output for 2 s"):
         run_lammps(run_dir, engine, stall_timeout=2.0)
@@ -455,6 +456,7 @@ def test_lammps_error_in_mid_run_is_reported_not_summarised(tmp_path, engine):
     deck = (run_dir / DECK).read_text()
     first_run = re.search(r"^run\s+\d+\s*$", deck, flags=re.M)
     (run_dir / DECK).write_text(deck[: first_run.end()] + '\nprint "${no_such_variable}"\n' + deck[first_run.end():])
+    RunDir(run_dir).accept_inputs()  # edited on purpose
     with pytest.raises(LammpsError, match="ERROR.*no_such_variable") as info:
         run_lammps(run_dir, engine)
     assert "last lines of the log" in str(info.value)

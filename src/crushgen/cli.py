@@ -11,7 +11,7 @@ from rich.table import Table
 
 from .cli_common import Typer, console, fail
 from .config import SIZE_CLASSES, CrushConfig, load_config, shipped_profiles
-from .store import RESULTS, write_text
+from .store import MANIFEST_KEYS, RESULTS, RunDir, write_text
 
 app = Typer(
     add_completion=False,
@@ -105,10 +105,8 @@ def render(
 ) -> None:
     """Generate a grain and write a self-contained LAMMPS run directory (deck, data, bond table, manifest)."""
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
-    from .store import RunDir
-
     path = _render(cfg, out)
-    manifest = RunDir(path).manifest()
+    manifest = RunDir(path).manifest(*MANIFEST_KEYS)
     g = manifest["grain"]
     console.print(
         f"{path}\n  {g['spheres']} spheres, {g['bonds']} bonds, porosity {g['porosity']:.3f}, "
@@ -126,9 +124,7 @@ def run(
 ) -> None:
     """Run LAMMPS on a rendered run directory and print the crush's result."""
     from .runs.launch import run_lammps
-    from .store import RunDir
-
-    RunDir(run_dir).manifest()  # not a run directory, or a damaged one: said before LAMMPS is looked for
+    RunDir(run_dir).manifest(*MANIFEST_KEYS)  # not a run directory, or a damaged one: said before LAMMPS is looked for
     row = run_lammps(run_dir, _engine(lmp), ranks)
     console.print_json(json.dumps(row)) if json_out else _print_result(row)
 

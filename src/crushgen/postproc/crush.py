@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..store import BOND_TABLE, BREAKS, DONE, LOAD_CELL, PLATEN_TABLE, MANIFEST_KEYS, SUMMARY_VERSION, RunDir
+from ..store import BOND_TABLE, BREAKS, DONE, LOAD_CELL, PLATEN_TABLE, MANIFEST_KEYS, PARSE_KEYS, SUMMARY_VERSION, RunDir
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
@@ -35,7 +35,7 @@ def force_displacement(run_dir: str | Path) -> pd.DataFrame:
 def bond_breaks(run_dir: str | Path, manifest: dict | None = None) -> pd.DataFrame:
     """Every broken bond with its strength, the step it broke and the platen travel then."""
     run_dir = Path(run_dir)
-    manifest = manifest or RunDir(run_dir).manifest("deck", "weak_strong_threshold")
+    manifest = manifest or RunDir(run_dir).manifest(*PARSE_KEYS)
     breaks = read_breaks(run_dir / BREAKS)
     bonds = pd.read_csv(run_dir / BOND_TABLE)
     joined = breaks.merge(bonds, on=["id1", "id2"], how="left", validate="one_to_one")

@@ -36,7 +36,7 @@ from xml.sax.saxutils import quoteattr
 import numpy as np
 import pandas as pd
 
-from ..store import ATOM_DUMP, BOND_TABLE, SPHERES, read_manifest, write_text
+from ..store import ATOM_DUMP, BOND_TABLE, SPHERES, PARSE_KEYS, read_manifest, write_text
 from .crush import bond_breaks
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
@@ -126,7 +126,7 @@ def export_vtk(run_dir: str | Path, out_dir: str | Path | None = None, binary: b
         The ``.vtp`` files in frame order, then the ``.pvd``.
     """
     run_dir = Path(run_dir)
-    manifest = read_manifest(run_dir)  # a clear error for a dump or a folder that is not a run directory
+    manifest = read_manifest(run_dir, *PARSE_KEYS)  # a clear error for a dump or a folder that is not a run directory
     out = Path(out_dir) if out_dir is not None else run_dir / "vtk"
     out.mkdir(parents=True, exist_ok=True)
     spheres = pd.read_csv(run_dir / SPHERES).sort_values("id").reset_index(drop=True)

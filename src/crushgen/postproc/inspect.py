@@ -42,7 +42,7 @@ import numpy as np
 import pandas as pd
 
 from ..errors import DataError
-from ..store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, read_manifest
+from ..store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, PARSE_KEYS, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
 
@@ -307,7 +307,7 @@ def open_universe(run_dir_or_dump: str | Path):
             "MDAnalysis needs them fixed (crushgen.postproc.inspect.read_frame reads such dumps)"
         )
     run_dir = dump.parent if _is_run_dir(dump.parent) else None
-    manifest = read_manifest(run_dir) if run_dir else None
+    manifest = read_manifest(run_dir, *PARSE_KEYS) if run_dir else None
     dt = float(manifest["deck"]["dt"]) if manifest else 1.0
 
     import MDAnalysis as mda
@@ -397,7 +397,7 @@ def frame_table(run_dir: str | Path) -> pd.DataFrame:
         ``pieces_lt_1pct``.
     """
     run_dir = Path(run_dir)
-    manifest = read_manifest(run_dir)
+    manifest = read_manifest(run_dir, *PARSE_KEYS)
     frames = scan_dump(_dump_path(run_dir))
     spheres = pd.read_csv(run_dir / SPHERES).sort_values("id")
     bonds = pd.read_csv(run_dir / BOND_TABLE)
@@ -506,7 +506,7 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
             chosen = frames[check_frame(frame, len(frames), target)]
             info["frame"] = {"step": chosen.step, "atoms": chosen.rows}
         return info
-    manifest = read_manifest(target)
+    manifest = read_manifest(target, "grain", *PARSE_KEYS)
     platen = force_displacement(target)
     peak = platen.iloc[int(platen[LOAD_CELL].to_numpy().argmax())]
     dump = target / ATOM_DUMP

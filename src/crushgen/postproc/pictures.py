@@ -26,7 +26,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
-from ..store import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, read_manifest
+from ..store import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, PARSE_KEYS, read_manifest
 from .canvas import save_png
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
@@ -52,7 +52,7 @@ class _Run:
 
     def __init__(self, run_dir: str | Path):
         self.dir = Path(run_dir)
-        self.manifest = read_manifest(self.dir)
+        self.manifest = read_manifest(self.dir, *PARSE_KEYS)
         self.spheres = pd.read_csv(self.dir / SPHERES).sort_values("id").reset_index(drop=True)
         self.bonds = pd.read_csv(self.dir / BOND_TABLE)
         self.breaks = bond_breaks(self.dir, self.manifest)

@@ -23,7 +23,7 @@ from pathlib import Path
 from ..config import RunConfig
 from ..errors import DataError, EngineError
 from ..postproc.crush import summarise
-from ..store import DECK, DONE, LOG, OUTPUTS, RESULT, SCREEN, SUMMARY_VERSION, RunDir
+from ..store import DECK, DONE, LOG, MANIFEST_KEYS, OUTPUTS, RESULT, SCREEN, SUMMARY_VERSION, RunDir
 from ..postproc.tables import TruncatedOutput
 from .engine import Engine, find_engine, mpiexec
 
@@ -173,7 +173,7 @@ def run_lammps(
     """
     run = RunDir(run_dir)
     run_dir = run.path
-    manifest = run.manifest()
+    manifest = run.manifest(*MANIFEST_KEYS)
     done = _stored_result(run)
     if done is not None:
         return done

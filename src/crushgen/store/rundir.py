@@ -50,6 +50,8 @@ LOAD_CELL = "F_bottom"
 SCHEMA = 2
 #: what a manifest crushgen rendered holds (a summary needs all of it)
 MANIFEST_KEYS = ("digest", "seed", "size_class", "config", "grain", "deck", "weak_strong_threshold")
+#: what parsing a run's outputs needs of its manifest (time step, platen speed, weak/strong threshold)
+PARSE_KEYS = ("deck", "weak_strong_threshold")
 
 #: how a result was summarised; an older one is re-summarised from the run's outputs by an explicit
 #: upgrade.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
@@ -173,6 +175,17 @@ class RunDir:
                     "run a deck crushgen did not write; render the grain again into a new folder", path
                 )
 
+    def accept_inputs(self) -> None:
+        """Record the run directory's current files as the ones to run.
+
+        For a deck edited on purpose (a benchmark's variant, a test provoking a LAMMPS error):
+        whatever is recorded here runs as it is, so the promise that only numbers reach LAMMPS
+        covers rendered decks only.
+        """
+        manifest = self.manifest()
+        write_json(self.path / MANIFEST, {**manifest, "schema": SCHEMA,
+                                          "files": {name: file_digest(self.path / name) for name in INPUTS}})
+
     def has_digests(self) -> bool:
         try:
             return isinstance(self.manifest().get("files"), dict)
@@ -260,6 +273,7 @@ class RunDir:
         DataError
             When the outputs no longer give a complete result.
         """
+        self.manifest(*MANIFEST_KEYS)
         old = self.stored_result()
         if old is None or old.get("summary_version", 1) == SUMMARY_VERSION:
             return self.result()

@@ -92,6 +92,7 @@ class Sweep:
         return spec
 
     def write_spec(self, spec: dict) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
         write_json(self.root / SPEC, spec)
 
     # -------------------------------------------------------------------- tables
@@ -119,9 +120,11 @@ class Sweep:
         return self._table(FAILURES, FAILURE_COLUMNS)
 
     def write_results(self, rows: list[dict]) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
         write_parquet(self.results_path, pd.DataFrame(rows))
 
     def write_failures(self, rows: list[dict]) -> None:
+        self.root.mkdir(parents=True, exist_ok=True)
         write_parquet(self.root / FAILURES, pd.DataFrame(rows))
 
     # ------------------------------------------------------------ run directories
