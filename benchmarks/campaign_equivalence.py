@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from crushgen.store import check_same_measure, summary_version
+from crushgen.store import check_same_measure, read_parquet, summary_version
 from crushgen.analysis.weibull import class_table
 
 TOLERANCE = 0.03
@@ -84,7 +84,7 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--name", default="campaign_equivalence")
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args(argv)
-    ref, fast = pd.read_parquet(a.reference), pd.read_parquet(a.fast)
+    ref, fast = read_parquet(a.reference), read_parquet(a.fast)
     rows = compare(ref, fast)
     report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows,
               "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},

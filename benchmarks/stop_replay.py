@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import LoadingConfig
-from crushgen.store import LOAD_CELL, RESULT, read_manifest
+from crushgen.store import LOAD_CELL, RunDir, read_manifest
 from crushgen.postproc.fragments import FragmentHistory
 
 
@@ -231,9 +231,9 @@ def weibull_summary(weibull: list[dict]) -> list[dict]:
 
 def engine_of(dirs: list[str]) -> str:
     for d in dirs:
-        result = Path(d) / RESULT
-        if result.exists():
-            return json.loads(result.read_text()).get("engine", {}).get("version", "unknown")
+        result = RunDir(d).stored_result()
+        if result is not None:
+            return result.get("engine", {}).get("version", "unknown")
     return "unknown"
 
 

@@ -11,6 +11,8 @@ import ast
 import sys
 from pathlib import Path
 
+import pytest
+
 import crushgen
 
 ROOT = Path(crushgen.__file__).parent
@@ -123,15 +125,7 @@ def test_the_checks_see_a_violation(tmp_path, monkeypatch):
     monkeypatch.setattr(sys.modules[__name__], "ROOT", pkg)
     rows = list(_imports())
     assert [r[3] for r in rows] == [("runs", "launch"), ("postproc", "crush")]
-    try:
+    with pytest.raises(AssertionError, match="postproc/bad.py:1 imports runs.launch"):
         test_no_import_runs_back_up()
-    except AssertionError as exc:
-        assert "postproc/bad.py:1 imports runs.launch" in str(exc)
-    else:
-        raise AssertionError("the floor check did not see postproc importing runs")
-    try:
+    with pytest.raises(AssertionError, match="takes _secret"):
         test_no_private_name_crosses_modules()
-    except AssertionError as exc:
-        assert "takes _secret" in str(exc)
-    else:
-        raise AssertionError("the private-name check did not see _secret")

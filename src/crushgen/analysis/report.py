@@ -1,10 +1,9 @@
 """Report of a finished (or partly finished) sweep: tables and figures next to the reference study.
 
-:func:`write_report` reads a sweep directory directly (``sweep.json``,
-``results.parquet``, ``failures.parquet`` and the run directories; it imports
-nothing from :mod:`crushgen.runs` or :mod:`crushgen.generator`, so a sweep
-copied from a cluster can be reported anywhere) and writes into one output
-directory only:
+:func:`write_report` reads a sweep directory through :class:`crushgen.store.Sweep`
+(``sweep.json``, ``results.parquet``, ``failures.parquet`` and the run directories, none
+of them written; no LAMMPS is needed, so a sweep copied from a cluster can be reported
+anywhere) and writes into one output directory only:
 
 * ``index.html`` and ``report.md``: the same content, rendered twice;
 * ``fig_*.png``: the figures (matplotlib, Agg canvas, no display);
@@ -25,7 +24,6 @@ class in the σ0-d fit is its sieve mid-size; strengths are shown in MPa.
 from __future__ import annotations
 
 import datetime as _dt
-import json
 import math
 import os
 from pathlib import Path
@@ -36,8 +34,7 @@ import pandas as pd
 from markupsafe import Markup, escape
 
 from .. import __version__
-from ..store import write_csv, write_text
-from ..store import PEAK_FORCE_MEANING, summary_version
+from ..store import PEAK_FORCE_MEANING, read_json, summary_version, write_csv, write_text
 from .modes import MODES
 from .report_figures import FIGURES, draw_figures
 from .sweep_stats import (DASH, FAILURES, RESULTS, SPEC, Eq23Summary, SizeEffectSummary, SweepData, diff_text,
@@ -367,7 +364,7 @@ def diagnosis_blocks(root: Path, out: Path) -> list[dict]:
     diag = root / "diagnosis"
     if not (diag / "gap.json").exists():
         return []
-    read = lambda name: json.loads((diag / name).read_text()) if (diag / name).exists() else None  # noqa: E731
+    read = lambda name: read_json(diag / name) if (diag / name).exists() else None  # noqa: E731
     gap, ex, co = read("gap.json"), read("explanation.json"), read("confirmation.json")
     items = [f"Where: {gap['verdict']} (against {gap['provenance']['real']})."]
     if ex:

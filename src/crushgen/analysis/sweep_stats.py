@@ -1,9 +1,8 @@
 """A sweep read from its directory, and the statistics its report sets against the reference study.
 
-Reads ``sweep.json``, ``results.parquet``, ``failures.parquet`` and the run directories directly
-(nothing from :mod:`crushgen.runs` or :mod:`crushgen.generator`, so a sweep copied from a cluster
-can be reported anywhere): Weibull fits per class, the size effect, failure modes, damage ratios
-and Eq. 23.
+Reads ``sweep.json``, ``results.parquet``, ``failures.parquet`` and the run directories through
+:class:`crushgen.store.Sweep`, writing nothing (a sweep copied from a cluster can be reported
+anywhere): Weibull fits per class, the size effect, failure modes, damage ratios and Eq. 23.
 """
 
 

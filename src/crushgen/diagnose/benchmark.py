@@ -11,7 +11,6 @@ done to the case lives under ``truth/`` and only :func:`score` reads it.
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,7 +20,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from ..runs.sweep import SweepSpec, read_results, run_sweep
-from ..store import write_csv, write_json, write_text
+from ..store import read_json, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain
@@ -107,7 +106,7 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
     """The diagnosis of one laboratory file: what a user would run, from the CSV alone."""
     real = from_csv(lab_csv)
     gap = gap_map(from_sweep(baseline_dir), real)
-    result = explain(gap, pd.read_parquet(signatures))
+    result = explain(gap, read_parquet(signatures))
     ranking = result.ranking
     if result.verdict == NULL:
         call = "null"
@@ -145,7 +144,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
     engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
     # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
-    old = json.loads((root / "benchmark.json").read_text()) if (root / "benchmark.json").exists() else {}
+    old = read_json(root / "benchmark.json") if (root / "benchmark.json").exists() else {}
     spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if old.get("plan") == asdict(plan) else 0.0)
     meta = {"plan": asdict(plan), "wall_time_s": spent, "crushes": crushes, "engine": engines}
     write_json(root / "benchmark.json", meta)
@@ -155,8 +154,8 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
 def score(root: str | Path) -> pd.DataFrame:
     """Join the diagnoses with the hidden labels: one row per case."""
     root = Path(root)
-    labels = json.loads((root / "truth" / "labels.json").read_text())
-    calls = json.loads((root / "diagnoses.json").read_text())
+    labels = read_json(root / "truth" / "labels.json")
+    calls = read_json(root / "diagnoses.json")
     rows = []
     for case in labels:
         d = calls[case["case"]]
@@ -202,8 +201,8 @@ def power_table(root: str | Path) -> pd.DataFrame:
     model's, what the test saw.  A case without an effect (null, outside) has no λ.
     """
     root = Path(root)
-    labels = json.loads((root / "truth" / "labels.json").read_text())
-    signatures = pd.read_parquet(root / "signatures" / SIGNATURES)
+    labels = read_json(root / "truth" / "labels.json")
+    signatures = read_parquet(root / "signatures" / SIGNATURES)
     baseline = from_sweep(root / "baseline")
     rows = []
     for case in labels:
@@ -266,7 +265,7 @@ def write_benchmark_report(root: str | Path) -> Path:
     """``root/benchmark.md``: figures of merit, confusion matrix, every case, cost and provenance."""
     root = Path(root)
     scored = score(root)
-    meta = json.loads((root / "benchmark.json").read_text())
+    meta = read_json(root / "benchmark.json")
     m = metrics(scored)
     plan = meta["plan"]
     conf = confusion(scored)

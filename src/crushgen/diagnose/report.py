@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
 import pandas as pd
 
-from ..store import write_text
+from ..store import read_json, write_text
 
 
 def markdown_table(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
@@ -41,7 +40,7 @@ def write_diagnosis(out: str | Path) -> Path:
     gap_json = out / "gap.json"
     if not gap_json.exists():
         raise FileNotFoundError(f"{out}: no gap.json; run `crushgen diagnose gap` (or explain) into it first")
-    g = json.loads(gap_json.read_text())
+    g = read_json(gap_json)
     table = pd.read_csv(out / "gap.csv", dtype={"size_class": str})
     parts += ["## Where the gap lies", "", _provenance(g), "",
               f"Verdict: **{g['verdict']}** ({g['correction']}; {g['n_boot']} bootstrap replicates, seed {g['seed']}).",
@@ -49,7 +48,7 @@ def write_diagnosis(out: str | Path) -> Path:
               markdown_table(table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]]), ""]
     ex = out / "explanation.json"
     if ex.exists():
-        e = json.loads(ex.read_text())
+        e = read_json(ex)
         parts += ["## Which effect explains it", "",
                   f"Fitted on classes {', '.join(e['fit_sizes'])}: statistics {', '.join('/'.join(k) for k in e['statistics'])}; "
                   f"signatures from {e['signature_grains']} grains per class with common random numbers "
@@ -68,7 +67,7 @@ def write_diagnosis(out: str | Path) -> Path:
         parts += ["![signatures](signatures.png)", "", markdown_table(pd.read_csv(out / "explanation.csv")), ""]
     co = out / "confirmation.json"
     if co.exists():
-        c = json.loads(co.read_text())
+        c = read_json(co)
         parts += ["## How far the gap shrinks (measured on a fresh campaign)", "",
                   f"{_effect_at(c)}; fresh campaign "
                   f"`{c['provenance']['confirm_campaign']}` (sweep seed {c['provenance']['confirm_spec']['seed']}). "

@@ -8,14 +8,13 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import asdict
 from pathlib import Path
 
 import pandas as pd
 
 from .. import __version__
-from ..store import Sweep, write_csv, write_json
+from ..store import Sweep, read_json, write_csv, write_json
 from .confirm import confirm
 from .data import StrengthData, from_sweep, load_data
 from .effects import get_effects
@@ -82,7 +81,7 @@ def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: in
     path = out / "explanation.json"
     if not path.exists():
         raise FileNotFoundError(f"{out}: no explanation.json; run `crushgen diagnose explain` into it first")
-    record = json.loads(path.read_text())
+    record = read_json(path)
     if record["chosen"] is None:
         raise ValueError(f"{path}: verdict {record['verdict']!r}; there is no effect to confirm")
     real = load_data(real_spec)
