@@ -240,7 +240,7 @@ def test_corrupt_manifest_is_a_clear_error(small_crush, tmp_path):
     copy = damaged_copy(run_dir, tmp_path / "corrupt")
     text = (copy / MANIFEST).read_text()
     (copy / MANIFEST).write_text(text[: len(text) // 2])
-    with pytest.raises(ValueError, match="corrupt manifest"):
+    with pytest.raises(ValueError, match="damaged manifest, not valid JSON"):
         summarise(copy)
 
 
@@ -266,7 +266,7 @@ def test_damaged_result_json_is_crushed_again_not_trusted(small_crush, tmp_path,
     copy = damaged_copy(run_dir, tmp_path / "halfresult")
     text = (copy / RESULT).read_text()
     (copy / RESULT).write_text(text[: len(text) // 2])
-    with pytest.warns(UserWarning, match="unreadable result"):
+    with pytest.warns(UserWarning, match="damaged result, not valid JSON.*running the crush again"):
         again = run_lammps(copy, engine)
     assert again["sigma"] == row["sigma"] and json.loads((copy / RESULT).read_text())["sigma"] == row["sigma"]
 

@@ -283,3 +283,13 @@ def test_a_table_without_its_key_columns_is_refused_naming_it(tmp_path):
     pd.DataFrame({"digest": ["a"], "sigma": [1.0]}).to_parquet(root / RESULTS)
     with pytest.raises(DataError, match=r"results.parquet: no column 'run_dir', 'size_class'"):
         Sweep(root).results()
+
+
+def test_the_deck_prints_the_store_s_end_of_run_sentinel(tmp_path):
+    """The template's last line and the store's DONE are one string: a finished run is recognised."""
+    from crushgen.store import DONE
+
+    cfg = load_config(overrides=['grain.size_class="6-9"', *TINY, "seed=3"])
+    deck = (render(cfg, tmp_path) / DECK).read_text()
+    last_print = [line for line in deck.splitlines() if line.startswith("print")][-1]
+    assert f'"{DONE} ' in last_print

@@ -215,7 +215,7 @@ def test_readers_never_write_and_an_explicit_upgrade_resummarises(finished_sweep
     assert not (root / LOCK).exists()
     # the explicit step: the command line, then the same through the library (nothing left to do)
     res = CliRunner().invoke(app, ["upgrade", str(root)])
-    assert res.exit_code == 0 and "4 row(s) re-summarised" in res.output, res.output
+    assert res.exit_code == 0 and "4 row(s) re-summarised" in res.output.replace("\n", ""), res.output
     assert upgrade_sweep(root) == 0
     assert from_sweep(root).summary_version == SUMMARY_VERSION
     # a published table without its runs stays as it is and cannot be upgraded
