@@ -293,3 +293,34 @@ def test_the_deck_prints_the_store_s_end_of_run_sentinel(tmp_path):
     deck = (render(cfg, tmp_path) / DECK).read_text()
     last_print = [line for line in deck.splitlines() if line.startswith("print")][-1]
     assert f'"{DONE} ' in last_print
+
+
+def test_a_result_of_another_configuration_is_not_this_run_s(small_crush, tmp_path):
+    run_dir = copy_run(small_crush, tmp_path)
+    row = json.loads((run_dir / RESULT).read_text())
+    row["digest"] = "0" * 16
+    (run_dir / RESULT).write_text(json.dumps(row))
+    with pytest.raises(DataError, match="damaged result: digest '0{16}' is not the run's"):
+        RunDir(run_dir).result()
+
+
+def test_a_moved_sweep_finds_its_own_run_directories_first(tmp_path):
+    elsewhere, root = tmp_path / "old" / "runs" / "crush-x", tmp_path / "moved"
+    elsewhere.mkdir(parents=True)
+    (root / "runs" / "crush-x").mkdir(parents=True)
+    assert Sweep(root).run_dir(str(elsewhere)).path == root / "runs" / "crush-x"
+    shutil.rmtree(root / "runs" / "crush-x")
+    assert Sweep(root).run_dir(str(elsewhere)).path == elsewhere  # as recorded, when it has no copy
+    assert Sweep(root).run_dir("/no/such/crush-y") is None
+
+
+@pytest.mark.lammps
+def test_a_lammps_failure_is_exit_code_3_with_the_log(tmp_path):
+    cfg = load_config(overrides=['grain.size_class="6-9"', *TINY, "seed=4"])
+    run_dir = render(cfg, tmp_path / "runs")
+    deck = (run_dir / DECK).read_text().replace("pair_style      granular", "pair_style      no_such_style")
+    (run_dir / DECK).write_text(deck)
+    RunDir(run_dir).accept_inputs()  # edited on purpose
+    res = CliRunner().invoke(app, ["run", str(run_dir)])
+    assert res.exit_code == 3 and "error: LAMMPS exited" in res.output and "no_such_style" in res.output, res.output
+    assert "last lines of the log" in res.output and "Traceback" not in res.output
