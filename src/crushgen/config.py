@@ -8,7 +8,7 @@ are refused.  Values are stored in SI units (m, Pa, kg, s); in TOML files and
 
 Defaults follow Qiu et al., Table 2 (see ``data/qiu2023.toml``); where the
 study is ambiguous the choice made here is documented next to the field and in
-the README.
+docs/model.md.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ and the breaking limits for pure tension, shear, bending and twist are
 
 LAMMPS breaks a bond when Fr/Fcr + |Fs|/Fcs + |Tb|/Tcb + |Tt|/Tct ≥ 1, an
 additive (more conservative) envelope than PFC's separate tensile and
-Mohr-Coulomb shear checks; see the README.
+Mohr-Coulomb shear checks; see docs/model.md.
 
 Unbonded contacts follow PFC's linear model with the same deformability
 method: kn = E* π r̄²/(r1 + r2) between spheres (r̄ the mean radius) and
