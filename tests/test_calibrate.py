@@ -77,3 +77,38 @@ def test_profile_round_trip(tmp_path):
     assert cfg.bonds.strength_scale == 23.5 and cfg.packing.spheres == 400 and cfg.seed == 3
     with pytest.raises(ConfigError, match="no such profile"):
         load_config(profile="nonexistent")
+
+
+def _strings(tree):
+    if isinstance(tree, dict):
+        for v in tree.values():
+            yield from _strings(v)
+    elif isinstance(tree, list):
+        for v in tree:
+            yield from _strings(v)
+    elif isinstance(tree, str):
+        yield tree
+
+
+def test_profiles_record_resolution_and_grains_and_no_machine_path(tmp_path):
+    """A written profile and every shipped one say at what resolution and on how many grains they were
+    fitted, and name no file of the machine they were made on."""
+    import tomllib
+
+    from crushgen.calibrate.fit import CalibrationResult
+    from crushgen.calibrate.profile import write_profile
+    from crushgen.config import PROFILE_DIR
+
+    result = CalibrationResult(
+        target="qiu2023", fit_classes=["9-12"], chi2=1.0, dof=1, grains=20, seed=1,
+        params={"strength_scale": {"value": 23.5, "sd_log": 0.05, "ci95": [21.3, 25.9], "key": "bonds.strength_scale"}},
+        base_overrides=["packing.spheres=400"], resolution={"mode": "count", "spheres": 400},
+    )
+    written = write_profile(result, {"version": "test", "origin": "pypi-wheel"}, tmp_path / "p.toml", "p")
+    for path in [written, *sorted(PROFILE_DIR.glob("*.toml"))]:
+        doc = tomllib.loads(path.read_text())
+        prov = doc["profile"]
+        assert prov["grains_per_class"] >= 8 and prov["resolution"]["mode"] in ("count", "radius"), path
+        assert "engine_path" not in prov, path
+        machine = [s for s in _strings(doc) if s.startswith(("/", "~")) or "site-packages" in s or "\\" in s]
+        assert not machine, (path, machine)

@@ -145,3 +145,18 @@ def test_bond_table_of_a_grain_fits_phi_and_t():
     t = g.bonds.types.set_index("type").loc[b.type]
     np.testing.assert_allclose(t.tensile_strength.to_numpy(), b.tensile_strength.to_numpy())
     assert np.abs(t.radius.to_numpy() / b.radius.to_numpy() - 1).max() < 0.25
+
+
+def test_porosity_is_reported_after_the_radius_shrink(grain):
+    """``porosity`` is the void fraction around the spheres LAMMPS gets; the packing's is apart."""
+    s = grain.summary()
+    solid = float((4.0 / 3.0 * np.pi * grain.radii**3).sum())
+    assert s["porosity"] == pytest.approx(1.0 - solid / grain.packing.volume, rel=1e-12)
+    assert s["packing_porosity"] == pytest.approx(grain.packing.porosity, rel=1e-12)
+    assert grain.radius_factor < 1.0  # the shrink happened, so the two differ
+    # shrinking every radius by f leaves (1 - packing porosity) f^3 of solid, less the dropped rattlers
+    assert 1.0 - s["porosity"] <= (1.0 - s["packing_porosity"]) * grain.radius_factor**3 * (1 + 1e-9)
+    assert s["porosity"] > s["packing_porosity"]
+    # the shrink opens every bonded contact: the gaps are positive and the mean is what the tables give
+    gaps = grain.bond_gaps()
+    assert gaps.min() > 0 and s["bond_gap_mean"] == pytest.approx(gaps.mean())

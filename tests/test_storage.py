@@ -324,3 +324,26 @@ def test_a_lammps_failure_is_exit_code_3_with_the_log(tmp_path):
     res = CliRunner().invoke(app, ["run", str(run_dir)])
     assert res.exit_code == 3 and "error: LAMMPS exited" in res.output and "no_such_style" in res.output, res.output
     assert "last lines of the log" in res.output and "Traceback" not in res.output
+
+
+def test_an_older_result_is_upgraded_to_the_porosity_after_the_shrink(small_crush, tmp_path):
+    """A run made before porosity meant the grain's after the shrink: the upgrade computes it from
+    the run's own sphere table and keeps the packing's value under packing_porosity."""
+    run_dir = copy_run(small_crush, tmp_path)
+    manifest = json.loads((run_dir / MANIFEST).read_text())
+    grain = manifest["grain"]
+    after, packed = grain["porosity"], grain.pop("packing_porosity")
+    grain["porosity"] = packed  # what an older crushgen wrote
+    (run_dir / MANIFEST).write_text(json.dumps(manifest))
+    RunDir(run_dir).accept_inputs()
+    row = json.loads((run_dir / RESULT).read_text())
+    row.update(summary_version=2, porosity=packed)
+    for key in ("packing_porosity", "bond_gap_mean"):
+        row.pop(key)
+    (run_dir / RESULT).write_text(json.dumps(row))
+    with pytest.raises(DataError, match="summary version 2"):
+        RunDir(run_dir).result()
+    new = RunDir(run_dir).upgrade(summarise)
+    assert new["summary_version"] == SUMMARY_VERSION
+    assert new["porosity"] == pytest.approx(after, rel=1e-7) and new["packing_porosity"] == packed
+    assert new["sigma"] == row["sigma"] and new["wall_time"] == row["wall_time"]

@@ -206,7 +206,7 @@ def test_readers_never_write_and_an_explicit_upgrade_resummarises(finished_sweep
     (root / LOCK).unlink(missing_ok=True)
     _as_summary_version_1(root)
     stale = read_parquet(root / RESULTS)
-    with pytest.raises(ValueError, match="summary version 1 .*moving.*version 2 .*support"):
+    with pytest.raises(ValueError, match=f"summary version 1 .*moving.*version {SUMMARY_VERSION} .*support"):
         check_same_measure(summary_version(stale), summary_version(finished_sweep[1]), "old", "new")
     files = {p: (p.stat().st_mtime_ns, p.read_bytes()) for p in root.rglob("*") if p.is_file()}
     assert from_sweep(root).summary_version == 1  # as stored

@@ -319,7 +319,7 @@ def calibrate(
     result = cal.fit(max_evals=max_evals)
     held_out = [c for c in full.classes if c not in fit_classes] if predict else []
     cal.predict(result, full, held_out)
-    path = write_profile(result, {"version": engine.version, "path": str(engine.path)}, save, save.stem)
+    path = write_profile(result, {"version": engine.version, "origin": engine.origin}, save, save.stem)
     write_text(out / "calibration.json", result.to_json())
     for name, p in result.params.items():
         console.print(f"{name} = {p['value']:.4g}  (95 % CI {p['ci95'][0]:.4g}-{p['ci95'][1]:.4g})")

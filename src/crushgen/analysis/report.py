@@ -235,9 +235,20 @@ def _damage_row(label: str, r: pd.Series) -> list[str]:
             fmt(r["porosity_table1_pct"], 3)]
 
 
-def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str) -> list[dict]:
+#: the summary version from which ``porosity`` is the grain's after the radius shrink (before: the packing's)
+POROSITY_AFTER_SHRINK = 3
+POROSITY_NOTE = ("The porosity is the void fraction of the polyhedron around the spheres LAMMPS is given, after the "
+                 "contact-free radius shrink (the packing's value before it is column packing_porosity), a property "
+                 "of the model and not the rock's porosity of Table 1: the two are shown side by side, not compared.")
+PACKING_POROSITY_NOTE = ("The packing porosity is the void fraction of the sphere aggregate, a property of the packing "
+                         "and not the rock's porosity of Table 1: the two are shown side by side, not compared.")
+
+
+def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str, version: int = 1) -> list[dict]:
+    after = version >= POROSITY_AFTER_SHRINK
     header = ["class (mm)", "n", "p (%)", "p_w (%)", "p_h (%)", "mean Ψ (finite)", "p̄_w / p̄_h", "Ψ per grain",
-              "packing porosity (%)", "coordination", f"{study} Table 1 porosity (%)"]
+              "porosity after the shrink (%)" if after else "packing porosity (%)", "coordination",
+              f"{study} Table 1 porosity (%)"]
     rows = [_damage_row(c, r) for c, r in damage.iterrows()]
     if eq23.fit is None:
         eq_text = f"No Eq. 23 fit: {eq23.note}."
@@ -255,8 +266,7 @@ def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str) -> list[d
              "p_w broken weak/total, p_h broken strong/total, Ψ = p_w/p_h (the study finds p ≈ 14 % for every size "
              "and Ψ rising with size). Ψ is infinite when no strong bond broke before the peak (p_h = 0 < p_w) and "
              "undefined when no bond broke; results.parquet stores both as NaN, and they are left out of the mean Ψ "
-             "and of the Eq. 23 fit. The packing porosity is the void fraction of the sphere aggregate, a property "
-             "of the packing and not the rock's porosity of Table 1: the two are shown side by side, not compared."),
+             "and of the Eq. 23 fit. " + (POROSITY_NOTE if after else PACKING_POROSITY_NOTE)),
         table("Damage ratios and packing per class", header, rows),
         para(eq_text),
         figure("psi_d", "Ψ at the peak against grain size (grains with a finite Ψ) and the class means."),
@@ -427,7 +437,7 @@ def write_report(sweep_dir: str | Path, out_dir: str | Path | None = None, study
         *class_blocks(stats, ref, study),
         *size_effect_blocks(summary, study),
         *mode_blocks(data, modes),
-        *damage_blocks(damage, eq23, study),
+        *damage_blocks(damage, eq23, study, summary_version(data.results)),
         *failure_blocks(data),
         *diagnosis_blocks(data.root, out),
     ]

@@ -84,6 +84,8 @@ class CalibrationResult:
     seed: int = 0
     base_overrides: list[str] = field(default_factory=list)
     predictions: list[dict[str, Any]] = field(default_factory=list)
+    #: the sphere resolution every campaign was crushed at (packing.resolution and its size)
+    resolution: dict[str, Any] = field(default_factory=dict)
 
     def values(self) -> dict[str, float]:
         return {k: v["value"] for k, v in self.params.items()}
@@ -129,6 +131,9 @@ class Calibration:
         self.weights: dict[tuple[str, str], float] | None = None
         base_cfg = load_config(config_file, self.base, profile=profile)  # refuses a bad base before anything runs
         self.start = {p: _get(base_cfg, PARAMETERS[p][0]) for p in params}
+        pk = base_cfg.packing
+        self.resolution = ({"mode": pk.resolution.value, "spheres": pk.spheres} if pk.resolution.value == "count"
+                           else {"mode": pk.resolution.value, "sphere_radius_m": pk.sphere_radius})
 
     # -- one candidate = one cached campaign ----------------------------------------
     def _overrides(self, values: dict[str, float]) -> list[str]:
@@ -277,6 +282,7 @@ class Calibration:
             grains=self.grains,
             seed=self.seed,
             base_overrides=self.base,
+            resolution=self.resolution,
         )
 
     def predict(self, result: CalibrationResult, target: Target, sizes: list[str]) -> list[dict[str, Any]]:

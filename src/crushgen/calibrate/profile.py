@@ -30,7 +30,9 @@ def profile_document(result: CalibrationResult, engine: dict[str, str], name: st
         "grains_per_class": result.grains,
         "campaign_seed": result.seed,
         "engine": engine.get("version", "?"),
-        "engine_path": engine.get("path", "?"),
+        # where the engine came from (pypi-wheel, PATH, option), never a path of the machine it ran on
+        "engine_origin": engine.get("origin", "?"),
+        "resolution": result.resolution,
         # which platen's force the strengths were read on (postproc.crush.PEAK_FORCE_MEANING)
         "summary_version": SUMMARY_VERSION,
         "chi2": result.chi2,

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import CrushConfig
+from ..postproc.structure import grain_porosity, initial_bond_gaps
 from .bonds import BondTable, build_bond_table, drop_bonds, find_bonds, largest_cluster
 from .flaws import cut_bonds
 from .geometry import Polyhedron, make_polyhedron
@@ -48,7 +49,19 @@ class Grain:
         """Platen gap at first contact: distance between the lowest and highest sphere surfaces."""
         return float((self.positions[:, 2] + self.radii).max() - (self.positions[:, 2] - self.radii).min())
 
+    @property
+    def porosity(self) -> float:
+        """Void fraction of the polyhedron after the radius shrink (see :mod:`crushgen.postproc.structure`)."""
+        return grain_porosity(self.radii, self.packing.volume)
+
+    def bond_gaps(self) -> np.ndarray:
+        """Initial surface gap of each bonded pair over r1 + r2."""
+        b = self.bonds.bonds
+        i, j = b["id1"].to_numpy() - 1, b["id2"].to_numpy() - 1
+        return initial_bond_gaps(b["length"].to_numpy(), self.radii[i], self.radii[j])
+
     def summary(self) -> dict:
+        gaps = self.bond_gaps()
         return {
             "sieve_size": self.polyhedron.sieve_size,
             "height": self.height,
@@ -57,7 +70,10 @@ class Grain:
             "bonds": self.n_bonds,
             "rattlers": self.rattlers,
             "coordination": self.coordination,
-            "porosity": self.packing.porosity,
+            "porosity": self.porosity,
+            "packing_porosity": self.packing.porosity,
+            "bond_gap_mean": float(gaps.mean()) if len(gaps) else 0.0,
+            "bond_gap_max": float(gaps.max()) if len(gaps) else 0.0,
             "mean_radius": float(self.radii.mean()),
             "packing_iterations": self.packing.iterations,
             "max_overlap": self.packing.max_overlap,

@@ -24,7 +24,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..store import BOND_TABLE, BREAKS, DONE, LOAD_CELL, PLATEN_TABLE, MANIFEST_KEYS, PARSE_KEYS, SUMMARY_VERSION, RunDir
+from ..store import (BOND_TABLE, BREAKS, DONE, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
+                     SUMMARY_VERSION, RunDir)
+from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
 def force_displacement(run_dir: str | Path) -> pd.DataFrame:
@@ -112,6 +114,19 @@ def _breaks_agree_with_table(
     return False
 
 
+def _structure(run_dir: Path, grain: dict, bonds: pd.DataFrame) -> dict:
+    """Porosity after the radius shrink and the bonded pairs' initial gaps, from the run's own tables
+    (so an older run directory, whose manifest holds only the packing's porosity, gives them too)."""
+    radii = pd.read_csv(run_dir / SPHERES).set_index("id")["radius"]
+    gaps = initial_bond_gaps(bonds["length"], radii.loc[bonds["id1"]].to_numpy(), radii.loc[bonds["id2"]].to_numpy())
+    return {
+        "porosity": grain_porosity(radii.to_numpy(), grain["polyhedron_volume"]),
+        # manifests before the shrink was accounted for call the packing's value "porosity"
+        "packing_porosity": grain.get("packing_porosity", grain["porosity"]),
+        "bond_gap_mean": float(gaps.mean()) if len(gaps) else 0.0,
+    }
+
+
 def summarise(run_dir: str | Path) -> dict:
     """The result row of one crush (a halted run yields what it has, with ``complete = False``).
 
@@ -155,7 +170,7 @@ def summarise(run_dir: str | Path) -> dict:
         "d_gap": gap0,
         "spheres": manifest["grain"]["spheres"],
         "bonds": manifest["grain"]["bonds"],
-        "porosity": manifest["grain"]["porosity"],
+        **_structure(run_dir, manifest["grain"], bonds),
         "coordination": manifest["grain"]["coordination"],
         "summary_version": SUMMARY_VERSION,
         "peak_force": float(peak[LOAD_CELL]),

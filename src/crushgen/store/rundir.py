@@ -54,10 +54,13 @@ MANIFEST_KEYS = ("digest", "seed", "size_class", "config", "grain", "deck", "wea
 PARSE_KEYS = ("deck", "weak_strong_threshold")
 
 #: how a result was summarised; an older one is re-summarised from the run's outputs by an explicit
-#: upgrade.  1: force on the moving platen; 2: force on the support (LOAD_CELL)
-SUMMARY_VERSION = 2
-PEAK_FORCE_MEANING = {1: "the peak force on the moving (top) platen",
-                      2: "the peak force on the support (fixed bottom platen)"}
+#: upgrade.  1: force on the moving platen; 2: force on the support (LOAD_CELL); 3: as 2, with
+#: ``porosity`` after the radius shrink (the packing's value is ``packing_porosity``) and the
+#: bonded pairs' initial gaps
+SUMMARY_VERSION = 3
+_TOP, _SUPPORT = "the peak force on the moving (top) platen", "the peak force on the support (fixed bottom platen)"
+#: the strength each summary version reads: versions that read the same force measure the same σ
+PEAK_FORCE_MEANING = {1: _TOP, 2: _SUPPORT, 3: _SUPPORT}
 #: numbers every current result holds (what the command line prints and a sweep's table needs)
 RESULT_NUMBERS = (
     "sigma", "sigma_nominal", "peak_force", "d_gap", "d_nominal", "travel_at_peak", "steps", "spheres", "bonds",

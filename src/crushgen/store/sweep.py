@@ -207,8 +207,9 @@ def summary_version(results: pd.DataFrame, where: str = "results") -> int:
 
 
 def check_same_measure(version_a: int | None, version_b: int | None, name_a: str, name_b: str) -> None:
-    """Refuse to compare two campaigns whose strengths were summarised differently."""
-    if version_a != version_b:
+    """Refuse to compare two campaigns whose strengths were read on different platens."""
+    if PEAK_FORCE_MEANING.get(version_a) != PEAK_FORCE_MEANING.get(version_b) or None in (
+            PEAK_FORCE_MEANING.get(version_a), PEAK_FORCE_MEANING.get(version_b)):
         raise DataError(
             f"{name_a} holds summary version {version_a} ({PEAK_FORCE_MEANING.get(version_a, '?')}) and {name_b} "
             f"version {version_b} ({PEAK_FORCE_MEANING.get(version_b, '?')}): not the same measure; re-summarise "
