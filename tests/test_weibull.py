@@ -13,6 +13,7 @@ from crushgen.analysis.weibull import (
     DroppedValues,
     class_table,
     eq23_fit,
+    strong_share,
     linear_fit,
     mle_fit,
     size_effect,
@@ -273,7 +274,7 @@ def test_eq23_fit_recovers_k1_k3_from_noisy_data():
     psi = rng.uniform(0.5, 6.0, 60)
     k1, k3 = 4.0, 12.0e6
     sigma = k3 * (1 + (k1 - 1) / (1 + psi)) * (1 + 0.02 * rng.standard_normal(psi.size))
-    fit = eq23_fit(sigma, psi)
+    fit = eq23_fit(sigma, strong_share(psi))
     assert fit.k1 == pytest.approx(k1, abs=3 * fit.k1_se)
     assert fit.k3 == pytest.approx(k3, abs=3 * fit.k3_se)
     assert fit.k1_se < 0.1 * k1
@@ -281,13 +282,26 @@ def test_eq23_fit_recovers_k1_k3_from_noisy_data():
     assert (fit.n, fit.n_dropped) == (60, 0)
 
 
-def test_eq23_fit_drops_non_finite_psi_with_a_count():
+def test_eq23_fit_keeps_grains_without_a_strong_break_and_drops_only_undefined_ones():
+    """Ψ = ∞ (only weak bonds broke) is x = 0 and stays in the fit; NaN (no bond broke) is dropped."""
     psi = np.array([0.5, 1.0, np.inf, 2.0, np.nan, 4.0])
     sigma = 10.0 * (1 + 2.0 / (1 + psi))
-    with pytest.warns(DroppedValues, match=r"dropped 2 of 6"):
-        fit = eq23_fit(sigma, psi)
-    assert (fit.n, fit.n_dropped) == (4, 2)
+    with pytest.warns(DroppedValues, match=r"dropped 1 of 6"):
+        fit = eq23_fit(np.where(np.isnan(psi), 10.0, sigma), strong_share(psi))
+    assert (fit.n, fit.n_dropped) == (5, 1)
     assert fit.k1 == pytest.approx(3.0) and fit.k3 == pytest.approx(10.0)
+
+
+def test_eq23_k1_standard_error_covers_the_truth():
+    """The delta-method se of k1 is honest: over 300 noisy data sets k1 falls within 1.96 se in ~95 %."""
+    rng = np.random.default_rng(4)
+    hits = 0
+    for _ in range(300):
+        x = rng.uniform(0.0, 0.6, 30)
+        sigma = 12.0 * (1 + 3.0 * x) + rng.normal(0, 1.5, x.size)
+        fit = eq23_fit(sigma, x)
+        hits += abs(fit.k1 - 4.0) <= 1.96 * fit.k1_se
+    assert 0.90 <= hits / 300 <= 0.99
 
 
 def test_eq23_fit_bad_input():
@@ -295,8 +309,10 @@ def test_eq23_fit_bad_input():
         eq23_fit([1.0, 2.0], [0.5, 1.0])
     with pytest.raises(ValueError, match=r"differ in length"):
         eq23_fit([1.0, 2.0, 3.0], [0.5, 1.0])
-    with pytest.raises(ValueError, match=r"cannot be negative"):
-        eq23_fit([1.0, 2.0, 3.0], [0.5, -1.0, 2.0])
+    with pytest.raises(ValueError, match=r"share between 0 and 1"):
+        eq23_fit([1.0, 2.0, 3.0], [0.5, -1.0, 0.2])
+    with pytest.raises(ValueError, match=r"two different x"):
+        eq23_fit([1.0, 2.0, 3.0], [0.5, 0.5, 0.5])
 
 
 # ------------------------------------------------------------------- class table
@@ -344,3 +360,24 @@ def test_class_table_is_reproducible_per_class():
 def test_class_table_missing_column():
     with pytest.raises(KeyError, match=r"no column\(s\) \['strength_pa'\]"):
         class_table(results_frame(), strength="strength_pa")
+
+
+def test_a_sweep_s_eq23_fit_keeps_grains_with_no_strong_bond_broken():
+    """Grains with p_h = 0 at the peak (Ψ = ∞) are in the fit; grains with no break are not."""
+    import pandas as pd
+
+    from crushgen.analysis.sweep_stats import fit_eq23
+
+    rng = np.random.default_rng(2)
+    n = 40
+    x = np.where(rng.random(n) < 0.3, 0.0, rng.uniform(0.1, 0.5, n))
+    p = rng.uniform(0.1, 0.2, n)
+    p[:3] = 0.0  # no bond broke before the peak: x undefined
+    sigma = (20.0 * (1 + 2.0 * x) + rng.normal(0, 0.5, n)) * 1e6
+    results = pd.DataFrame({"sigma": sigma, "p_peak": p, "p_h_peak": x * p,
+                            "size_class": np.repeat(["6-9", "9-12", "12-15", "15-18"], n // 4)})
+    summary = fit_eq23(results)
+    assert summary.n_points == n - 3 == summary.fit.n
+    assert (x[3:] == 0).sum() >= 5  # the p_h = 0 grains are part of the fit
+    assert summary.fit.k1 == pytest.approx(3.0, abs=3 * summary.fit.k1_se)
+    assert summary.means is not None and summary.means.n == 4

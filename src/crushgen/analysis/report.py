@@ -254,9 +254,14 @@ def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str, version: 
         eq_text = f"No Eq. 23 fit: {eq23.note}."
     else:
         f = eq23.fit
-        eq_text = (f"Eq. 23, σ = k3 (1 + (k1 − 1)/(1 + Ψ)), fitted to the {f.n} grains with a finite Ψ: "
-                   f"k1 = {fmt(f.k1)} ± {fmt(f.k1_se)}, k3 = {fmt(f.k3)} ± {fmt(f.k3_se)} MPa, R² = {fmt(f.r2, 3)} "
-                   "(the study reports R² = 0.98 and no k1, k3).")
+        eq_text = (f"Eq. 23, σ = k3 (1 + (k1 − 1)/(1 + Ψ)) = k3 (1 + (k1 − 1) x) with x = p_h/p, fitted to the {f.n} "
+                   "grains that broke a bond before the peak (those with Ψ = ∞, no strong bond broken, are x = 0 "
+                   f"and kept): k1 = {fmt(f.k1)} ± {fmt(f.k1_se)}, k3 = {fmt(f.k3)} ± {fmt(f.k3_se)} MPa, "
+                   f"R² = {fmt(f.r2, 3)}")
+        m = eq23.means
+        eq_text += (f"; on the {m.n} class means: k1 = {fmt(m.k1)}, k3 = {fmt(m.k3)} MPa, R² = {fmt(m.r2, 3)}"
+                    if m is not None else f"; no fit on the class means ({eq23.means_note})")
+        eq_text += " (the study reports R² = 0.98 and no k1, k3)."
         if f.k1 <= 1:
             eq_text += (" The fitted k1 ≤ 1 contradicts the model's premise k1 = a_h/a_w > 1 "
                         "(strong bonds carry more).")
@@ -266,11 +271,12 @@ def damage_blocks(damage: pd.DataFrame, eq23: Eq23Summary, study: str, version: 
              "p_w broken weak/total, p_h broken strong/total, Ψ = p_w/p_h (the study finds p ≈ 14 % for every size "
              "and Ψ rising with size). Ψ is infinite when no strong bond broke before the peak (p_h = 0 < p_w) and "
              "undefined when no bond broke; results.parquet stores both as NaN, and they are left out of the mean Ψ "
-             "and of the Eq. 23 fit. " + (POROSITY_NOTE if after else PACKING_POROSITY_NOTE)),
+             "(the Eq. 23 fit keeps the infinite ones, as x = p_h/p = 0). " + (POROSITY_NOTE if after else PACKING_POROSITY_NOTE)),
         table("Damage ratios and packing per class", header, rows),
         para(eq_text),
         figure("psi_d", "Ψ at the peak against grain size (grains with a finite Ψ) and the class means."),
-        figure("eq23", "Crushing strength against Ψ at the peak, with the Eq. 23 fit."),
+        figure("eq23", "Crushing strength against the strong bonds' share x = p_h/p of the breaks before the peak, "
+                       "with the Eq. 23 fit."),
     ]
 
 

@@ -15,7 +15,7 @@ from ..store import LOAD_CELL
 from ..postproc.canvas import new_figure, save_png
 from ..postproc.crush import force_displacement
 from .modes import MODES
-from .sweep_stats import (Eq23Summary, SizeEffectSummary, SweepData, fittable, fmt, fmt_ci, mid_size,
+from .sweep_stats import (Eq23Summary, SizeEffectSummary, SweepData, fittable, fmt, fmt_ci, mid_size, strong_shares,
                           order_classes, study_size_effect)
 from .weibull import MIN_STRENGTHS, MPA, survival_probability
 
@@ -202,25 +202,27 @@ def plot_psi_d(data: SweepData, damage: pd.DataFrame, path: Path) -> None:
 
 def plot_eq23(data: SweepData, eq23: Eq23Summary, path: Path) -> None:
     fig, (ax,) = new_figure()
-    res = data.results
-    finite = res[np.isfinite(res["psi_peak"].astype(float))]
-    for label, grains in _by_class(finite, data.classes):
-        ax.plot(grains["psi_peak"], grains["sigma"] / MPA, "o", color=_colour(label), label=f"{label} mm")
+    res = data.results.assign(x=strong_shares(data.results))
+    broke = res[np.isfinite(res["x"])]
+    for label, grains in _by_class(broke, data.classes):
+        ax.plot(grains["x"], grains["sigma"] / MPA, "o", color=_colour(label), alpha=0.6, label=f"{label} mm")
     if eq23.fit is not None:
         f = eq23.fit
-        # over the data only: the fitted hyperbola says nothing outside them
-        lo, hi = finite["psi_peak"].min(), finite["psi_peak"].max()
-        psi = np.linspace(max(0.0, lo - 0.05 * (hi - lo)), hi + 0.05 * (hi - lo), 200)
-        ax.plot(psi, f.k3 * (1 + (f.k1 - 1) / (1 + psi)), "k-",
-                label=f"Eq. 23: k1 = {f.k1:.2f}, k3 = {f.k3:.2f} MPa, R² = {f.r2:.3f}")
+        x = np.linspace(broke["x"].min(), broke["x"].max(), 50)  # over the data only
+        ax.plot(x, f.k3 * (1 + (f.k1 - 1) * x), "k-",
+                label=f"Eq. 23 (grains): k1 = {f.k1:.2f}, k3 = {f.k3:.2f} MPa, R² = {f.r2:.3f}")
+        means = broke.groupby("size_class")[["x", "sigma"]].mean()
+        ax.plot(means["x"], means["sigma"] / MPA, "ks", mfc="none", ms=8, label="class means")
+        if eq23.means is not None:
+            m, xm = eq23.means, np.linspace(means["x"].min(), means["x"].max(), 20)
+            ax.plot(xm, m.k3 * (1 + (m.k1 - 1) * xm), "k--", label=f"Eq. 23 (class means): R² = {m.r2:.3f}")
     else:
         _empty_note(ax, eq23.note)
-    ax.set_xlabel("Ψ = p_w / p_h at the peak (–)")
+    ax.set_xlabel("x = p_h / p = 1 / (1 + Ψ) at the peak (–)")
     ax.set_ylabel("crushing strength σ (MPa)")
-    ax.set_title("Strength against damage ratio (Eq. 23)")
-    if len(finite):
+    ax.set_title("Strength against the strong bonds' share of the breaks (Eq. 23)")
+    if len(broke):
         ax.legend(fontsize="small")
-    ax.grid(alpha=0.3)
     save_png(fig, path)
 
 

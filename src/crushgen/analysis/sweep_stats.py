@@ -259,21 +259,39 @@ class Eq23Summary:
     fit: object | None
     n_points: int
     note: str = ""
+    #: the same fit on the class means of σ and x (the study's R² = 0.98 was on few points)
+    means: object | None = None
+    means_note: str = ""
+
+
+def strong_shares(results: pd.DataFrame) -> pd.Series:
+    """x = p_h/p at the peak per grain (NaN where no bond broke before it; 0 where only weak ones did)."""
+    p, ph = results["p_peak"].astype(float), results["p_h_peak"].astype(float)
+    return (ph / p).where(p > 0)
+
+
+def _eq23(sigma: np.ndarray, x: np.ndarray, what: str):
+    if len(sigma) < 3:
+        return None, f"Eq. 23 needs at least 3 {what} with a bond broken before the peak, found {len(sigma)}"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return eq23_fit(sigma, x), ""
+    except ValueError as exc:
+        return None, f"Eq. 23 fit failed: {exc}"
 
 
 def fit_eq23(results: pd.DataFrame) -> Eq23Summary:
-    """Eq. 23 fit of σ (MPa) against Ψ at the peak, over the grains with a finite Ψ."""
-    keep = np.isfinite(results["psi_peak"].astype(float)) & np.isfinite(results["sigma"].astype(float))
-    sigma, psi = results.loc[keep, "sigma"].to_numpy(float) / MPA, results.loc[keep, "psi_peak"].to_numpy(float)
-    if keep.sum() < 3:
-        note = f"Eq. 23 needs at least 3 grains with a finite Ψ, found {int(keep.sum())}"
-        return Eq23Summary(None, int(keep.sum()), note)
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")  # covariance warnings: the standard errors are then inf, reported as such
-            return Eq23Summary(eq23_fit(sigma, psi), int(keep.sum()))
-    except (RuntimeError, ValueError) as exc:  # curve_fit may not converge on a handful of points
-        return Eq23Summary(None, int(keep.sum()), f"Eq. 23 fit failed: {exc}")
+    """Eq. 23 fit of σ (MPa) against x = p_h/p at the peak, over every grain that broke a bond before it
+    (Ψ = ∞ included as x = 0), and over the class means."""
+    x = strong_shares(results)
+    keep = np.isfinite(x) & np.isfinite(results["sigma"].astype(float))
+    sigma = results.loc[keep, "sigma"].to_numpy(float) / MPA
+    fit, note = _eq23(sigma, x[keep].to_numpy(float), "grains")
+    means = pd.DataFrame({"sigma": sigma, "x": x[keep].to_numpy(float),
+                          "size_class": results.loc[keep, "size_class"].to_numpy()}).groupby("size_class").mean()
+    mfit, mnote = _eq23(means["sigma"].to_numpy(), means["x"].to_numpy(), "classes")
+    return Eq23Summary(fit, int(keep.sum()), note, mfit, mnote)
 
 
 # ------------------------------------------------------------ number formatting
