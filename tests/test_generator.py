@@ -160,3 +160,18 @@ def test_porosity_is_reported_after_the_radius_shrink(grain):
     # the shrink opens every bonded contact: the gaps are positive and the mean is what the tables give
     gaps = grain.bond_gaps()
     assert gaps.min() > 0 and s["bond_gap_mean"] == pytest.approx(gaps.mean())
+
+
+def test_a_fixed_sphere_radius_gives_sphere_counts_in_proportion_to_d_cubed():
+    """packing.resolution = "radius": the micro-structure scale is the same in every class, so the
+    sphere count grows as d³ (within 10 %, the scatter of grain shapes), and the radius is kept."""
+    counts = {}
+    for size in ("9-12", "18-21"):
+        per_d3 = []
+        for seed in (1, 2):
+            g = build_grain(load_config(overrides=[f'grain.size_class="{size}"', 'packing.resolution="radius"',
+                                                   'packing.sphere_radius="0.9 mm"', f"seed={seed}"]))
+            per_d3.append(g.n_spheres / g.polyhedron.sieve_size**3)
+            assert g.radii.mean() / g.radius_factor == pytest.approx(0.9e-3, rel=0.05)
+        counts[size] = np.mean(per_d3)
+    assert counts["18-21"] == pytest.approx(counts["9-12"], rel=0.10)
