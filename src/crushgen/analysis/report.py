@@ -95,8 +95,9 @@ def _provenance_row(data: SweepData, label: str) -> list[str]:
     fails = data.failures[data.failures["size_class"] == label]
     found = sum(resolve_run_dir(data.root, r) is not None for r in res["run_dir"])
     index = _range(res["grain_index"]) if "grain_index" in res.columns else DASH
+    spheres = _range(res["spheres"]) if "spheres" in res.columns else DASH
     return [label, len(res), len(fails), _range(res["seed"]), index, f"{found} / {len(res)}",
-            fmt(res["d_gap"].mean() * 1e3), fmt(res["d_nominal"].mean() * 1e3)]
+            fmt(res["d_gap"].mean() * 1e3), fmt(res["d_nominal"].mean() * 1e3), spheres]
 
 
 def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
@@ -118,7 +119,7 @@ def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
         "(column `sigma`); σ with the nominal sieve size is column `sigma_nominal`.",
     ]
     header = ["class (mm)", "results rows", "failures", "grain seeds (min – max)", "grain index",
-              "run dirs found", "mean d gap (mm)", "mean d nominal (mm)"]
+              "run dirs found", "mean d gap (mm)", "mean d nominal (mm)", "spheres (min – max)"]
     rows = [_provenance_row(data, c) for c in data.classes]
     return [heading("Provenance"), bullets(items + data.notes),
             table("Where each class's numbers come from", header, rows)]
