@@ -133,9 +133,11 @@ def test_provenance_names_definition_engine_and_seeds(sweep, report):
     assert "8 finished (results.parquet), 0 failed" in md
     for label in SIZES:
         seeds = results.loc[results["size_class"] == label, "seed"]
-        row = next(r for r in table_rows(md, label) if len(r) == 8)
+        row = next(r for r in table_rows(md, label) if len(r) == 9)
         assert row[3] == f"{seeds.min()} – {seeds.max()}"
         assert row[5] == f"{GRAINS} / {GRAINS}"  # every run directory found
+        spheres = results.loc[results["size_class"] == label, "spheres"]
+        assert row[8] == (str(spheres.min()) if spheres.nunique() == 1 else f"{spheres.min()} – {spheres.max()}")
 
 
 @pytest.mark.lammps

@@ -42,3 +42,10 @@ class MissingData(DataError, FileNotFoundError):
 
     def __init__(self, message: str, path=None):
         DataError.__init__(self, message, path)
+
+
+class FrameOutOfRange(DataError, IndexError):
+    """A dump frame the dump does not have."""
+
+    def __init__(self, message: str, path=None):
+        DataError.__init__(self, message, path)

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import DataError
+from ..errors import FrameOutOfRange
 from ..store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, PARSE_KEYS, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
@@ -443,7 +443,7 @@ def check_frame(frame: int, n_frames: int, dump: Path) -> int:
     """``frame`` (negative counts from the end) if the dump has it, else a DataError giving the valid range."""
     if not -n_frames <= frame < n_frames:
         valid = f"0 to {n_frames - 1}, or -{n_frames} to -1 from the end" if n_frames else "none"
-        raise DataError(f"frame {frame}: out of range; {dump} has {n_frames} frame(s) (valid: {valid})", dump)
+        raise FrameOutOfRange(f"frame {frame}: out of range; {dump} has {n_frames} frame(s) (valid: {valid})", dump)
     return frame
 
 
