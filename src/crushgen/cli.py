@@ -22,7 +22,8 @@ app = Typer(
 
 SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
 SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
-PROFILE_HELP = "calibrated parameter profile: a shipped name (e.g. qiu2023-basalt) or a TOML path; --config and --set apply on top"
+PROFILE_HELP = (f"calibrated parameter profile: a shipped name ({', '.join(shipped_profiles()) or 'none shipped'}) "
+                "or a TOML path; --config and --set apply on top")
 LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
 PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS DEM, apt-get install liggghts); same as --set packing.packer=NAME"
 
