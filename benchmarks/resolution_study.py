@@ -1,0 +1,150 @@
+"""Resolution study: does a fixed micro-structure scale (the same sphere radius R in every class) give
+the study's size effect, and at what cost?
+
+For each radius R, one campaign (``packing.resolution = "radius"``) of the chosen classes, each grain
+the same across radii (campaign seed), with a calibrated profile; then per class σ0, m (MLE with
+intervals), the sphere count, and the size effect σ0 ∝ d^-α with its 95 % interval, next to the
+experiment's α = 0.47.  Campaigns are ordinary sweep directories under ``--out``: interrupted, the
+study resumes where it stopped, and a finer radius can be added later.
+
+    python benchmarks/resolution_study.py --estimate                       # counts and cost only
+    python benchmarks/resolution_study.py --radii 0.57,0.42 --grains 12    # run (resumable)
+
+``--estimate`` builds no grain: sphere counts follow from polyhedra of the same seeds and the
+packing's own estimate; the cost of one crush from ``--cost-ref`` (seconds of LAMMPS for a grain of
+2,500 spheres at d/R ≈ 34, the default resolution) scaled by N·(d/R): the spheres times the steps,
+since at a fixed radius the time step is fixed and the travel grows with d.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from crushgen.analysis.sweep_stats import class_statistics, fit_size_effects, load_sweep, study_values
+from crushgen.config import SIZE_CLASSES, load_config
+from crushgen.generator.geometry import make_polyhedron
+from crushgen.generator.grain import streams
+from crushgen.generator.packing import sphere_count_and_radius
+from crushgen.runs.sweep import SweepSpec, run_sweep
+from crushgen.store import write_json, write_text
+
+#: seconds of LAMMPS for one 2,500-sphere crush at the defaults (benchmarks/results/performance.md)
+COST_REF_S = 157.0
+#: d/R of that reference: N ≈ 0.064 (d/R)^3 for these shapes and solid fraction
+DR_REF = (2500 / 0.064) ** (1.0 / 3.0)
+
+
+def overrides(radius_mm: float) -> list[str]:
+    return ['packing.resolution="radius"', f'packing.sphere_radius="{radius_mm:g} mm"']
+
+
+def estimate(radii: list[float], sizes: list[str], seed: int, grains: int, profile: str | None,
+             cost_ref: float, workers: int) -> list[dict]:
+    """Sphere counts per class (from polyhedra of the campaign's own seeds) and the campaign's cost."""
+    rows = []
+    for r in radii:
+        spec = SweepSpec.with_profile(profile, sizes=sizes, grains=grains, seed=seed, overrides=overrides(r))
+        base = spec.base_tree()
+        for size in sizes:
+            counts, d = [], []
+            for i in range(min(grains, 6)):
+                cfg = load_config(None, [f'grain.size_class="{size}"', f"seed={spec.grain_seed(size, i)}",
+                                         *spec.overrides], base=base)
+                poly = make_polyhedron(cfg.grain, streams(cfg.seed)["geometry"])
+                counts.append(sphere_count_and_radius(cfg.packing, poly.volume)[0])
+                d.append(poly.sieve_size)
+            n, dr = float(np.mean(counts)), float(np.mean(d)) / (r * 1e-3)
+            per_crush = cost_ref * (n / 2500) * (dr / DR_REF)
+            rows.append({"radius_mm": r, "size_class": size, "spheres": round(n), "d_over_R": round(dr, 1),
+                         "crush_s": round(per_crush), "class_h": round(per_crush * grains / workers / 3600, 2)})
+    return rows
+
+
+def analyse(root: Path, n_boot: int, seed: int) -> dict:
+    data = load_sweep(root)
+    stats = class_statistics(data, n_boot, seed)
+    summary = fit_size_effects(stats, study_values("qiu2023"), n_boot, seed)
+    res = data.results
+    classes = {}
+    for size in data.classes:
+        sub = res[res["size_class"] == size]
+        row = stats.loc[size]
+        classes[size] = {
+            "n": int(row["n"]), "spheres_mean": float(sub["spheres"].mean()) if len(sub) else None,
+            "sigma0_mpa": float(row["sigma0_mle_mpa"]), "sigma0_ci": [float(row["sigma0_mle_lo_mpa"]),
+                                                                      float(row["sigma0_mle_hi_mpa"])],
+            "m": float(row["m_mle"]), "m_ci": [float(row["m_mle_lo"]), float(row["m_mle_hi"])],
+            "lammps_s": float(sub["wall_time"].sum()) if "wall_time" in sub else None,
+        }
+    ours = summary.ours
+    return {"classes": classes, "alpha": None if ours is None else float(ours.alpha),
+            "alpha_ci": list(summary.alpha_interval()), "engines": sorted(set(res.get("engine_version", []))),
+            "crushes": len(res)}
+
+
+def markdown(study: dict) -> str:
+    lines = ["# Resolution study: a fixed sphere radius in every class", "",
+             f"Command: `{study['command']}` (crushgen commit {study['commit']}, campaign seed {study['seed']}, "
+             f"profile {study['profile']}, {study['grains']} grains per class); the experiment's α is 0.47.", "",
+             "| R (mm) | class | grains | spheres (mean) | σ0 (MPa, 95 % CI) | m (95 % CI) | α (95 % CI) | LAMMPS time (h) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r, run in study["runs"].items():
+        a = run["alpha"]
+        alpha = "—" if a is None else f"{a:.2f} ({run['alpha_ci'][0]:.2f} – {run['alpha_ci'][1]:.2f})"
+        for i, (size, c) in enumerate(run["classes"].items()):
+            lines.append(f"| {r} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
+                         f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
+                         f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {(c['lammps_s'] or 0) / 3600:.2f} |")
+    if study.get("estimate"):
+        lines += ["", "## Estimated cost (no grain built)", "",
+                  "| R (mm) | class | spheres | d/R | one crush (s) | class on the workers (h) |", "|---|---|---|---|---|---|"]
+        lines += [f"| {e['radius_mm']} | {e['size_class']} | {e['spheres']} | {e['d_over_R']} | {e['crush_s']} | "
+                  f"{e['class_h']} |" for e in study["estimate"]]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--radii", default="0.57,0.42,0.3", help="sphere radii in mm, comma-separated")
+    ap.add_argument("--sizes", default="6-9,12-15,18-21")
+    ap.add_argument("--grains", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--profile", default="qiu2023-basalt-quick")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=Path("resolution-study"))
+    ap.add_argument("--n-boot", type=int, default=2000)
+    ap.add_argument("--estimate", action="store_true", help="sphere counts and cost only; nothing is crushed")
+    ap.add_argument("--cost-ref", type=float, default=COST_REF_S, help="s of LAMMPS per 2,500-sphere crush")
+    args = ap.parse_args()
+    radii = [float(r) for r in args.radii.split(",")]
+    sizes = [s.strip() for s in args.sizes.split(",")]
+    bad = [s for s in sizes if s not in SIZE_CLASSES]
+    if bad:
+        sys.exit(f"--sizes: unknown class {', '.join(bad)}; valid: {', '.join(SIZE_CLASSES)}")
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
+                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    study = {"command": " ".join(["python", "benchmarks/resolution_study.py", *sys.argv[1:]]), "commit": commit,
+             "seed": args.seed, "profile": args.profile, "grains": args.grains, "runs": {},
+             "estimate": estimate(radii, sizes, args.seed, args.grains, args.profile, args.cost_ref, args.workers)}
+    args.out.mkdir(parents=True, exist_ok=True)
+    if not args.estimate:
+        for r in radii:
+            spec = SweepSpec.with_profile(args.profile, sizes=sizes, grains=args.grains, seed=args.seed,
+                                          overrides=overrides(r))
+            t0 = time.monotonic()
+            run_sweep(args.out / f"R{r:g}mm", spec, workers=args.workers)
+            print(f"R = {r:g} mm: campaign done in {time.monotonic() - t0:.0f} s", flush=True)
+            study["runs"][f"{r:g}"] = analyse(args.out / f"R{r:g}mm", args.n_boot, args.seed)
+    write_json(args.out / "resolution.json", study)
+    write_text(args.out / "resolution.md", markdown(study))
+    print(markdown(study))
+
+
+if __name__ == "__main__":
+    main()
