@@ -143,13 +143,14 @@ def test_rows_of_another_definition_are_refused_even_by_an_older_sweep_json(tmp_
         run_sweep(root, SweepSpec.from_dict(json.loads((root / SPEC).read_text())), workers=1)
 
 
-def _fake_rows(root: Path, configs, runs_too: bool = True) -> None:
-    """A results table of ``configs`` with their run directories (as folders) in ``root/runs``."""
+def _fake_rows(root: Path, configs, runs_too: bool = True, recorded_in: Path | None = None) -> None:
+    """A results table of ``configs`` with their run directories (as folders) in ``root/runs``; the rows
+    record them in ``recorded_in`` (default: the same ``root/runs``)."""
     rows = []
     for cfg in configs:
-        run = root / "runs" / run_dir_name(cfg)
+        run = (recorded_in or root / "runs") / run_dir_name(cfg)
         if runs_too:
-            run.mkdir(parents=True, exist_ok=True)
+            (root / "runs" / run_dir_name(cfg)).mkdir(parents=True, exist_ok=True)
         rows.append({"digest": cfg.digest(), "run_dir": str(run), "size_class": cfg.grain.size_class.value,
                      "summary_version": SUMMARY_VERSION, "sigma": 2e7, "grain_index": 0})
     Sweep(root).write_results(rows)
@@ -169,9 +170,15 @@ def test_a_foreign_results_table_is_refused(tmp_path):
     # the same grains, but their run directories are another sweep's: refused too
     shutil.rmtree(root)
     Sweep(root).write_spec(asdict(spec))
-    _fake_rows(root, [cfg for _, _, cfg in spec.configs()], runs_too=False)
+    _fake_rows(root, [cfg for _, _, cfg in spec.configs()], runs_too=False, recorded_in=tmp_path / "other" / "runs")
     with pytest.raises(DataError, match="3 row.*not in .*runs"):
         run_sweep(root, spec, workers=1)
+    # this sweep's own rows whose run directories were deleted to save space: their results stand
+    shutil.rmtree(root)
+    Sweep(root).write_spec(asdict(spec))
+    _fake_rows(root, [cfg for _, _, cfg in spec.configs()], runs_too=False)
+    table = run_sweep(root, spec, workers=1)  # nothing left to crush
+    assert len(table) == 3 and (table["sigma"] == 2e7).all()
     # and a grain twice
     shutil.rmtree(root)
     Sweep(root).write_spec(asdict(spec))
