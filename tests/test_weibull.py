@@ -381,3 +381,36 @@ def test_a_sweep_s_eq23_fit_keeps_grains_with_no_strong_bond_broken():
     assert (x[3:] == 0).sum() >= 5  # the p_h = 0 grains are part of the fit
     assert summary.fit.k1 == pytest.approx(3.0, abs=3 * summary.fit.k1_se)
     assert summary.means is not None and summary.means.n == 4
+
+
+@pytest.mark.parametrize("n", [8, 20, 35])
+def test_pivotal_intervals_cover_and_the_bias_correction_removes_the_bias(n):
+    """At the laboratory's sample sizes the pivotal intervals of m and σ0 hold the truth in ~95 % of
+    samples, and m̂ / E[m̂/m] is unbiased; the MLE m itself is biased upward (+23 % at n = 8)."""
+    from crushgen.analysis.weibull import m_bias_factor, mle_rows, pivotal_intervals
+
+    rng = np.random.default_rng(100 + n)  # other draws than the pivots' own
+    m_true, s0_true = 2.9, 33.7
+    x = s0_true * rng.weibull(m_true, size=(1500, n))
+    m_hat, s0_hat = mle_rows(x)
+    cover_m = cover_s = 0
+    for mh, sh in zip(m_hat, s0_hat):
+        (m_lo, m_hi), (s_lo, s_hi) = pivotal_intervals(mh, sh, n)
+        cover_m += m_lo <= m_true <= m_hi
+        cover_s += s_lo <= s0_true <= s_hi
+    assert 0.93 <= cover_m / len(m_hat) <= 0.97
+    assert 0.93 <= cover_s / len(m_hat) <= 0.97
+    factor = m_bias_factor(n)
+    assert np.mean(m_hat) / m_true == pytest.approx(factor, rel=0.03)
+    assert np.mean(m_hat / factor) == pytest.approx(m_true, rel=0.03)
+    if n == 8:
+        assert factor == pytest.approx(1.23, abs=0.02)
+
+
+def test_mle_fit_offers_pivotal_intervals():
+    x = stats.weibull_min.rvs(3.0, scale=30.0, size=8, random_state=5)
+    fit = mle_fit(x, interval="pivotal")
+    assert fit.m_ci[0] < fit.m < fit.m_ci[1] and fit.sigma0_ci[0] < fit.sigma0 < fit.sigma0_ci[1]
+    assert fit.m_unbiased == pytest.approx(fit.m / 1.226, rel=0.02)
+    with pytest.raises(ValueError, match="valid: percentile, pivotal"):
+        mle_fit(x, interval="bca")

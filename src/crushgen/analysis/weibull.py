@@ -28,6 +28,8 @@ The maximum-likelihood fit (:func:`mle_fit`) uses no plotting position at all.
 
 from __future__ import annotations
 
+import functools
+import math
 import warnings
 import zlib
 from dataclasses import dataclass
@@ -69,7 +71,7 @@ class WeibullFit:
         Number of points the fit used (``n - 1`` for the ``"rank"`` estimator,
         whose ``Ps = 1`` point is dropped).
     m_ci, sigma0_ci : tuple of float or None
-        Bootstrap percentile confidence intervals (MLE only).
+        Confidence intervals (MLE only): bootstrap percentiles or exact pivotal ones.
     ci : float or None
         Confidence level of the intervals.
     """
@@ -83,6 +85,8 @@ class WeibullFit:
     m_ci: tuple[float, float] | None = None
     sigma0_ci: tuple[float, float] | None = None
     ci: float | None = None
+    #: the MLE's m divided by its small-sample bias E[m̂/m] (MLE only)
+    m_unbiased: float | None = None
 
 
 # --------------------------------------------------------------------------- input
@@ -292,7 +296,45 @@ def _bootstrap(x: np.ndarray, n_boot: int, ci: float, seed) -> tuple[tuple, tupl
     return _percentile_ci(m, ci), _percentile_ci(s0, ci)
 
 
-def mle_fit(strengths, n_boot: int = 2000, ci: float = 0.95, seed=0) -> WeibullFit:
+#: replicates of the pivots' distributions (per sample size, computed once): their quantiles are then
+#: good to about 1 % at the 2.5 % tails
+PIVOT_REPLICATES = 40_000
+
+
+@functools.lru_cache(maxsize=64)
+def weibull_pivots(n: int, replicates: int = PIVOT_REPLICATES) -> tuple[np.ndarray, np.ndarray]:
+    """Draws of the MLE's two pivots for samples of ``n`` Weibull strengths.
+
+    ``m̂/m`` and ``m̂ ln(σ̂0/σ0)`` have distributions that depend on ``n`` only, not on the true
+    ``m`` and ``σ0`` (Thoman, Bain and Antle, 1969): drawn once from the standard law, they give
+    exact intervals and the bias of m̂ at any sample size.  Sorted; a fixed seed per ``n``.
+    """
+    if n < 3:
+        raise ValueError(f"the Weibull pivots need at least 3 strengths, got {n}")
+    rng = np.random.default_rng(np.random.SeedSequence([0x57E1B, n]))
+    x = rng.weibull(1.0, size=(replicates, n))
+    m, s0 = mle_rows(x)
+    keep = np.isfinite(m)
+    return np.sort(m[keep]), np.sort(m[keep] * np.log(s0[keep]))
+
+
+def m_bias_factor(n: int) -> float:
+    """E[m̂/m] for ``n`` strengths: the MLE's upward bias (about 1.23 at n = 8, 1.04 at n = 35)."""
+    return float(weibull_pivots(n)[0].mean())
+
+
+def pivotal_intervals(m_hat: float, sigma0_hat: float, n: int, ci: float = 0.95) -> tuple[tuple, tuple]:
+    """Exact confidence intervals of ``m`` and ``σ0`` from the MLE pivots (see :func:`weibull_pivots`)."""
+    ratio, w = weibull_pivots(n)
+    q = [0.5 * (1.0 - ci), 0.5 * (1.0 + ci)]
+    r_lo, r_hi = np.quantile(ratio, q)
+    w_lo, w_hi = np.quantile(w, q)
+    m_ci = (m_hat / r_hi, m_hat / r_lo)
+    s0_ci = (sigma0_hat * math.exp(-w_hi / m_hat), sigma0_hat * math.exp(-w_lo / m_hat))
+    return (float(m_ci[0]), float(m_ci[1])), (float(s0_ci[0]), float(s0_ci[1]))
+
+
+def mle_fit(strengths, n_boot: int = 2000, ci: float = 0.95, seed=0, interval: str = "percentile") -> WeibullFit:
     """Maximum-likelihood Weibull fit with bootstrap percentile confidence intervals.
 
     The point estimate is ``scipy.stats.weibull_min.fit(x, floc=0)``; the
@@ -309,24 +351,36 @@ def mle_fit(strengths, n_boot: int = 2000, ci: float = 0.95, seed=0) -> WeibullF
         Confidence level of the intervals, in (0, 1).
     seed : int, numpy SeedSequence or Generator
         Seed of the resampling, for reproducible intervals.
+    interval : {"percentile", "pivotal"}
+        ``"percentile"``: nonparametric bootstrap percentiles (they misstate m's interval at small
+        n); ``"pivotal"``: the exact intervals of :func:`pivotal_intervals` (``n_boot`` unused).
 
     Returns
     -------
     WeibullFit
-        With ``m_ci``, ``sigma0_ci`` when ``n_boot > 0``.
+        With ``m_ci``, ``sigma0_ci`` when ``n_boot > 0`` (or ``interval="pivotal"``), and
+        ``m_unbiased`` = m̂ / E[m̂/m].
     """
     x = _validate(strengths)
     _require_spread(x)
     if not 0.0 < ci < 1.0:
         raise ValueError(f"ci must lie in (0, 1), got {ci}")
+    if interval not in INTERVALS:
+        raise ValueError(f"interval {interval!r}: valid: {', '.join(INTERVALS)}")
     m, _, s0 = stats.weibull_min.fit(x, floc=0)
     m_ci = s0_ci = None
-    if n_boot > 0:
+    if interval == "pivotal":
+        m_ci, s0_ci = pivotal_intervals(float(m), float(s0), x.size, ci)
+    elif n_boot > 0:
         m_ci, s0_ci = _bootstrap(x, int(n_boot), ci, seed)
     return WeibullFit(
         m=float(m), sigma0=float(s0), r2=np.nan, n=x.size, method="mle", n_fit=x.size,
-        m_ci=m_ci, sigma0_ci=s0_ci, ci=ci if m_ci else None,
+        m_ci=m_ci, sigma0_ci=s0_ci, ci=ci if m_ci else None, m_unbiased=float(m) / m_bias_factor(x.size),
     )
+
+
+#: interval methods of :func:`mle_fit`
+INTERVALS = ("percentile", "pivotal")
 
 
 # -------------------------------------------------------------------- size effect
