@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import json
 from pathlib import Path
 
@@ -67,10 +69,12 @@ def test_size_exponent_of_a_power_law_is_recovered():
 
 def test_csv_forms_and_their_errors(tmp_path):
     grains = tmp_path / "lab.csv"
-    grains.write_text("size_class,peak_force_n,d_mm,mode\n6-9,1500,7.5,I\n6-9,1800,7.9,\n9-12,2500,10.1,III\n")
+    grains.write_text("size_class,peak_force_n,d_mm,mode\n6-9,1500,7.5,I\n6-9,1800,7.9,\n6-9,1700,7.7,II\n"
+                      "9-12,2500,10.1,III\n9-12,2700,10.4,\n9-12,2200,9.8,I\n")
     data = from_csv(grains)
     assert data.grains["sigma"].iloc[0] == pytest.approx(1500 / 7.5e-3**2)
     assert data.has_modes and data.classes == ["6-9", "9-12"]
+    assert "travel_at_peak" not in data.grains  # an optional column the lab lacks is left out, not imputed
     summary = tmp_path / "summary.csv"
     summary.write_text("size_class,sigma0_mpa,m,n\n6-9,36.9,3.09,35\n")
     assert from_csv(summary).summary["sigma0"].iloc[0] == pytest.approx(36.9e6)
@@ -80,8 +84,30 @@ def test_csv_forms_and_their_errors(tmp_path):
         from_csv(bad)
     wrong = tmp_path / "wrong.csv"
     wrong.write_text("size_class,sigma_mpa\n5-8,30\n")
-    with pytest.raises(ValueError, match="unknown size_class '5-8'; valid: 6-9"):
+    with pytest.raises(ValueError, match="line 2: unknown size_class '5-8'; valid: 6-9"):
         from_csv(wrong)
+
+
+def test_lab_csv_with_travel_at_peak_and_its_refusals(tmp_path):
+    """The optional travel column is read in mm; bad rows and too-small classes are refused by line or class."""
+    head = "size_class,sigma_mpa,travel_at_peak_mm,mode\n"
+    good = tmp_path / "lab.csv"
+    good.write_text(head + "6-9,30,0.41,I\n6-9,35,,II\n6-9,28,0.52,\n")
+    data = from_csv(good)
+    assert data.grains["travel_at_peak"].iloc[0] == pytest.approx(0.41e-3)
+    assert np.isnan(data.grains["travel_at_peak"].iloc[1])  # left empty: missing, not imputed
+    for row, message in (("6-9,31,-0.2,I", "line 5: travel_at_peak_mm '-0.2'"),
+                         ("6-9,31,x,I", "line 5: travel_at_peak_mm 'x'"),
+                         ("6-9,31,0.3,IV", "line 5: mode 'IV'; valid: I, II, III"),
+                         ("6-9,-31,0.3,I", "line 5: the strength is not a finite number > 0")):
+        bad = tmp_path / "bad.csv"
+        bad.write_text(head + "6-9,30,0.41,I\n6-9,35,,II\n6-9,28,0.52,\n" + row + "\n")
+        with pytest.raises(ValueError, match=re.escape(message)):
+            from_csv(bad)
+    few = tmp_path / "few.csv"
+    few.write_text(head + "6-9,30,0.4,I\n6-9,35,0.5,I\n6-9,28,0.5,\n9-12,25,0.6,\n9-12,26,0.7,\n")
+    with pytest.raises(ValueError, match="class 9-12 has 2 grain.*at least 3"):
+        from_csv(few)
 
 
 def test_every_effect_changes_the_configuration_and_its_digest():
