@@ -193,3 +193,18 @@ def test_an_engine_given_as_a_relative_path_keeps_it(tmp_path, monkeypatch):
     assert_error_line(result, text, 3, str(fake))
     if shutil.which("lmp") is None:  # a bare name is looked up on PATH, else taken from here
         assert candidates("fake.sh")[0].path == fake
+
+
+def test_inspect_on_a_foreign_dump_without_radius_names_the_missing_column(tmp_path):
+    """LAMMPS's default `dump atom` (id type xs ys zs) has no radius: the CLI says so, not just the header."""
+    dump = tmp_path / "atomDump"
+    dump.write_text("ITEM: TIMESTEP\n0\nITEM: NUMBER OF ATOMS\n2\nITEM: BOX BOUNDS pp pp pp\n0 1\n0 1\n0 1\n"
+                    "ITEM: ATOMS id type xs ys zs\n1 1 0.1 0.1 0.1\n2 1 0.5 0.5 0.5\n")
+    for extra in ([], ["--json"]):
+        result, text = invoke("inspect", dump, *extra)
+        assert_error_line(result, text, 2, "missing required column(s): radius (or diameter)", "id type xs ys zs")
+    ok = tmp_path / "good.dump"
+    ok.write_text(dump.read_text().replace("id type xs ys zs", "id type xs ys zs radius")
+                  .replace("0.1 0.1 0.1", "0.1 0.1 0.1 0.01").replace("0.5 0.5 0.5", "0.5 0.5 0.5 0.01"))
+    result, text = invoke("inspect", ok, "--json")
+    assert result.exit_code == 0 and '"coordinates": "scaled"' in text, text

@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..errors import FrameOutOfRange
+from ..errors import DataError, FrameOutOfRange
 from ..store import ATOM_DUMP, BOND_DUMP, BOND_TABLE, DATA, LOAD_CELL, MANIFEST, SPHERES, PARSE_KEYS, read_manifest
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_summary, fragment_table, fragments_at
@@ -171,7 +171,7 @@ def coordinate_convention(columns, source: str = "dump") -> str:
     if "radius" not in columns and "diameter" not in columns:
         missing.append("radius (or diameter)")
     if missing:
-        raise ValueError(
+        raise DataError(
             f"{source}: missing required column(s): {'; '.join(missing)}. Columns present: {' '.join(columns)}"
         )
     return found
@@ -501,6 +501,8 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
     target = Path(run_dir)
     if not _is_run_dir(target):
         info = {"source": str(target), **_dump_info(_dump_path(target))}
+        if info["columns"]:
+            info["coordinates"] = coordinate_convention(info["columns"], str(target))  # id, positions, radius
         if frame is not None:
             frames = scan_dump(target)
             chosen = frames[check_frame(frame, len(frames), target)]
