@@ -112,3 +112,19 @@ def test_profiles_record_resolution_and_grains_and_no_machine_path(tmp_path):
         assert "engine_path" not in prov, path
         machine = [s for s in _strings(doc) if s.startswith(("/", "~")) or "site-packages" in s or "\\" in s]
         assert not machine, (path, machine)
+
+
+def test_a_laboratory_csv_pins_the_travel_the_same_way_the_diagnosis_reads_it(tmp_path):
+    """One reader of laboratory files: travel_at_peak_mm reaches the calibration target in m."""
+    from crushgen.calibrate.targets import from_csv as target_from_csv
+    from crushgen.diagnose.data import from_csv as data_from_csv
+
+    lab = tmp_path / "lab.csv"
+    lab.write_text("size_class,sigma_mpa,travel_at_peak_mm\n9-12,30,0.40\n9-12,35,0.50\n9-12,28,0.45\n9-12,40,\n")
+    target = target_from_csv(str(lab))
+    assert target.classes["9-12"].travel == pytest.approx(0.45e-3, rel=0.05)
+    assert target.classes["9-12"].n_travel == 3 and target.classes["9-12"].n == 4
+    assert data_from_csv(lab).grains["travel_at_peak"].dropna().tolist() == pytest.approx([0.40e-3, 0.50e-3, 0.45e-3])
+    lab.write_text("size_class,sigma_mpa,travel_at_peak_mm\n9-12,30,0\n9-12,35,0.5\n9-12,28,0.45\n")
+    with pytest.raises(ValueError, match="line 2: travel_at_peak_mm '0"):
+        target_from_csv(str(lab))

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..analysis.lab import read_grains_csv
 from ..config import SIZE_CLASSES
 from ..studies import STUDIES, weibull_rows
 
@@ -36,6 +37,7 @@ class ClassStats:
     m: float
     travel: float | None = None  # mean platen travel at the peak, m
     travel_sd: float | None = None
+    n_travel: int | None = None  # grains with a recorded travel (default: n)
 
     def se_ln_sigma0(self) -> float:
         return math.sqrt(VAR_LN_SCALE / self.n) / self.m
@@ -46,7 +48,7 @@ class ClassStats:
     def se_ln_travel(self) -> float | None:
         if self.travel is None or self.travel_sd is None or self.travel <= 0:
             return None
-        return self.travel_sd / self.travel / math.sqrt(self.n)
+        return self.travel_sd / self.travel / math.sqrt(self.n_travel or self.n)
 
 
 @dataclass
@@ -70,9 +72,11 @@ def class_stats(strengths: np.ndarray, travel: np.ndarray | None = None) -> Clas
 
     fit = mle_fit(np.asarray(strengths, float), n_boot=0)
     t_mean = t_sd = None
-    if travel is not None and len(travel) > 1:
-        t_mean, t_sd = float(np.mean(travel)), float(np.std(travel, ddof=1))
-    return ClassStats(n=len(strengths), sigma0=float(fit.sigma0), m=float(fit.m), travel=t_mean, travel_sd=t_sd)
+    measured = None if travel is None else np.asarray(travel, float)[np.isfinite(np.asarray(travel, float))]
+    if measured is not None and len(measured) > 1:  # grains without a recorded travel are left out
+        t_mean, t_sd = float(np.mean(measured)), float(np.std(measured, ddof=1))
+    return ClassStats(n=len(strengths), sigma0=float(fit.sigma0), m=float(fit.m), travel=t_mean, travel_sd=t_sd,
+                      n_travel=None if t_mean is None else len(measured))
 
 
 def from_results(table: pd.DataFrame, name: str = "synthetic", strength: str = "sigma") -> Target:
@@ -95,13 +99,9 @@ def from_study(name: str, source: str = "experiment") -> Target:
 
 
 def from_csv(path: str) -> Target:
-    """Per-grain laboratory results: columns size_class and sigma (Pa) or sigma_mpa (optional travel_at_peak, m)."""
-    df = pd.read_csv(path, dtype={"size_class": str})
-    if "sigma" not in df and "sigma_mpa" in df:
-        df["sigma"] = df["sigma_mpa"] * 1e6
-    missing = {"size_class", "sigma"} - set(df.columns)
-    if missing:
-        raise ValueError(f"{path}: missing column(s) {', '.join(sorted(missing))}; present: {', '.join(df.columns)}")
+    """Per-grain laboratory results (see :mod:`crushgen.analysis.lab` for the columns; the travel at the
+    peak, when given, pins the stiffness)."""
+    df = read_grains_csv(path)
     if "travel_at_peak" not in df:
         df["travel_at_peak"] = np.nan
     target = from_results(df, name=str(path))

@@ -22,14 +22,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..analysis.lab import MPA, grains_from_frame, read_grains_csv
 from ..config import SIZE_CLASSES
 from ..errors import DataError, MissingData
 from ..store import RESULTS, Sweep, summary_version
 from ..studies import STUDIES, weibull_rows
 
-MPA = 1e6
-MODES = ("I", "II", "III")
-GRAIN_STRENGTH_COLUMNS = ("sigma_mpa", "sigma", "peak_force_n + d_mm")
 SUMMARY_COLUMNS = ("size_class", "sigma0_mpa", "m", "n")
 
 
@@ -82,62 +80,6 @@ class StrengthData:
         return draws, None
 
 
-def _grains_from_frame(df: pd.DataFrame, where: str) -> pd.DataFrame:
-    if "size_class" not in df:
-        raise DataError(f"{where}: no column 'size_class'; present: {', '.join(map(str, df.columns))}")
-    number = lambda col: pd.to_numeric(df[col], errors="coerce").astype(float)  # noqa: E731 - text is NaN, refused below
-    if "sigma" in df:
-        sigma = number("sigma")
-    elif "sigma_mpa" in df:
-        sigma = number("sigma_mpa") * MPA
-    elif {"peak_force_n", "d_mm"} <= set(df.columns):
-        sigma = number("peak_force_n") / (number("d_mm") * 1e-3) ** 2
-    else:
-        raise DataError(
-            f"{where}: no strength column; give one of {', '.join(GRAIN_STRENGTH_COLUMNS)} "
-            f"(present: {', '.join(map(str, df.columns))})"
-        )
-    out = pd.DataFrame({"size_class": df["size_class"].astype(str), "sigma": sigma})
-    bad = ~out["size_class"].isin(SIZE_CLASSES)
-    if bad.any():
-        raise DataError(f"{where}: {_row(bad)}: unknown size_class {out.loc[bad, 'size_class'].iloc[0]!r}; "
-                        f"valid: {', '.join(SIZE_CLASSES)}")
-    bad = ~(np.isfinite(out["sigma"]) & (out["sigma"] > 0))
-    if bad.any():
-        raise DataError(f"{where}: {_row(bad)}: the strength is not a finite number > 0; every strength must be")
-    if "mode" in df:
-        modes = df["mode"].astype("string").str.strip()
-        wrong = modes.notna() & ~modes.isin(MODES)
-        if wrong.any():
-            raise DataError(f"{where}: {_row(wrong)}: mode {modes[wrong].iloc[0]!r}; valid: {', '.join(MODES)} or empty")
-        out["mode"] = modes.astype(object).where(modes.notna(), None)
-    if "travel_at_peak_mm" in df:  # optional: the platen travel at the peak force, as a laboratory records it
-        travel = pd.to_numeric(df["travel_at_peak_mm"], errors="coerce")
-        bad = df["travel_at_peak_mm"].notna() & ~(np.isfinite(travel) & (travel > 0))
-        if bad.any():
-            raise DataError(f"{where}: {_row(bad)}: travel_at_peak_mm {str(df['travel_at_peak_mm'][bad].iloc[0])!r}; "
-                            "valid: a finite number of mm > 0, or empty")
-        out["travel_at_peak"] = travel * 1e-3
-    return out
-
-
-def _row(mask: pd.Series) -> str:
-    """The first offending row as a reader of the CSV counts it (the header is line 1)."""
-    return f"line {int(np.flatnonzero(mask.to_numpy())[0]) + 2}"
-
-
-#: fewest grains of a class a Weibull fit (and so a comparison) can use
-MIN_GRAINS = 3
-
-
-def _check_class_sizes(grains: pd.DataFrame, where: str) -> None:
-    counts = grains["size_class"].value_counts()
-    few = counts[counts < MIN_GRAINS]
-    if len(few):
-        raise DataError(f"{where}: class {few.index[0]} has {int(few.iloc[0])} grain(s); a Weibull fit needs at least "
-                        f"{MIN_GRAINS} (leave the class out or add grains)")
-
-
 def from_csv(path: str | Path) -> StrengthData:
     """Per-grain or per-class laboratory data (see the module docstring for the columns)."""
     df = pd.read_csv(path, dtype={"size_class": str})
@@ -150,9 +92,7 @@ def from_csv(path: str | Path) -> StrengthData:
         if (summary[["sigma0", "m", "n"]] <= 0).any().any():
             raise ValueError(f"{where}: sigma0_mpa, m and n must be positive")
         return StrengthData(Path(path).stem, f"per-class summary {where}", summary=summary)
-    grains = _grains_from_frame(df, where)
-    _check_class_sizes(grains, where)
-    return StrengthData(Path(path).stem, f"per-grain CSV {where}", grains=grains)
+    return StrengthData(Path(path).stem, f"per-grain CSV {where}", grains=read_grains_csv(path))
 
 
 def from_study(name: str, source: str = "experiment") -> StrengthData:
@@ -171,7 +111,7 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     if not path.exists():
         raise MissingData(f"{root}: no {RESULTS}; no crush of this sweep has finished", root)
     table = sweep.results()
-    grains = _grains_from_frame(table, str(path))
+    grains = grains_from_frame(table, str(path))
     if "travel_at_peak" in table:  # m, as the simulation records it
         grains["travel_at_peak"] = table["travel_at_peak"].astype(float).to_numpy()
     if "grain_index" in table:

@@ -14,7 +14,8 @@ import numpy as np
 
 from ..config import SIZE_CLASSES
 from ..analysis.weibull import mle_rows, ls_slopes
-from .data import MODES, MPA, StrengthData
+from ..analysis.lab import MODES, MPA
+from .data import StrengthData
 
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
 #: what the attribution fits: the Weibull σ0 and m of every class (their bootstrap z is close to
