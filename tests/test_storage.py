@@ -190,7 +190,7 @@ def test_a_foreign_results_table_is_refused(tmp_path):
 
 # ------------------------------------------------- 5. damaged but valid JSON
 
-DAMAGED_RESULTS = ["[]", "null", '"x"', '{"summary_version": 2, "sigma": 1}', '{"summary_version": "2"}']
+DAMAGED_RESULTS = ["[]", "null", '"x"', f'{{"summary_version": {SUMMARY_VERSION}, "sigma": 1}}', '{"summary_version": "2"}']
 
 
 @pytest.mark.parametrize("text", DAMAGED_RESULTS)
@@ -209,7 +209,7 @@ def test_a_damaged_result_is_redone_by_a_run_and_by_a_sweep(tmp_path):
     runs = sorted((root / "runs").iterdir())
     (root / RESULTS).unlink()  # as if the sweep was killed before writing its table
     (runs[0] / RESULT).write_text("[]")
-    (runs[1] / RESULT).write_text('{"summary_version": 2, "sigma": 1}')
+    (runs[1] / RESULT).write_text(f'{{"summary_version": {SUMMARY_VERSION}, "sigma": 1}}')
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         again = run_sweep(root, spec, workers=1)

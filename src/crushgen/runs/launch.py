@@ -146,8 +146,10 @@ def upgrade_run(run_dir: str | Path) -> dict | None:
     return RunDir(run_dir).upgrade(summarise)
 
 
-def _stored_result(run: RunDir) -> dict | None:
-    """The result a run already has, upgraded when older; None when the crush must be run (again)."""
+def finished_result(run_dir: str | Path) -> dict | None:
+    """The result a run already has, upgraded when an older crushgen wrote it; None when the crush must
+    be run (again): there is no result, or a damaged one (with a warning)."""
+    run = RunDir(run_dir)
     try:
         if run.result_version() not in (None, SUMMARY_VERSION):
             return run.upgrade(summarise)
@@ -174,7 +176,7 @@ def run_lammps(
     run = RunDir(run_dir)
     run_dir = run.path
     manifest = run.manifest(*MANIFEST_KEYS)
-    done = _stored_result(run)
+    done = finished_result(run.path)
     if done is not None:
         return done
     run.verify()  # the deck and data that run are the rendered ones

@@ -25,7 +25,7 @@ from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_co
 from ..errors import DataError, EngineError
 from ..generator.deck import render, run_dir_name
 from ..store import SUMMARY_VERSION, RunDir, Sweep, SweepLocked
-from .launch import run_lammps, upgrade_run
+from .launch import finished_result, run_lammps, upgrade_run
 
 __all__ = ["QUICK", "Progress", "SweepLocked", "SweepSpec", "make_client", "read_results", "run_sweep", "upgrade_sweep"]
 
@@ -151,15 +151,14 @@ def crush_task(config_json: str, runs_root: str) -> dict:
 
 def _finished_row(run: RunDir) -> dict | None:
     """The row of a grain that finished but is not in the table yet (upgraded when older); None to run it."""
+    if not run.path.is_dir():
+        return None
     try:
-        if run.result_version() not in (None, SUMMARY_VERSION):
-            done = upgrade_run(run.path)
-        else:
-            done = run.result()
+        done = finished_result(run.path)
     except DataError as exc:
         if exc.path is None or Path(exc.path).parent != run.path:
             raise
-        return None  # a damaged result.json: the crush is simply run again
+        return None  # a damaged manifest: the grain is rendered and crushed again
     return _flatten(done) if done is not None else None
 
 
