@@ -208,3 +208,21 @@ def test_inspect_on_a_foreign_dump_without_radius_names_the_missing_column(tmp_p
                   .replace("0.1 0.1 0.1", "0.1 0.1 0.1 0.01").replace("0.5 0.5 0.5", "0.5 0.5 0.5 0.01"))
     result, text = invoke("inspect", ok, "--json")
     assert result.exit_code == 0 and '"coordinates": "scaled"' in text, text
+
+
+@pytest.mark.parametrize("start, message", [("strength_scale=1e9", "valid range 0.001-10000"),
+                                            ("youngs=3", "one of the fitted parameters (strength_scale)"),
+                                            ("strength_scale=nan", "cannot read 'nan' as a number"),
+                                            ("strength_scale", "expected NAME=VALUE")])
+def test_a_bad_calibration_start_is_refused_before_anything_runs(tmp_path, start, message):
+    out = tmp_path / "cal"
+    result, text = invoke("calibrate", "--start", start, "--out", out)
+    assert_error_line(result, text, 2, f"--start", message)
+    assert not out.exists()
+
+
+def test_calibration_start_values_are_read_for_the_fit():
+    from crushgen.calibrate.fit import start_values
+
+    assert start_values(["strength_scale=14.542"], ["strength_scale", "stiffness_scale"]) == {"strength_scale": 14.542}
+    assert start_values([], ["strength_scale"]) == {}

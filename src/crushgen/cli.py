@@ -305,19 +305,24 @@ def calibrate(
     max_evals: int = typer.Option(10, min=2, help="campaigns at most during the fit"),
     predict: bool = typer.Option(True, help="crush the held-out classes with the fitted parameters"),
     workers: int = typer.Option(2, min=1, help="concurrent crushes"),
+    start: list[str] = typer.Option([], "--start", help="starting value of a fitted parameter, e.g. "
+                                    "--start strength_scale=14.542 (default: the configuration's value)"),
 ) -> None:
     """Fit micro-parameters to a target's σ0 (and m, travel at peak) on some classes; predict the others."""
     from .calibrate import Calibration, load_target
+    from .calibrate.fit import start_values
     from .calibrate.profile import write_profile
 
+    names = [p.strip() for p in params.split(",") if p.strip()]
+    initial = start_values(start, names)
     fit_classes = [c.strip() for c in classes.split(",") if c.strip()]
     full = load_target(target)
     fit_target = full.restrict(fit_classes)
-    cal = Calibration(fit_target, out, [p.strip() for p in params.split(",") if p.strip()], grains=grains,
+    cal = Calibration(fit_target, out, names, grains=grains,
                       seed=seed, base_overrides=list(set_), config_file=str(config) if config else None,
                       profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False))
     engine = _engine(None)
-    result = cal.fit(max_evals=max_evals)
+    result = cal.fit(max_evals=max_evals, initial=initial)
     held_out = [c for c in full.classes if c not in fit_classes] if predict else []
     cal.predict(result, full, held_out)
     path = write_profile(result, {"version": engine.version, "origin": engine.origin}, save, save.stem)

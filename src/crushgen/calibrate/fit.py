@@ -40,6 +40,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import ConfigError, load_config
+from ..units import parse_number
 from ..runs.sweep import SweepSpec, run_sweep
 from .targets import ClassStats, Target, class_stats
 
@@ -59,6 +60,34 @@ def check_parameters(names: list[str]) -> None:
         raise ConfigError(
             f"--params: unknown parameter(s) {', '.join(bad) or '(none given)'}; valid: {', '.join(PARAMETERS)}"
         )
+
+
+def start_values(items: list[str], params: list[str]) -> dict[str, float]:
+    """``["strength_scale=14.542"]`` as the fit's starting point (default: the base configuration's values).
+
+    Raises
+    ------
+    ConfigError
+        Naming an item that is not ``name=value``, a name not among ``params``, or a value that is not
+        a number inside the parameter's range.
+    """
+    check_parameters(params)
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        name = name.strip()
+        if not sep or name not in params:
+            raise ConfigError(f"--start {item!r}: expected NAME=VALUE with NAME one of the fitted parameters "
+                              f"({', '.join(params)})")
+        try:
+            value = float(parse_number(text.strip()))
+        except ValueError as exc:
+            raise ConfigError(f"--start {name}: {exc}") from None
+        lo, hi = PARAMETERS[name][1:]
+        if not lo <= value <= hi:
+            raise ConfigError(f"--start {name} = {value:g}: valid range {lo:g}-{hi:g}")
+        out[name] = value
+    return out
 
 
 @dataclass
