@@ -10,10 +10,8 @@ study resumes where it stopped, and a finer radius can be added later.
     python benchmarks/resolution_study.py --estimate                       # counts and cost only
     python benchmarks/resolution_study.py --radii 0.57,0.42 --grains 12    # run (resumable)
 
-``--estimate`` builds no grain: sphere counts follow from polyhedra of the same seeds and the
-packing's own estimate; the cost of one crush from ``--cost-ref`` (seconds of LAMMPS for a grain of
-2,500 spheres at d/R ≈ 34, the default resolution) scaled by N·(d/R): the spheres times the steps,
-since at a fixed radius the time step is fixed and the travel grows with d.
+``--estimate`` builds no grain (see crushgen.runs.estimate: sphere counts from polyhedra of the same
+seeds, the cost of a crush scaled from a measured 2,500-sphere crush by N·(d/R)).
 """
 
 from __future__ import annotations
@@ -24,45 +22,24 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
 
 from crushgen.analysis.sweep_stats import class_statistics, fit_size_effects, load_sweep, study_values
-from crushgen.config import SIZE_CLASSES, load_config
-from crushgen.generator.geometry import make_polyhedron
-from crushgen.generator.grain import streams
-from crushgen.generator.packing import sphere_count_and_radius
+from crushgen.config import SIZE_CLASSES
+from crushgen.runs.estimate import campaign_estimate
 from crushgen.runs.sweep import SweepSpec, run_sweep
 from crushgen.store import write_json, write_text
-
-#: seconds of LAMMPS for one 2,500-sphere crush at the defaults (benchmarks/results/performance.md)
-COST_REF_S = 157.0
-#: d/R of that reference: N ≈ 0.064 (d/R)^3 for these shapes and solid fraction
-DR_REF = (2500 / 0.064) ** (1.0 / 3.0)
-
 
 def overrides(radius_mm: float) -> list[str]:
     return ['packing.resolution="radius"', f'packing.sphere_radius="{radius_mm:g} mm"']
 
 
 def estimate(radii: list[float], sizes: list[str], seed: int, grains: int, profile: str | None,
-             cost_ref: float, workers: int) -> list[dict]:
-    """Sphere counts per class (from polyhedra of the campaign's own seeds) and the campaign's cost."""
+             workers: int) -> list[dict]:
+    """Sphere counts per class and each class's cost, for every radius (crushgen.runs.estimate)."""
     rows = []
     for r in radii:
         spec = SweepSpec.with_profile(profile, sizes=sizes, grains=grains, seed=seed, overrides=overrides(r))
-        base = spec.base_tree()
-        for size in sizes:
-            counts, d = [], []
-            for i in range(min(grains, 6)):
-                cfg = load_config(None, [f'grain.size_class="{size}"', f"seed={spec.grain_seed(size, i)}",
-                                         *spec.overrides], base=base)
-                poly = make_polyhedron(cfg.grain, streams(cfg.seed)["geometry"])
-                counts.append(sphere_count_and_radius(cfg.packing, poly.volume)[0])
-                d.append(poly.sieve_size)
-            n, dr = float(np.mean(counts)), float(np.mean(d)) / (r * 1e-3)
-            per_crush = cost_ref * (n / 2500) * (dr / DR_REF)
-            rows.append({"radius_mm": r, "size_class": size, "spheres": round(n), "d_over_R": round(dr, 1),
-                         "crush_s": round(per_crush), "class_h": round(per_crush * grains / workers / 3600, 2)})
+        rows += [{"radius_mm": r, **row} for row in campaign_estimate(spec, workers=workers).to_dict("records")]
     return rows
 
 
@@ -120,7 +97,6 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("resolution-study"))
     ap.add_argument("--n-boot", type=int, default=2000)
     ap.add_argument("--estimate", action="store_true", help="sphere counts and cost only; nothing is crushed")
-    ap.add_argument("--cost-ref", type=float, default=COST_REF_S, help="s of LAMMPS per 2,500-sphere crush")
     args = ap.parse_args()
     radii = [float(r) for r in args.radii.split(",")]
     sizes = [s.strip() for s in args.sizes.split(",")]
@@ -131,7 +107,7 @@ def main() -> None:
                             cwd=Path(__file__).parent).stdout.strip() or "?"
     study = {"command": " ".join(["python", "benchmarks/resolution_study.py", *sys.argv[1:]]), "commit": commit,
              "seed": args.seed, "profile": args.profile, "grains": args.grains, "runs": {},
-             "estimate": estimate(radii, sizes, args.seed, args.grains, args.profile, args.cost_ref, args.workers)}
+             "estimate": estimate(radii, sizes, args.seed, args.grains, args.profile, args.workers)}
     args.out.mkdir(parents=True, exist_ok=True)
     if not args.estimate:
         for r in radii:

@@ -172,6 +172,8 @@ def sweep(
     cores: int = typer.Option(1, min=1, help="cores per SLURM job (with --slurm)"),
     memory: str = typer.Option("2GB", help="memory per SLURM job (with --slurm)"),
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
+    estimate: bool = typer.Option(False, help="print the sphere count per class and the estimated LAMMPS time, "
+                                  "and run nothing"),
 ) -> None:
     """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -193,6 +195,15 @@ def sweep(
         overrides=overrides,
     )
     spec.validate()
+    if estimate:
+        from .runs.estimate import campaign_estimate
+
+        table = campaign_estimate(spec, workers=workers)
+        console.print(table.rename(columns={"crush_s": "s per crush", "class_h": f"h per class ({workers} workers)"})
+                      .to_string(index=False))
+        console.print(f"about {table['class_h'].sum():.2f} h in all (estimated from a measured 2,500-sphere crush "
+                      "scaled by spheres x d/R; a guide, not a promise)")
+        return
     _engine(None)  # a missing engine is reported before any cluster starts
     slurm_opts = None
     if slurm:
