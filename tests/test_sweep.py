@@ -101,7 +101,7 @@ def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_
     # an old row whose run directory holds nothing to re-summarise is refused, not kept
     _as_summary_version_1(root)
     next((root / "runs").glob("*/result.json")).unlink()
-    with pytest.raises(DataError, match="summary version 1, now 2.*no result to re-summarise"):
+    with pytest.raises(DataError, match=f"summary version 1, now {SUMMARY_VERSION}.*no result to re-summarise"):
         run_sweep(root, tiny_spec(), workers=1)
 
 
