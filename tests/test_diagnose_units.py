@@ -192,6 +192,87 @@ def test_pair_is_tried_when_no_single_effect_suffices():
     assert dict(zip(result.chosen.effects, result.chosen.theta)) == pytest.approx({"cohesion": 1.0, "correlation": 0.7}, abs=0.1)
 
 
+def _with_signature(sigs: pd.DataFrame, effect: str, pattern, keys, se: float = 0.01) -> pd.DataFrame:
+    rows = [{"effect": effect, "theta": theta, "statistic": s, "size_class": c, "delta": pattern(s, c) * theta,
+             "se": se} for theta in EFFECTS[effect].probes for s, c in keys]
+    return pd.concat([sigs, pd.DataFrame(rows)], ignore_index=True)
+
+
+def test_two_effects_that_move_the_statistics_alike_give_a_set_verdict_with_design_advice():
+    # porosity (−2 per unit solid fraction, on every class's ln σ0) moves the statistics exactly as
+    # cohesion does: a uniform weakening can be either, and the diagnosis must say so
+    g, keys = gap_with({("ln_sigma0", c): 0.2 for c in SIZES})
+    sigs = _with_signature(known_signatures(keys), "porosity", lambda s, c: -2.0 if s == "ln_sigma0" else 0.0, keys)
+    result = explain(g, sigs, effects=["flaws", "cohesion", "correlation", "porosity"])
+    assert set(result.named) == {"cohesion", "porosity"}
+    assert result.verdict in ("cohesion or porosity", "porosity or cohesion")
+    weights = {c.name: c.weight for c in result.candidates}
+    assert weights["cohesion"] == pytest.approx(weights["porosity"], rel=0.05) and weights["flaws"] < 0.2
+    assert sum(c.weight for c in result.candidates) + result.null.weight == pytest.approx(1.0)
+    (sep,) = result.separations
+    assert sep.expected_chi2 == pytest.approx(0.0, abs=1e-6) and sep.grains_factor == float("inf")
+    assert any("no number of grains" in n for n in result.notes)
+    # a porosity that also lowers m in the largest class is separable, and the advice names that cell
+    sigs = _with_signature(known_signatures(keys), "porosity",
+                           lambda s, c: -2.0 if s == "ln_sigma0" else (-0.35 if c == "18-21" else 0.0), keys)
+    result = explain(g, sigs, effects=["cohesion", "porosity"])
+    assert set(result.named) == {"cohesion", "porosity"}
+    (sep,) = result.separations
+    assert sep.key == ("m", "18-21") and sep.share > 0.9
+    assert 1.5 < sep.grains_factor < 6  # expected χ² ≈ (0.035 / 0.033)² ≈ 1.1 of the 4 needed
+    assert any("m in 18-21" in n and "present grains" in n for n in result.notes)
+
+
+def test_a_signature_within_its_noise_is_no_candidate():
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES})
+    sigs = _with_signature(known_signatures(keys), "porosity", lambda s, c: 0.01 if s == "ln_sigma0" else 0.0, keys,
+                           se=0.05)
+    result = explain(g, sigs, effects=["flaws", "porosity"])
+    assert "porosity" in result.unmeasurable and "porosity" not in result.ranking
+    assert any("no measurable effect" in n and "porosity" in n for n in result.notes)
+    assert result.verdict == "flaws"
+    # beside the errors-in-variables χ², the one with the signature taken as exact (never smaller)
+    chosen = result.chosen
+    assert chosen.chi2_exact >= chosen.chi2 and np.isfinite(chosen.chi2_exact)
+    assert {"chi2_exact_signature", "akaike_weight", "theta_on_bound"} <= set(result.table().columns)
+
+
+def test_signatures_of_size_independent_effects_are_pooled_over_classes_of_a_scale_free_baseline():
+    from crushgen.diagnose.explain import Signature
+
+    _, keys = gap_with({})
+    rng = np.random.default_rng(5)
+    sigs = known_signatures(keys)
+    noisy = sigs["effect"] == "cohesion"
+    sigs.loc[noisy, "delta"] += rng.normal(0.0, 0.05, noisy.sum())
+    sigs.loc[noisy, "se"] = 0.05
+    plain = Signature.from_table(sigs, "cohesion", keys, pool=True)  # no scale_free column: as measured
+    assert np.ptp(plain.deltas[-1][::2]) > 0.01
+    sigs["scale_free"] = True
+    pooled = Signature.from_table(sigs, "cohesion", keys, pool=True)
+    loc = [i for i, (stat, _) in enumerate(keys) if stat == "ln_sigma0"]
+    at_probe = pooled.deltas[list(pooled.thetas).index(1.0)]
+    assert np.ptp(at_probe[loc]) == pytest.approx(0.0, abs=1e-12)  # one shift for every class
+    assert at_probe[loc[0]] == pytest.approx(0.2, abs=3 * 0.05 / np.sqrt(len(SIZES)))
+    assert pooled.ses[-1][loc[0]] == pytest.approx(0.05 / np.sqrt(len(SIZES)))
+    # a size-dependent effect (flaws) is never pooled: its shifts differ between classes by design
+    g, _ = gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES})
+    result = explain(g, sigs, effects=["flaws", "cohesion"])
+    assert result.verdict == "flaws" and any("pooled" in n for n in result.notes)
+
+
+def test_theta_on_the_edge_of_the_measured_range_asks_for_a_further_probe():
+    # a gap that flaws could close only at θ = 40 cracks/cm³, beyond 1.5× its one probe (15)
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 40 * (1 + SIZES.index(c)) for c in SIZES}, se=0.8)
+    result = explain(g, known_signatures(keys), effects=["flaws"])
+    assert result.verdict == "flaws"
+    assert result.chosen.on_bound and result.chosen.theta[0] == pytest.approx(22.5, abs=0.01)
+    assert any("further probe" in n for n in result.notes)
+    inside = explain(*gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES})[:1],
+                     known_signatures(keys), effects=["flaws"])
+    assert not inside.chosen.on_bound and not any("further probe" in n for n in inside.notes)
+
+
 def test_theta_is_not_fitted_on_the_side_no_probe_measured():
     # cohesion measured only at its first probe, θ = -1 (--probes first); the gap is what θ = +1
     # would give if the signature were a straight line through 0.  That side was never measured,

@@ -175,3 +175,26 @@ def test_a_fixed_sphere_radius_gives_sphere_counts_in_proportion_to_d_cubed():
             assert g.radii.mean() / g.radius_factor == pytest.approx(0.9e-3, rel=0.05)
         counts[size] = np.mean(per_d3)
     assert counts["18-21"] == pytest.approx(counts["9-12"], rel=0.10)
+
+
+def test_volume_exponent_blends_a_fixed_count_into_a_fixed_radius():
+    """packing.volume_exponent θ: spheres = spheres × (V/V_ref)^θ. θ = 1 keeps the sphere radius across
+    classes (the micro-structure effect of the diagnosis), θ = 0 the count; absurd counts are refused."""
+    from crushgen.config import ConfigError, PackingConfig
+    from crushgen.generator.packing import sphere_count_and_radius
+
+    v_ref = np.pi / 6 * 10.5e-3**3
+    for theta in (0.0, 0.5, 1.0):
+        cfg = PackingConfig(spheres=400, volume_exponent=theta)
+        (n_small, r_small), (n_large, r_large) = (sphere_count_and_radius(cfg, v) for v in (0.3 * v_ref, 3.0 * v_ref))
+        assert n_large / n_small == pytest.approx(10.0**theta, rel=0.01)
+        assert sphere_count_and_radius(cfg, v_ref)[0] == 400  # the reference sphere keeps the base count
+        if theta == 1.0:
+            assert r_large == pytest.approx(r_small, rel=0.01)
+    grains = {size: build_grain(load_config(overrides=[f'grain.size_class="{size}"', "packing.spheres=150",
+                                                       "packing.volume_exponent=1", "seed=4"]))
+              for size in ("6-9", "12-15")}
+    r = {s: g.radii.mean() / g.radius_factor for s, g in grains.items()}
+    assert r["12-15"] == pytest.approx(r["6-9"], rel=0.05) and grains["12-15"].n_spheres > 4 * grains["6-9"].n_spheres
+    with pytest.raises(ConfigError, match="packing.volume_exponent = 1 would put about .* spheres"):
+        load_config(overrides=['grain.size_class="18-21"', "packing.spheres=100000", "packing.volume_exponent=1"])

@@ -9,8 +9,9 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from .cli_common import Typer, console, fail
-from .config import SIZE_CLASSES, CrushConfig, load_config, shipped_profiles
+from .cli_common import Typer, console, err, fail
+from .config import (DEFAULT_PROFILE, SIZE_CLASSES, CrushConfig, command_profile, load_config,
+                     profile_resolution_warning, shipped_profiles)
 from .store import MANIFEST_KEYS, RESULTS, RunDir, write_text
 
 app = Typer(
@@ -23,7 +24,8 @@ app = Typer(
 SIZE_HELP = f"sieve class in mm, one of {', '.join(SIZE_CLASSES)}"
 SET_HELP = "override a configuration value, e.g. --set packing.spheres=500 --set loading.platen_speed='0.02 m/s'"
 PROFILE_HELP = (f"calibrated parameter profile: a shipped name ({', '.join(shipped_profiles()) or 'none shipped'}) "
-                "or a TOML path; --config and --set apply on top")
+                f"or a TOML path; default {DEFAULT_PROFILE} (the study's basalt calibrated at the default "
+                "resolution); 'none' for Table 2 as published (uncalibrated); --config and --set apply on top")
 LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
 PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS DEM, apt-get install liggghts); same as --set packing.packer=NAME"
 
@@ -48,7 +50,16 @@ def _config(
         extra.insert(0, f'grain.size_class="{size}"')
     if seed is not None:
         extra.insert(0, f"seed={seed}")
-    return load_config(config, extra, profile=profile)
+    profile = command_profile(profile)
+    cfg = load_config(config, extra, profile=profile)
+    _warn_resolution(cfg, profile)
+    return cfg
+
+
+def _warn_resolution(cfg: CrushConfig, profile: Optional[str]) -> None:
+    warning = profile_resolution_warning(cfg, profile)
+    if warning:
+        err.print(f"warning: {warning}", highlight=False, soft_wrap=True)
 
 
 def _with_packer(overrides: list[str], packer: Optional[str]) -> list[str]:
@@ -186,6 +197,7 @@ def sweep(
         grains = grains or QUICK["grains"]
         if profile is None and QUICK["profile"] in shipped_profiles():
             profile = QUICK["profile"]  # calibrated at the quick resolution
+    profile = command_profile(profile)
     spec = SweepSpec.with_profile(
         profile,
         config_file=config,
@@ -195,6 +207,7 @@ def sweep(
         overrides=overrides,
     )
     spec.validate()
+    _warn_resolution(spec.base_config(), profile)
     if estimate:
         from .runs.estimate import campaign_estimate
 
@@ -311,7 +324,8 @@ def calibrate(
     out: Path = typer.Option(Path("calibration"), help="work folder: one cached campaign per candidate (resumes)"),
     config: Optional[Path] = typer.Option(None, help="TOML configuration file (the starting point)"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
-    profile: Optional[str] = typer.Option(None, help="start from this profile"),
+    profile: Optional[str] = typer.Option(None, help="start from this profile (default: none, the study's Table 2 "
+                                          "as published)"),
     save: Path = typer.Option(Path("profiles/calibrated.toml"), help="where to write the calibrated profile"),
     max_evals: int = typer.Option(10, min=2, help="campaigns at most during the fit"),
     predict: bool = typer.Option(True, help="crush the held-out classes with the fitted parameters"),
@@ -378,9 +392,11 @@ def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
 def show_config(
     config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
+    profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
 ) -> None:
-    """Print the full validated configuration (defaults of the reference study, SI units) as JSON."""
-    cfg = _config(None, None, config, set_)
+    """Print the full validated configuration a crush would use (the study's Table 2 with the default
+    profile's calibration, SI units) as JSON."""
+    cfg = _config(None, None, config, set_, profile)
     console.print_json(cfg.model_dump_json())
 
 

@@ -128,6 +128,14 @@ class PackingConfig(Strict):
     resolution: Resolution = Field(Resolution.count, description="count: fixed spheres per grain; radius: fixed radius")
     spheres: Count = Field(2500, ge=50, le=MAX_SPHERES, description="target spheres per grain (resolution=count)")
     sphere_radius: Length = Field(0.3e-3, gt=1e-6, lt=5e-3, description="mean sphere radius (m, resolution=radius)")
+    volume_exponent: Ratio = Field(
+        0.0, ge=0.0, le=1.0,
+        description="resolution=count: spheres = packing.spheres × (V / V_ref)^θ, V the grain's volume and V_ref "
+        "that of a sphere of packing.reference_size; 0 = the same count in every grain, 1 = the same sphere radius "
+        "in every grain (a micro-structure scale of its own, as a rock's mineral grains)",
+    )
+    reference_size: Length = Field(10.5e-3, gt=1e-4, le=0.2, description="diameter of the reference sphere of "
+                                    "packing.volume_exponent (m; default the middle of the 9-12 mm class)")
     radius_spread: Ratio = Field(0.2, ge=0.0, le=0.5, description="radii uniform in r(1±spread)")
     solid_fraction: Ratio = Field(0.58, ge=0.3, le=0.64, description="target packing density of the aggregate")
     max_overlap: Ratio = Field(0.01, gt=0.0, le=0.1, description="relaxation stops when overlaps are below this × r")
@@ -249,9 +257,17 @@ class CrushConfig(Strict):
         size.  The polyhedron lies inside it, so the estimate errs on the large side.
         """
         pk, g = self.packing, self.grain
-        if pk.resolution is not Resolution.radius:
-            return self
         d = g.size if g.size is not None else g.size_class.bounds_m[1]
+        if pk.resolution is Resolution.count:
+            # the ellipsoid's volume π d³ f / (6 e) against the reference sphere's π d_ref³ / 6
+            n = pk.spheres * ((d / pk.reference_size) ** 3 * g.flatness / g.elongation) ** pk.volume_exponent
+            if n > MAX_SPHERES:
+                raise ValueError(
+                    f"packing.volume_exponent = {pk.volume_exponent:g} would put about {n:.3g} spheres into a grain "
+                    f"of up to {d * 1e3:g} mm (class {g.size_class.value} mm), more than the {MAX_SPHERES} allowed "
+                    "(lower packing.spheres or packing.volume_exponent, or raise packing.reference_size)"
+                )
+            return self
         mean_cube = 1.0 + pk.radius_spread**2
         # solid_fraction × ellipsoid volume / mean sphere volume, the ellipsoid's semi-axes d/(2e), d/2, d f/2
         per_r3 = pk.solid_fraction * d**3 * g.flatness / (8.0 * g.elongation * mean_cube)
@@ -318,6 +334,8 @@ GENERATION = 3
 DIGEST_OPTIONAL: dict[str, Any] = {
     "packing.packer": "crushgen",
     "grain.seating_tilt": 0.0,
+    "packing.volume_exponent": 0.0,
+    "packing.reference_size": 10.5e-3,
     "bonds.flaw_density": 0.0,
     "bonds.flaw_radius": 1e-3,
     "bonds.correlated_fraction": 0.0,
@@ -385,8 +403,70 @@ def overrides_tree(overrides: list[str]) -> dict[str, Any]:
 PROFILE_DIR = Path(__file__).parent / "profiles"
 
 
+#: the profile the command line applies when ``--profile`` is not given: the study's basalt,
+#: calibrated at the default resolution, so that a bare ``crushgen crush`` gives laboratory strengths
+DEFAULT_PROFILE = "qiu2023-basalt"
+#: ``--profile none``: Table 2 as published, no calibration applied
+NO_PROFILE = "none"
+
+
 def shipped_profiles() -> list[str]:
     return sorted(p.stem for p in PROFILE_DIR.glob("*.toml"))
+
+
+def command_profile(name: str | None) -> str | None:
+    """The profile a command runs with: ``name``; the default profile when ``name`` is None; no
+    profile for ``"none"``.
+
+    A folder without the default profile (an installation from a source tree that lacks it) gets
+    no profile rather than an error, and says so through :func:`profile_resolution_warning`'s caller.
+    """
+    if name is None:
+        return DEFAULT_PROFILE if DEFAULT_PROFILE in shipped_profiles() else None
+    if str(name).lower() == NO_PROFILE:
+        return None
+    return name
+
+
+def profile_provenance(name: str | Path) -> dict[str, Any]:
+    """The ``[profile]`` block of a profile (empty for a plain configuration file)."""
+    from .store import read_text
+
+    path = profile_path(name)
+    try:
+        block = tomllib.loads(read_text(path, "TOML configuration file")).get("profile", {})
+    except (DataError, tomllib.TOMLDecodeError, ValueError) as exc:
+        raise ConfigError(f"{path}: {exc}") from None
+    return block if isinstance(block, dict) else {}
+
+
+def profile_resolution_warning(cfg: "CrushConfig", name: str | Path | None) -> str | None:
+    """Why ``cfg``'s strengths are not those the profile was calibrated for, or None.
+
+    A profile's bond-strength scale holds at the sphere resolution it was fitted at: a
+    bonded-sphere grain's strength moves with the sphere count, so a run at another resolution
+    gets strengths the calibration did not check.
+    """
+    if name is None:
+        return None
+    res = profile_provenance(name).get("resolution")
+    if not isinstance(res, dict):
+        return None
+    pk = cfg.packing
+    if res.get("mode") != pk.resolution.value:
+        now = f"resolution = '{pk.resolution.value}'"
+    elif pk.resolution.value == "count" and res.get("spheres") != pk.spheres:
+        now = f"{pk.spheres} spheres"
+    elif pk.resolution.value == "count" and res.get("volume_exponent", 0.0) != pk.volume_exponent:
+        now = f"spheres growing as the volume to the power {pk.volume_exponent:g}"
+    elif pk.resolution.value == "radius" and not math.isclose(res.get("sphere_radius_m", -1.0), pk.sphere_radius, rel_tol=1e-6):
+        now = f"sphere radius {pk.sphere_radius * 1e3:g} mm"
+    else:
+        return None
+    at = (f"{res.get('spheres')} spheres" if res.get("mode") == "count"
+          else f"sphere radius {float(res.get('sphere_radius_m', float('nan'))) * 1e3:g} mm")
+    return (f"profile {name} was calibrated at {at}; this run uses {now}, so its strengths are not "
+            f"calibrated (calibrate at this resolution, or use the profile's)")
 
 
 def profile_path(name: str | Path) -> Path:

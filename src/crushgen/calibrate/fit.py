@@ -163,6 +163,8 @@ class Calibration:
         pk = base_cfg.packing
         self.resolution = ({"mode": pk.resolution.value, "spheres": pk.spheres} if pk.resolution.value == "count"
                            else {"mode": pk.resolution.value, "sphere_radius_m": pk.sphere_radius})
+        if pk.resolution.value == "count" and pk.volume_exponent:
+            self.resolution.update(volume_exponent=pk.volume_exponent, reference_size_m=pk.reference_size)
 
     # -- one candidate = one cached campaign ----------------------------------------
     def _overrides(self, values: dict[str, float]) -> list[str]:

@@ -116,8 +116,10 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
         call = result.verdict
     alternative = next((r for r in ranking if r != call), None)
     theta = dict(zip(result.chosen.effects, result.chosen.theta)) if result.chosen else {}
-    return {"call": call, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
-            "null_p": result.null.p_residual, "ranking": ranking}
+    named = result.named or [call]
+    return {"call": call, "named": named, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
+            "null_p": result.null.p_residual, "ranking": ranking,
+            "weights": {c.name: c.weight for c in result.candidates}}
 
 
 def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **sweep_kw) -> pd.DataFrame:
@@ -161,9 +163,12 @@ def score(root: str | Path) -> pd.DataFrame:
         d = calls[case["case"]]
         truth = case["truth"]
         est = d["theta"].get(truth) if case["effect"] else None
+        named = d.get("named", [d["call"]])  # diagnoses written before set verdicts name one call
         rows.append({
             "case": case["case"], "truth": truth, "theta_true": case["theta"], "call": d["call"],
             "top1": d["call"] == truth, "top2": truth in d["top2"] or truth in d["call"].split("+"),
+            "in_named_set": truth in named or any(truth in n.split("+") for n in named),
+            "named_alone": named == [truth],
             "theta_fit": est, "theta_error": None if est is None else est - case["theta"],
         })
     return pd.DataFrame(rows)
@@ -180,6 +185,8 @@ def metrics(scored: pd.DataFrame) -> dict:
         "top1": float(scored["top1"].mean()),
         "top2": float(scored["top2"].mean()),
         "top1_effect_cases": float(effect_cases["top1"].mean()) if len(effect_cases) else None,
+        "truth_in_named_set": float(effect_cases["in_named_set"].mean()) if len(effect_cases) else None,
+        "named_alone": float(effect_cases["named_alone"].mean()) if len(effect_cases) else None,
         "false_alarm_rate": float((by("null")["call"] != "null").mean()) if len(by("null")) else None,
         "null_cases": len(by("null")),
         "outside_called_unexplained": float((by(OUTSIDE)["call"] == OUTSIDE).mean()) if len(by(OUTSIDE)) else None,
@@ -211,7 +218,7 @@ def power_table(root: str | Path) -> pd.DataFrame:
         row = {"case": case["case"], "truth": case["truth"], "theta": case["theta"], "statistics": k,
                "observed_chi2": float(np.sum(g**2 / se**2)), "noncentrality": None, "detection_power": None}
         if case["effect"]:
-            sig = Signature.from_table(signatures, case["effect"], keys)
+            sig = Signature.from_table(signatures, case["effect"], keys, pool=not EFFECTS[case["effect"]].size_dependent)
             lam = float(np.sum(sig.delta(case["theta"]) ** 2 / (se**2 + sig.se(case["theta"]) ** 2)))
             row.update(noncentrality=lam, detection_power=float(sps.ncx2.sf(crit, k, lam)))
         rows.append(row)

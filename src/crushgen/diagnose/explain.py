@@ -15,8 +15,20 @@ classes and not on the level a calibration sets.  The verdict is one of:
 * ``no significant gap``: the null model's χ² is consistent with sampling noise;
 * an effect (or a pair): the best model by AICc that also leaves no significant
   residual (χ² test at 5 %);
+* a set, ``a or b``: several effects fit and their AICc differ by less than
+  ``SET_DAICC``, so the data cannot tell them apart.  The Akaike weights of the
+  members are given, with what would separate them: the statistic and class
+  that differ most between their fitted signatures, and about how many times
+  the present grains (on both sides) would make the expected χ² difference
+  ``SEPARATION``;
 * ``unexplained``: even the best single effect and the best pair leave a
   significant residual, so the cause is outside the library.
+
+A signature whose probes do not differ significantly from the baseline (a χ²
+test of Δ/se over every statistic) is "no measurable effect at this probe" and
+is not a candidate.  Each candidate carries, beside the errors-in-variables χ²,
+the χ² with its signature taken as exact, and whether θ ended on the edge of the
+measured range (then a further probe is needed, not an extrapolation).
 """
 
 from __future__ import annotations
@@ -34,10 +46,30 @@ from .gap import ALPHA, GapMap
 
 NULL, UNEXPLAINED = "no significant gap", "unexplained"
 CHI2_95 = 3.841458820694124
+#: candidates whose AICc lie this close to the best one's cannot be told apart (Burnham & Anderson's
+#: "substantial support")
+SET_DAICC = 2.0
+#: expected χ² difference at which two effects count as separated: Akaike weights of about 0.9 to 0.1
+SEPARATION = 4.0
 GRID = 241
 #: θ may go this far past the outermost measured probe, on the side it was measured; a signature
 #: is a straight line through its probes, and beyond them that line is a guess, not a measurement
 REACH = 1.5
+
+
+def pooled(sub: pd.DataFrame) -> pd.DataFrame:
+    """One effect's signature rows with every class given the inverse-variance mean of its statistic's
+    shifts over the classes, and that mean's error."""
+    out = sub.copy()
+    for (_, _), grp in sub.groupby(["theta", "statistic"]):
+        ok = grp["se"].to_numpy(float)
+        use = np.isfinite(ok) & (ok > 0) & np.isfinite(grp["delta"].to_numpy(float))
+        if not use.any():
+            continue
+        w = 1.0 / ok[use] ** 2
+        out.loc[grp.index, "delta"] = float(np.sum(w * grp["delta"].to_numpy(float)[use]) / w.sum())
+        out.loc[grp.index, "se"] = float(1.0 / np.sqrt(w.sum()))
+    return out
 
 
 @dataclass(frozen=True)
@@ -50,10 +82,15 @@ class Signature:
     ses: np.ndarray  # (len(thetas), K)
 
     @classmethod
-    def from_table(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]]) -> "Signature":
+    def from_table(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]],
+                   pool: bool = False) -> "Signature":
+        """The signature of ``effect`` on ``keys``; with ``pool``, and a baseline the table marks
+        ``scale_free``, each statistic's shift is the inverse-variance mean over the classes."""
         sub = table[table["effect"] == effect]
         if sub.empty:
             raise ValueError(f"no signature measured for effect {effect!r}; measured: {', '.join(table['effect'].unique())}")
+        if pool and "scale_free" in sub and bool(sub["scale_free"].all()):
+            sub = pooled(sub)
         thetas = sorted({0.0, *sub["theta"].astype(float)})
         d = np.zeros((len(thetas), len(keys)))
         s = np.zeros_like(d)
@@ -85,6 +122,20 @@ class Signature:
 
     def se(self, theta: float) -> np.ndarray:
         return np.abs(self._interp(self.ses, theta))
+
+    def p_value(self) -> float:
+        """p of "this effect changes nothing at its probes": χ² of Δ/se over every probe and statistic."""
+        probe = self.thetas != 0.0
+        d, se = self.deltas[probe], self.ses[probe]
+        ok = se > 0
+        z2 = float(np.sum((d[ok] / se[ok]) ** 2))
+        if np.any((~ok) & (d != 0)):  # an exact, non-zero shift: measurable by definition
+            return 0.0
+        return float(sps.chi2.sf(z2, int(ok.sum()))) if ok.any() else 1.0
+
+    def exact(self) -> "Signature":
+        """The same signature with its errors set to zero (taken as exact)."""
+        return Signature(self.effect, self.thetas, self.deltas, np.zeros_like(self.ses))
 
 
 @dataclass(frozen=True)
@@ -130,14 +181,26 @@ class Candidate:
     p_residual: float
     explained: float  # share of the null χ² removed
     level: float | None = None  # fitted shift of ln σ0 (free level only): strengths × e^level
+    #: χ² at the same θ with the signature taken as exact (no signature variance in the denominator)
+    chi2_exact: float = float("nan")
+    #: Akaike weight among the null model and every candidate
+    weight: float = float("nan")
+    #: θ ended on the edge of the range the probes measured
+    on_bound: bool = False
+
+    @property
+    def name(self) -> str:
+        return "+".join(self.effects) or "(none)"
 
     def row(self) -> dict:
         return {
-            "effect": "+".join(self.effects) or "(none)",
+            "effect": self.name,
             "theta": ", ".join(f"{t:.3g}" for t in self.theta) or "–",
             **({} if self.level is None else {"strength_factor": float(np.exp(self.level))}),
             "ci95": ", ".join(f"{lo:.3g} to {hi:.3g}" for lo, hi in self.ci),
-            "chi2": self.chi2, "aicc": self.aicc, "p_residual": self.p_residual, "explained": self.explained,
+            "chi2": self.chi2, "chi2_exact_signature": self.chi2_exact, "aicc": self.aicc,
+            "akaike_weight": self.weight, "p_residual": self.p_residual, "explained": self.explained,
+            "theta_on_bound": self.on_bound,
         }
 
 
@@ -162,6 +225,33 @@ def _fit_pair(gap: Gap, sigs: list[Signature], bounds) -> tuple[tuple[float, flo
 
 
 @dataclass
+class Separation:
+    """How far apart two candidates' explanations lie, and what would tell them apart."""
+
+    effects: tuple[str, str]
+    #: expected χ² of the worse-fitting member refitted to the gap the other predicts (noise-free)
+    expected_chi2: float
+    #: the statistic and class contributing most to it, and its share
+    key: tuple[str, str]
+    share: float
+
+    @property
+    def grains_factor(self) -> float:
+        """Grains per class (on both sides) relative to now that would make the expected χ² ``SEPARATION``."""
+        return SEPARATION / self.expected_chi2 if self.expected_chi2 > 0 else float("inf")
+
+    def advice(self) -> str:
+        a, b = self.effects
+        stat, size = self.key
+        need = self.grains_factor
+        more = ("already separable in principle (the noise hides it)" if need <= 1 else
+                "no number of grains would separate them on these statistics" if not np.isfinite(need) else
+                f"about {need:.2g}× the present grains per class on both sides would separate them")
+        return (f"{a} and {b}: their fitted signatures differ by an expected χ² of {self.expected_chi2:.2g} "
+                f"(separation needs {SEPARATION:g}); {stat} in {size} carries {100 * self.share:.0f} % of it; {more}")
+
+
+@dataclass
 class Explanation:
     verdict: str
     chosen: Candidate | None
@@ -170,17 +260,50 @@ class Explanation:
     keys: list[tuple[str, str]]
     sizes: list[str]
     notes: list[str] = field(default_factory=list)
+    #: the effects the verdict names: one, a pair, or several that cannot be told apart
+    members: list[Candidate] = field(default_factory=list)
+    separations: list[Separation] = field(default_factory=list)
+    #: effects whose signature did not differ from the baseline at their probes (not candidates)
+    unmeasurable: dict[str, float] = field(default_factory=dict)
 
     @property
     def ranking(self) -> list[str]:
         """Single effects, best first by AICc."""
-        return ["+".join(c.effects) for c in sorted(self.candidates, key=lambda c: c.aicc) if len(c.effects) == 1]
+        return [c.name for c in sorted(self.candidates, key=lambda c: c.aicc) if len(c.effects) == 1]
+
+    @property
+    def named(self) -> list[str]:
+        """The effects (or pairs, as ``a+b``) the verdict names."""
+        return [c.name for c in self.members]
 
     def table(self) -> pd.DataFrame:
         rows = [self.null.row()] + [c.row() for c in sorted(self.candidates, key=lambda c: c.aicc)]
         df = pd.DataFrame(rows)
         df["delta_aicc"] = df["aicc"] - self.null.aicc
         return df
+
+
+def _separation(problem: Gap, keys: list[tuple[str, str]], a: Candidate, b: Candidate, sigs: dict[str, Signature],
+                bounds: dict) -> Separation:
+    """Expected χ² between two single-effect explanations: each member refitted to the gap the other
+    predicts at its fitted θ (no noise); the smaller of the two, with its largest contribution."""
+    best = None
+    for x, y in ((a, b), (b, a)):
+        sx, sy = sigs[x.effects[0]], sigs[y.effects[0]]
+        predicted = Gap(-sx.delta(x.theta[0]), np.sqrt(problem.se**2 + sx.se(x.theta[0]) ** 2), problem.level)
+        theta, chi, _ = _fit_single(predicted, sy, bounds[y.effects[0]])
+        if best is None or chi < best[0]:
+            r, var, _ = predicted.residual([sy], [theta])
+            best = (chi, r**2 / var)
+    chi, parts = best
+    k = int(np.argmax(parts))
+    return Separation((a.name, b.name), float(chi), keys[k], float(parts[k] / parts.sum()) if parts.sum() else 0.0)
+
+
+def akaike_weights(aiccs: list[float]) -> np.ndarray:
+    a = np.asarray(aiccs, float)
+    w = np.exp(-(a - np.nanmin(a)) / 2)
+    return w / np.nansum(w)
 
 
 def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = None,
@@ -196,41 +319,72 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     level = np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in keys]) if free_level else None
     problem = Gap(g, se, level)
     names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
-    sigs = {n: Signature.from_table(signatures, n, keys) for n in names}
+    sigs = {n: Signature.from_table(signatures, n, keys, pool=not EFFECTS[n].size_dependent) for n in names}
+    spans = {n: sigs[n].span(EFFECTS[n].bounds) for n in names}
+    unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
+    notes: list[str] = []
+    if "scale_free" in signatures and bool(signatures["scale_free"].all()):
+        notes.append("the baseline is scale-free (a fixed sphere count): the signatures of the size-independent "
+                     "effects are pooled over the classes")
+    if unmeasurable:
+        notes.append("no measurable effect at the probes of " + ", ".join(
+            f"{n} (p = {p:.2g})" for n, p in unmeasurable.items()) + ": not a candidate; a stronger probe or more "
+            "grains would be needed to say what it does")
 
     def candidate(effects_, theta, ci, chi) -> Candidate:
         n_par = len(effects_) + problem.nuisance
+        used = [sigs[e] for e in effects_]
+        on_bound = any(min(abs(t - spans[e][0]), abs(t - spans[e][1])) <= 1e-3 * (spans[e][1] - spans[e][0])
+                       for e, t in zip(effects_, theta))
         return Candidate(effects_, theta, ci, chi, aicc(chi, n_par, k), float(sps.chi2.sf(chi, k - n_par)),
                          1 - chi / chi0 if chi0 > 0 else 0.0,
-                         None if level is None else problem.residual([sigs[e] for e in effects_], theta)[2])
+                         None if level is None else problem.residual(used, theta)[2],
+                         chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects_))
 
     chi0 = problem.chi2([], [])
     null = candidate((), (), (), chi0)
+    if free_level:
+        notes.insert(0, f"every model also fits the strength level (null model: strengths × {np.exp(null.level):.3g})")
     cands = []
     for n in names:
-        theta, chi, ci = _fit_single(problem, sigs[n], sigs[n].span(EFFECTS[n].bounds))
+        if n in unmeasurable:
+            continue
+        theta, chi, ci = _fit_single(problem, sigs[n], spans[n])
         cands.append(candidate((n,), (theta,), (ci,), chi))
-    notes = [f"every model also fits the strength level (null model: strengths × {np.exp(null.level):.3g})"] \
-        if free_level else []
 
-    def done(verdict: str, chosen: Candidate | None) -> Explanation:
-        return Explanation(verdict, chosen, cands, null, keys, list(sizes), notes)
+    def done(verdict: str, members: list[Candidate], separations: list[Separation] | None = None) -> Explanation:
+        for c, w in zip([null, *cands], akaike_weights([c.aicc for c in (null, *cands)])):
+            c.weight = float(w)
+        for c in members:
+            if c.on_bound:
+                notes.append(f"θ of {c.name} ends on the edge of its measured range {spans[c.effects[0]]}: "
+                             "measure a further probe there before trusting it")
+        return Explanation(verdict, members[0] if members else None, cands, null, keys, list(sizes), notes,
+                           members, separations or [], unmeasurable)
 
     if null.p_residual >= ALPHA:
-        return done(NULL, None)
+        return done(NULL, [])
     singles = sorted(cands, key=lambda c: c.aicc)
     fitting = [c for c in singles if c.p_residual >= ALPHA and c.aicc < null.aicc]
     if fitting:
-        return done("+".join(fitting[0].effects), fitting[0])
+        members = [c for c in fitting if c.aicc - fitting[0].aicc < SET_DAICC]
+        if len(members) == 1:
+            return done(members[0].name, members)
+        weights = akaike_weights([c.aicc for c in (null, *cands)])
+        w = {c.name: float(wt) for c, wt in zip((null, *cands), weights)}
+        seps = [_separation(problem, keys, a, b, sigs, spans) for a, b in itertools.combinations(members, 2)]
+        notes.append("the data cannot tell these apart (Akaike weights " +
+                     ", ".join(f"{c.name} {w[c.name]:.2f}" for c in members) + ")")
+        notes += [sp.advice() for sp in seps]
+        return done(" or ".join(c.name for c in members), members, seps)
     if pairs and k > 3 + problem.nuisance:
         top = [c.effects[0] for c in singles[:top_pairs]]
         for a, b in itertools.combinations(top, 2):
-            theta, chi = _fit_pair(problem, [sigs[a], sigs[b]],
-                                   [sigs[a].span(EFFECTS[a].bounds), sigs[b].span(EFFECTS[b].bounds)])
+            theta, chi = _fit_pair(problem, [sigs[a], sigs[b]], [spans[a], spans[b]])
             cands.append(candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi))
         both = sorted([c for c in cands if len(c.effects) == 2 and c.p_residual >= ALPHA], key=lambda c: c.aicc)
         if both and both[0].aicc < null.aicc:
             notes.append("no single effect leaves a residual consistent with noise; a pair does")
-            return done("+".join(both[0].effects), both[0])
+            return done(both[0].name, both[:1])
     notes.append("even the best effect leaves a significant residual: the cause lies outside the library")
-    return done(UNEXPLAINED, None)
+    return done(UNEXPLAINED, [])

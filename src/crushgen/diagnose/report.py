@@ -53,7 +53,7 @@ def write_diagnosis(out: str | Path) -> Path:
                   f"Fitted on classes {', '.join(e['fit_sizes'])}: statistics {', '.join('/'.join(k) for k in e['statistics'])}; "
                   f"signatures from {e['signature_grains']} grains per class with common random numbers "
                   f"(`{e['provenance']['signatures']}`). Null model χ² = {e['null_chi2']:.2f} (p = {e['null_p']:.3g}).",
-                  "", f"Verdict: **{e['verdict']}**." + (" " + " ".join(e["notes"]) if e["notes"] else ""), ""]
+                  "", f"Verdict: **{e['verdict']}**.", "", *(f"* {n}" for n in e["notes"]), ""]
         if e["chosen"]:
             c = e["chosen"]
             level = (f", with bond strengths re-calibrated × {math.exp(c['level']):.3g}"

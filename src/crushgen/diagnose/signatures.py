@@ -82,6 +82,10 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     baseline = Sweep(baseline_dir).require().results()
     baseline = baseline[baseline["grain_index"] < grains]
     rng = np.random.default_rng(seed)
+    # at a fixed sphere count every class is the same grain scaled: an effect with no length scale of
+    # its own then shifts every class's statistics alike, and its signature may be pooled over classes
+    pk = spec.base_config().packing
+    scale_free = pk.resolution.value == "count" and pk.volume_exponent == 0
     rows = []
     for effect in effects:
         for theta in effect.measured_probes(probes):
@@ -92,7 +96,8 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
             for size in spec.sizes:
                 for stat, (delta, se) in _paired(baseline, probe, size, n_boot, rng).items():
                     rows.append({"effect": effect.name, "theta": theta, "size_class": size, "statistic": stat,
-                                 "delta": delta, "se": se, "grains": grains, "sweep_dir": str(sweep_dir)})
+                                 "delta": delta, "se": se, "grains": grains, "sweep_dir": str(sweep_dir),
+                                 "scale_free": scale_free})
     table = pd.DataFrame(rows)
     root.mkdir(parents=True, exist_ok=True)
     write_parquet(root / SIGNATURES, table)

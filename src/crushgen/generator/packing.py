@@ -40,6 +40,8 @@ def sphere_count_and_radius(cfg: PackingConfig, volume: float) -> tuple[int, flo
     mean_cube = 1.0 + cfg.radius_spread**2  # E[u^3] for u uniform in [1-s, 1+s]
     if cfg.resolution is Resolution.count:
         n = cfg.spheres
+        if cfg.volume_exponent:
+            n = max(50, int(round(n * (volume / (np.pi / 6.0 * cfg.reference_size**3)) ** cfg.volume_exponent)))
         r = (3.0 * cfg.solid_fraction * volume / (4.0 * np.pi * n * mean_cube)) ** (1.0 / 3.0)
     else:
         r = cfg.sphere_radius

@@ -250,6 +250,7 @@ def _check_same_definition(sweep: Sweep, old: SweepSpec, new: SweepSpec) -> None
             f"{sweep.root} holds a sweep with another definition (differs in {', '.join(differ)}; see "
             f"{sweep.root / 'sweep.json'}); use another --out, or the same sizes, grains, seed, overrides, "
             "profile and configuration file content"
+            + (f" (it was made with --profile {old.profile or 'none'})" if old.profile != new.profile else "")
         )
 
 
