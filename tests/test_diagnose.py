@@ -17,27 +17,29 @@ from crushgen.diagnose.report import write_diagnosis
 
 pytestmark = pytest.mark.lammps
 
-#: tiny strong grains; two classes; effects with distinct signatures
+#: tiny strong grains; two classes; effects with distinct signatures.  The injected effect keeps
+#: every grain's packing (common random numbers hold), so eight paired grains measure its signature
+#: well above its noise; an effect that re-packs the grains (porosity) would need many more.
 TINY = ["packing.spheres=120", "bonds.strength_scale=20"]
 SIZES = ["6-9", "18-21"]
-EFFECTS = ["porosity", "platen_friction", "rate"]
-INJECTED = 0.12  # solid fraction removed in the "laboratory"
+EFFECTS = ["cohesion", "platen_friction", "rate"]
+INJECTED = -0.8  # the "laboratory"'s bond cohesion is 2^-0.8 = 0.57 of the model's
 
 
 @pytest.fixture(scope="module")
 def bench(tmp_path_factory):
     root = tmp_path_factory.mktemp("diagnose_bench")
     plan = BenchmarkPlan(sizes=SIZES, grains=8, seed=3, overrides=TINY, effects=EFFECTS, probes="first",
-                         fixed=[{"truth": "porosity", "theta": INJECTED}, {"truth": "null"}])
+                         fixed=[{"truth": "cohesion", "theta": INJECTED}, {"truth": "null"}])
     scored = run_benchmark(root, plan, workers=2)
     return root, scored.set_index("truth")
 
 
 def test_injected_effect_is_found_with_its_strength(bench):
     _, scored = bench
-    case = scored.loc["porosity"]
-    assert case["call"] == "porosity"
-    assert case["theta_fit"] == pytest.approx(INJECTED, abs=0.05)
+    case = scored.loc["cohesion"]
+    assert case["call"] == "cohesion"
+    assert case["theta_fit"] == pytest.approx(INJECTED, abs=0.3)
 
 
 def test_null_case_is_called_null(bench):
@@ -75,11 +77,31 @@ def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):
         hidden = tmp_path / f"hidden-{case}"
         shutil.move(root / "truth", hidden)
         try:
-            again = diagnose_case(lab, root / "baseline", root / "signatures" / SIGNATURES)
+            again = diagnose_case(lab, root / "cases" / case / "baseline", root / "signatures" / SIGNATURES)
         finally:
             shutil.move(hidden, root / "truth")
         assert again == calls[case]
     assert not {"truth", "theta_true", "seed"} & {k for c in calls.values() for k in c}
+
+
+def test_every_case_has_a_baseline_of_its_own_and_none_shares_the_signatures_seeds(bench):
+    """Independent cases: a user's baseline is one draw, so each case gets its own, with grains no
+    other campaign of the benchmark has; the signature baseline is used for the signatures only."""
+    from crushgen.runs.sweep import SweepSpec
+
+    root, _ = bench
+    specs = {"signatures": json.loads((root / "baseline" / "sweep.json").read_text())}
+    for case in ("case000", "case001"):
+        specs[case] = json.loads((root / "cases" / case / "baseline" / "sweep.json").read_text())
+        specs[f"lab-{case}"] = json.loads((root / "truth" / "sims" / case / "sweep.json").read_text())
+    seeds = {name: {SweepSpec.from_dict(sp).grain_seed(size, i) for size in SIZES for i in range(8)}
+             for name, sp in specs.items()}
+    names = list(seeds)
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            assert not seeds[a] & seeds[b], (a, b)
+    report = (root / "benchmark.md").read_text()
+    assert "a baseline campaign of its own" in report
 
 
 def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
@@ -88,17 +110,17 @@ def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     # into the benchmark's directory: the signature sweeps there are resumed, not crushed again
     result = run_explain(root / "baseline", str(lab), root, effects=EFFECTS, grains=8, fit_sizes=["18-21"],
                          probes="first")
-    assert result.verdict == "porosity"
+    assert result.verdict == "cohesion"
     assert (root / "gap.png").stat().st_size > 0 and (root / "signatures.png").stat().st_size > 0
     confirmation = run_confirm(root / "baseline", str(lab), root, workers=2)
     fitted = confirmation.summary.set_index("classes").loc["fitted"]
     # measured on a fresh campaign: most of the standardised squared gap of the fitted class is gone
     assert fitted["remaining_share"] < 0.5, confirmation.table
-    # the held-out small class barely feels porosity at 120 spheres: θ fitted on the large class must
-    # not open a gap there (fresh grains, measured)
+    # θ fitted on the large class alone must not open a gap in the held-out small class (fresh grains,
+    # measured): the fixed-count model is scale-free, so cohesion acts alike in both
     held = confirmation.table[~confirmation.table["fitted_on"]]
     assert len(held) and (abs(held["gap_after"] / held["se_after"]) < 2.5).all(), held
     record = json.loads((root / "confirmation.json").read_text())
     assert record["provenance"]["confirm_spec"]["seed"] != json.loads((root / "baseline" / "sweep.json").read_text())["seed"]
     text = write_diagnosis(root).read_text()
-    assert "held out" in text and "porosity" in text
+    assert "held out" in text and "cohesion" in text

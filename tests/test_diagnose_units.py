@@ -255,10 +255,34 @@ def test_signatures_of_size_independent_effects_are_pooled_over_classes_of_a_sca
     assert np.ptp(at_probe[loc]) == pytest.approx(0.0, abs=1e-12)  # one shift for every class
     assert at_probe[loc[0]] == pytest.approx(0.2, abs=3 * 0.05 / np.sqrt(len(SIZES)))
     assert pooled.ses[-1][loc[0]] == pytest.approx(0.05 / np.sqrt(len(SIZES)))
+    # its significance counts each pooled statistic once, not once per class it is copied to
+    from scipy import stats
+
+    z2 = sum((pooled.deltas[i][loc[0]] / pooled.ses[i][loc[0]]) ** 2 for i in range(len(pooled.thetas))
+             if pooled.thetas[i] != 0)
+    assert pooled.p_value() == pytest.approx(stats.chi2.sf(z2, 2 * 2))  # 2 probes × (ln σ0, m), m's shift 0
     # a size-dependent effect (flaws) is never pooled: its shifts differ between classes by design
     g, _ = gap_with({("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES})
     result = explain(g, sigs, effects=["flaws", "cohesion"])
     assert result.verdict == "flaws" and any("pooled" in n for n in result.notes)
+
+
+def test_held_out_classes_catch_a_cause_that_fits_the_fitted_classes_by_accident():
+    # flaws (weaker with size) explains the two small classes; the largest class is held out
+    flaws_gap = {("ln_sigma0", c): 0.03 * 6 * (1 + SIZES.index(c)) for c in SIZES}
+    g, keys = gap_with(flaws_gap)
+    sigs = known_signatures(keys)
+    kept = explain(g, sigs, effects=["flaws", "cohesion"], sizes=SIZES[:2], holdout=SIZES[2:])
+    assert kept.verdict == "flaws" and kept.chosen.p_holdout > 0.05
+    # the same small classes, but the held-out class is not weaker at all: flaws predicts a gap there
+    # that is not seen, so nothing in the library explains the data
+    g, keys = gap_with({**flaws_gap, ("ln_sigma0", "18-21"): 0.0})
+    result = explain(g, sigs, effects=["flaws", "cohesion"], sizes=SIZES[:2], holdout=SIZES[2:])
+    assert result.verdict == UNEXPLAINED
+    flaws = next(c for c in result.candidates if c.name == "flaws")
+    assert flaws.p_residual > 0.05 and flaws.p_holdout < 0.05  # fits in sample, fails held out
+    assert any("fail the held-out 18-21" in n for n in result.notes)
+    assert "p_holdout" in result.table().columns
 
 
 def test_theta_on_the_edge_of_the_measured_range_asks_for_a_further_probe():

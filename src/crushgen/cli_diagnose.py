@@ -149,12 +149,16 @@ def benchmark(
     set_: list[str] = typer.Option(["packing.spheres=150"], "--set", help="configuration overrides"),
     workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
     probes: str = typer.Option("all", help=PROBES_HELP),
+    independent: bool = typer.Option(True, "--independent/--shared-baseline",
+                                     help="give every case a baseline campaign of its own (independent draws, as "
+                                     "a user's data are), or compare all with one shared baseline (cheaper, biased)"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
     from .diagnose.benchmark import BenchmarkPlan, confusion, metrics, run_benchmark, write_benchmark_report
 
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
-                         seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes)
+                         seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
+                         independent=independent)
     scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

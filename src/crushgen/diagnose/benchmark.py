@@ -5,8 +5,16 @@ library switched on at a random strength, no effect (a null case: sampling
 noise only), or a cause outside the library (a weaker lithology mixed into the
 sample: a share of the grains much weaker, which no effect models).  The
 diagnosis of a case reads only ``cases/<id>/lab.csv`` (size_class, sigma_mpa:
-the form a laboratory gives) plus the baseline and its signatures; what was
+the form a laboratory gives) plus a baseline and the signatures; what was
 done to the case lives under ``truth/`` and only :func:`score` reads it.
+
+Cases are independent draws, as a user's data are: each case has a baseline
+campaign of its own (``cases/<id>/baseline``, seeds no other campaign uses) as
+well as its own laboratory, so that one baseline's sampling deviation cannot
+give every case the same error.  The signatures are properties of the model:
+they are measured once, on the signature baseline (``baseline/``, the plan's
+seed), and every case reuses them with their errors.  ``independent=False``
+compares every case with the signature baseline instead (cheaper, and biased).
 """
 
 from __future__ import annotations
@@ -50,6 +58,8 @@ class BenchmarkPlan:
     probes: str = "all"  # or "first": each effect's first probe only
     #: explicit cases instead of random draws: dicts with truth ("null", "outside" or an effect) and theta
     fixed: list[dict] | None = None
+    #: every case with a baseline campaign of its own (see the module docstring)
+    independent: bool = True
 
 
 def plan_cases(plan: BenchmarkPlan) -> list[dict]:
@@ -57,12 +67,12 @@ def plan_cases(plan: BenchmarkPlan) -> list[dict]:
     rng = np.random.default_rng([plan.seed, 7])
     names = [e.name for e in get_effects(plan.effects)]
     if plan.fixed is not None:
-        return [{"case": f"case{i:03d}", "seed": 10_000 + 97 * i + plan.seed, "effect": None, "theta": None, **c,
+        return [{**_case_seeds(i, plan.seed), "effect": None, "theta": None, **c,
                  **({"effect": c["truth"]} if c["truth"] in EFFECTS else {})} for i, c in enumerate(plan.fixed)]
     cases = []
     for i in range(plan.cases):
         u = rng.random()
-        case = {"case": f"case{i:03d}", "seed": 10_000 + 97 * i + plan.seed, "effect": None, "theta": None}
+        case = {**_case_seeds(i, plan.seed), "effect": None, "theta": None}
         if u < plan.p_null:
             case["truth"] = "null"
         elif u < plan.p_null + plan.p_outside:
@@ -76,6 +86,18 @@ def plan_cases(plan: BenchmarkPlan) -> list[dict]:
             case.update(truth=effect.name, effect=effect.name, theta=theta)
         cases.append(case)
     return cases
+
+
+def _case_seeds(i: int, seed: int) -> dict:
+    """Case ``i``'s name, laboratory seed and baseline seed: campaign seeds of their own (the signature
+    baseline has the plan's ``seed``; every campaign seed gives its grains seeds no other campaign draws)."""
+    return {"case": f"case{i:03d}", "seed": 10_000 + 97 * i + seed, "baseline_seed": 500_000 + 97 * i + seed}
+
+
+def case_baseline(root: str | Path, case: str, plan: dict | BenchmarkPlan) -> Path:
+    """The baseline campaign case ``case`` is diagnosed against."""
+    independent = plan.independent if isinstance(plan, BenchmarkPlan) else plan.get("independent", False)
+    return Path(root) / "cases" / case / "baseline" if independent else Path(root) / "baseline"
 
 
 def _lab_table(results: pd.DataFrame, case: dict) -> pd.DataFrame:
@@ -137,10 +159,14 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     truth = root / "truth"
     truth.mkdir(exist_ok=True)
     write_json(truth / "labels.json", cases)
+    write_json(root / "plan.json", asdict(plan))
     calls = {}
     for case in cases:
         lab = make_case(root, load_spec(baseline), case, workers=workers, **sweep_kw)
-        calls[case["case"]] = diagnose_case(lab, baseline, root / "signatures" / SIGNATURES)
+        own = case_baseline(root, case["case"], plan)
+        if plan.independent:  # the user's simulation: another draw of the same model
+            run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
+        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES)
     write_json(root / "diagnoses.json", calls)
     scored = score(root)
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
@@ -151,6 +177,14 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     meta = {"plan": asdict(plan), "wall_time_s": spent, "crushes": crushes, "engine": engines}
     write_json(root / "benchmark.json", meta)
     return scored
+
+
+def saved_plan(root: str | Path) -> dict:
+    """The plan a benchmark directory was run with (older directories: in benchmark.json, shared baseline)."""
+    root = Path(root)
+    if (root / "plan.json").exists():
+        return read_json(root / "plan.json")
+    return read_json(root / "benchmark.json").get("plan", {})
 
 
 def score(root: str | Path) -> pd.DataFrame:
@@ -210,9 +244,10 @@ def power_table(root: str | Path) -> pd.DataFrame:
     root = Path(root)
     labels = read_json(root / "truth" / "labels.json")
     signatures = read_parquet(root / "signatures" / SIGNATURES)
-    baseline = from_sweep(root / "baseline")
+    plan = saved_plan(root)
     rows = []
     for case in labels:
+        baseline = from_sweep(case_baseline(root, case["case"], plan))
         g, se, keys = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv")).fit_vector()
         k, crit = len(g), float(sps.chi2.isf(ALPHA, len(g)))
         row = {"case": case["case"], "truth": case["truth"], "theta": case["theta"], "statistics": k,
@@ -284,7 +319,11 @@ def write_benchmark_report(root: str | Path) -> Path:
         f"Plan: classes {', '.join(plan['sizes'])}, {plan['grains']} grains per class in the baseline, every "
         f"signature and every case; {plan['cases'] if plan['fixed'] is None else len(plan['fixed'])} cases; "
         f"profile {plan['profile']}, overrides {plan['overrides']}; probes {plan['probes']}; seed {plan['seed']}; "
-        f"effects {', '.join(plan['effects'] or ['all'])}. Cost: {meta['crushes']} crushes, "
+        f"effects {', '.join(plan['effects'] or ['all'])}. "
+        + ("Every case has a baseline campaign of its own (`cases/<id>/baseline`, fresh seeds); the signatures "
+           "were measured once, on `baseline/`. " if plan.get("independent") else
+           "Every case is compared with the one shared baseline `baseline/` (cases not independent). ")
+        + f"Cost: {meta['crushes']} crushes, "
         f"{meta['wall_time_s'] / 60:.0f} min wall time. Engine: {', '.join(meta.get('engine', ['?']))}.", "",
         markdown_table(figures, ".2f"), "",
         "Confusion matrix (rows: truth, columns: the diagnosis' call):", "",

@@ -80,6 +80,9 @@ class Signature:
     thetas: np.ndarray  # probes and 0, sorted
     deltas: np.ndarray  # (len(thetas), K)
     ses: np.ndarray  # (len(thetas), K)
+    #: pooled over classes: every class holds the same shift of a statistic (one measurement, not K)
+    pooled: bool = False
+    keys: tuple = ()
 
     @classmethod
     def from_table(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]],
@@ -89,7 +92,8 @@ class Signature:
         sub = table[table["effect"] == effect]
         if sub.empty:
             raise ValueError(f"no signature measured for effect {effect!r}; measured: {', '.join(table['effect'].unique())}")
-        if pool and "scale_free" in sub and bool(sub["scale_free"].all()):
+        pool = pool and "scale_free" in sub and bool(sub["scale_free"].all())
+        if pool:
             sub = pooled(sub)
         thetas = sorted({0.0, *sub["theta"].astype(float)})
         d = np.zeros((len(thetas), len(keys)))
@@ -100,7 +104,7 @@ class Signature:
                 continue
             for k, (stat, size) in enumerate(keys):
                 d[i, k], s[i, k] = idx.loc[(t, stat, size), ["delta", "se"]]
-        return cls(effect, np.array(thetas), d, s)
+        return cls(effect, np.array(thetas), d, s, pool, tuple(keys))
 
     def _interp(self, values: np.ndarray, theta: float) -> np.ndarray:
         t = self.thetas
@@ -127,6 +131,9 @@ class Signature:
         """p of "this effect changes nothing at its probes": χ² of Δ/se over every probe and statistic."""
         probe = self.thetas != 0.0
         d, se = self.deltas[probe], self.ses[probe]
+        if self.pooled:  # one measurement per statistic, whatever the number of classes it is copied to
+            first = sorted({stat: i for i, (stat, _) in reversed(list(enumerate(self.keys)))}.values())
+            d, se = d[:, first], se[:, first]
         ok = se > 0
         z2 = float(np.sum((d[ok] / se[ok]) ** 2))
         if np.any((~ok) & (d != 0)):  # an exact, non-zero shift: measurable by definition
@@ -135,7 +142,7 @@ class Signature:
 
     def exact(self) -> "Signature":
         """The same signature with its errors set to zero (taken as exact)."""
-        return Signature(self.effect, self.thetas, self.deltas, np.zeros_like(self.ses))
+        return Signature(self.effect, self.thetas, self.deltas, np.zeros_like(self.ses), self.pooled, self.keys)
 
 
 @dataclass(frozen=True)
@@ -187,6 +194,12 @@ class Candidate:
     weight: float = float("nan")
     #: θ ended on the edge of the range the probes measured
     on_bound: bool = False
+    #: the held-out classes' gap at the fitted θ (and level): χ² and its p (NaN without held-out classes)
+    chi2_holdout: float = float("nan")
+    p_holdout: float = float("nan")
+
+    def passes_holdout(self) -> bool:
+        return not self.p_holdout < ALPHA  # NaN (no held-out classes) passes
 
     @property
     def name(self) -> str:
@@ -200,7 +213,7 @@ class Candidate:
             "ci95": ", ".join(f"{lo:.3g} to {hi:.3g}" for lo, hi in self.ci),
             "chi2": self.chi2, "chi2_exact_signature": self.chi2_exact, "aicc": self.aicc,
             "akaike_weight": self.weight, "p_residual": self.p_residual, "explained": self.explained,
-            "theta_on_bound": self.on_bound,
+            "theta_on_bound": self.on_bound, "chi2_holdout": self.chi2_holdout, "p_holdout": self.p_holdout,
         }
 
 
@@ -308,12 +321,16 @@ def akaike_weights(aiccs: list[float]) -> np.ndarray:
 
 def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = None,
             sizes: list[str] | None = None, pairs: bool = True, top_pairs: int = 4,
-            free_level: bool = False) -> Explanation:
+            free_level: bool = False, holdout: list[str] | None = None) -> Explanation:
     """Attribute the gap of ``gap`` (on ``sizes``, default all its classes) to the library's effects.
 
     ``free_level`` fits a common shift of ln σ0 (a re-calibrated strength scale) in every model.
+    ``holdout`` classes are not fitted: each candidate's θ (and level) must also leave their gap
+    consistent with noise (χ² test at 5 %), else it is no explanation; when every candidate that
+    fits fails them the verdict is unexplained.
     """
     sizes = sizes or gap.sizes
+    holdout = [c for c in (holdout or []) if c not in sizes]
     g, se, keys = gap.fit_vector(sizes)
     k = len(g)
     level = np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in keys]) if free_level else None
@@ -321,6 +338,19 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
     sigs = {n: Signature.from_table(signatures, n, keys, pool=not EFFECTS[n].size_dependent) for n in names}
     spans = {n: sigs[n].span(EFFECTS[n].bounds) for n in names}
+    if holdout:
+        hg, hse, hkeys = gap.fit_vector(holdout)
+        hsigs = {n: Signature.from_table(signatures, n, hkeys, pool=not EFFECTS[n].size_dependent) for n in names}
+        hlevel = np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in hkeys])
+
+    def held_out(effects_, theta, lvl) -> tuple[float, float]:
+        if not holdout:
+            return float("nan"), float("nan")
+        used = [hsigs[e] for e in effects_]
+        r = hg + sum((s_.delta(t) for s_, t in zip(used, theta)), np.zeros_like(hg)) + (lvl or 0.0) * hlevel
+        var = hse**2 + sum((s_.se(t) ** 2 for s_, t in zip(used, theta)), np.zeros_like(hg))
+        chi = float(np.sum(r**2 / var))
+        return chi, float(sps.chi2.sf(chi, len(hg)))
     unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
     notes: list[str] = []
     if "scale_free" in signatures and bool(signatures["scale_free"].all()):
@@ -336,10 +366,12 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         used = [sigs[e] for e in effects_]
         on_bound = any(min(abs(t - spans[e][0]), abs(t - spans[e][1])) <= 1e-3 * (spans[e][1] - spans[e][0])
                        for e, t in zip(effects_, theta))
+        lvl = None if level is None else problem.residual(used, theta)[2]
+        chi_h, p_h = held_out(effects_, theta, lvl)
         return Candidate(effects_, theta, ci, chi, aicc(chi, n_par, k), float(sps.chi2.sf(chi, k - n_par)),
-                         1 - chi / chi0 if chi0 > 0 else 0.0,
-                         None if level is None else problem.residual(used, theta)[2],
-                         chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects_))
+                         1 - chi / chi0 if chi0 > 0 else 0.0, lvl,
+                         chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects_),
+                         chi2_holdout=chi_h, p_holdout=p_h)
 
     chi0 = problem.chi2([], [])
     null = candidate((), (), (), chi0)
@@ -362,10 +394,16 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         return Explanation(verdict, members[0] if members else None, cands, null, keys, list(sizes), notes,
                            members, separations or [], unmeasurable)
 
-    if null.p_residual >= ALPHA:
+    if null.p_residual >= ALPHA and null.passes_holdout():
         return done(NULL, [])
+    if null.p_residual >= ALPHA:
+        notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
     singles = sorted(cands, key=lambda c: c.aicc)
-    fitting = [c for c in singles if c.p_residual >= ALPHA and c.aicc < null.aicc]
+    in_sample = [c for c in singles if c.p_residual >= ALPHA and c.aicc < null.aicc]
+    fitting = [c for c in in_sample if c.passes_holdout()]
+    if holdout and len(fitting) < len(in_sample):
+        notes.append("fit classes " + ", ".join(sizes) + " but fail the held-out " + ", ".join(holdout) + ": " +
+                     ", ".join(f"{c.name} (p = {c.p_holdout:.2g})" for c in in_sample if not c.passes_holdout()))
     if fitting:
         members = [c for c in fitting if c.aicc - fitting[0].aicc < SET_DAICC]
         if len(members) == 1:
@@ -382,9 +420,14 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         for a, b in itertools.combinations(top, 2):
             theta, chi = _fit_pair(problem, [sigs[a], sigs[b]], [spans[a], spans[b]])
             cands.append(candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi))
-        both = sorted([c for c in cands if len(c.effects) == 2 and c.p_residual >= ALPHA], key=lambda c: c.aicc)
+        both = sorted([c for c in cands if len(c.effects) == 2 and c.p_residual >= ALPHA and c.passes_holdout()],
+                      key=lambda c: c.aicc)
         if both and both[0].aicc < null.aicc:
             notes.append("no single effect leaves a residual consistent with noise; a pair does")
             return done(both[0].name, both[:1])
-    notes.append("even the best effect leaves a significant residual: the cause lies outside the library")
+    if in_sample:
+        notes.append("every effect that fits the fitted classes fails the held-out ones: the cause lies outside "
+                     "the library, or acts across sizes as no effect in it does")
+    else:
+        notes.append("even the best effect leaves a significant residual: the cause lies outside the library")
     return done(UNEXPLAINED, [])

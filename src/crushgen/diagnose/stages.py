@@ -59,14 +59,17 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
     signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
                                     probes=probes, **sweep_kw)
     signature_figure(signatures, out / "signatures.png")
-    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level)
+    # the classes left out of the fit check it: a candidate must leave their gap within noise too
+    holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else []
+    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level,
+                     holdout=holdout)
     write_csv(out / "explanation.csv", result.table())
     record = {
         "verdict": result.verdict, "notes": result.notes, "fit_sizes": result.sizes,
         "chosen": None if result.chosen is None else {"effects": result.chosen.effects, "theta": result.chosen.theta,
                                                       "ci95": result.chosen.ci, "explained": result.chosen.explained,
                                                       "level": result.chosen.level},
-        "named": result.named,
+        "named": result.named, "holdout": holdout,
         "akaike_weights": {"(none)": result.null.weight, **{c.name: c.weight for c in result.candidates}},
         "separations": [{"effects": list(sp.effects), "expected_chi2": sp.expected_chi2, "key": list(sp.key),
                          "share": sp.share, "grains_factor": sp.grains_factor} for sp in result.separations],
