@@ -4,8 +4,8 @@
     benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (33 min) -> performance.md
     benchmarks/run --replay DIR     # stop rules replayed on every crush under DIR -> stop_rules.md
 
-Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``: strength scale
-14.5, I = 0.01) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
+Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``, I = 0.01; its
+strength scale is recorded with each result) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
 runs in a fresh Python process (spawned), so ``getrusage(RUSAGE_CHILDREN)`` there is that one
 LAMMPS's peak memory and CPU time.  CPU time of a serial LAMMPS is the contention-robust cost:
 on a machine shared with other jobs, wall times are inflated but their *ratios* within one run,

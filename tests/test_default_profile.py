@@ -3,6 +3,7 @@ gets Table 2 as published, and a run at another resolution than the profile's is
 
 from __future__ import annotations
 
+import json
 import tomllib
 
 import pytest
@@ -66,3 +67,18 @@ def test_render_applies_the_default_profile_unless_told_none(tmp_path):
     # 150 spheres is not the profile's resolution: said on stderr, not on the result's stdout
     assert "warning: profile qiu2023-basalt was calibrated at 2500 spheres" in calibrated.stderr
     assert "warning" not in bare.stderr
+
+
+@pytest.mark.lammps
+def test_a_bare_crush_says_which_calibration_its_strength_comes_from(tmp_path):
+    result = CliRunner().invoke(app, ["crush", "--out", str(tmp_path), *SMALL])
+    assert result.exit_code == 0, result.output
+    prov = tomllib.loads(profile_path(DEFAULT_PROFILE).read_text())["profile"]
+    value = prov["fitted"]["strength_scale"]["value"]
+    assert (f"profile: qiu2023-basalt (strength_scale {value}; fitted on {prov['grains_per_class']} grains of 9-12 "
+            f"at 2500 spheres)") in result.stdout.replace("\n", "")
+    assert "crushing strength" in result.stdout
+    bare = CliRunner().invoke(app, ["crush", "--out", str(tmp_path / "bare"), "--profile", "none", "--json", *SMALL])
+    assert bare.exit_code == 0, bare.output
+    row = json.loads(bare.stdout)  # --json prints the result alone
+    assert row["sigma"] > 0 and row["broken_peak"] > 0

@@ -56,6 +56,23 @@ def _config(
     return cfg
 
 
+def _profile_line(profile: Optional[str]) -> str:
+    """Which calibration a crush ran with, in one line (provenance of its σ)."""
+    from .config import profile_provenance
+
+    command = command_profile(profile)
+    if command is None:
+        return "profile: none (the study's Table 2 as published, uncalibrated)"
+    prov = profile_provenance(command)
+    if not prov:
+        return f"profile: {command} (a configuration file without a calibration record)"
+    fitted = ", ".join(f"{k} {v.get('value')}" for k, v in prov.get("fitted", {}).items())
+    res = prov.get("resolution", {})
+    at = f"{res.get('spheres')} spheres" if res.get("mode") == "count" else f"resolution {res.get('mode', '?')}"
+    return (f"profile: {command} ({fitted or 'no fitted values'}; fitted on {prov.get('grains_per_class', '?')} grains "
+            f"of {', '.join(prov.get('fit_classes', [])) or '?'} at {at})")
+
+
 def _warn_resolution(cfg: CrushConfig, profile: Optional[str]) -> None:
     warning = profile_resolution_warning(cfg, profile)
     if warning:
@@ -159,7 +176,11 @@ def crush(
     cfg = _config(size, seed, config, _with_packer(set_, packer), profile)
     engine = _engine(lmp)
     row = run_lammps(_render(cfg, out), engine)
-    console.print_json(json.dumps(row)) if json_out else _print_result(row)
+    if json_out:
+        console.print_json(json.dumps(row))
+    else:
+        console.print(_profile_line(profile), highlight=False, soft_wrap=True)
+        _print_result(row)
 
 
 @app.command()

@@ -97,6 +97,8 @@ class Evaluation:
     chi2: float
     crushes: int
     sweep_dir: str
+    #: LAMMPS wall time summed over the campaign's crushes (what the candidate cost, cached or not)
+    crush_seconds: float = 0.0
 
 
 @dataclass
@@ -195,7 +197,9 @@ class Calibration:
             stats[size] = asdict(class_stats(sub["sigma"].to_numpy(), sub["travel_at_peak"].to_numpy()))
         if self.weights is None:
             self.weights = self._weights(stats)
-        ev = Evaluation(values, stats, float(np.sum(self.residuals_of(stats) ** 2)), len(table), table.attrs["sweep_dir"])
+        seconds = float(table["wall_time"].sum()) if "wall_time" in table else 0.0
+        ev = Evaluation(values, stats, float(np.sum(self.residuals_of(stats) ** 2)), len(table), table.attrs["sweep_dir"],
+                        seconds)
         self.cache[key] = ev
         self.say(f"{values}: chi2 {ev.chi2:.3g}  " + "  ".join(
             f"{s}: σ0 {v['sigma0'] / 1e6:.2f} MPa m {v['m']:.2f}" for s, v in stats.items()))

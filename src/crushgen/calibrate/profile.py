@@ -38,7 +38,8 @@ def profile_document(result: CalibrationResult, engine: dict[str, str], name: st
         "chi2": result.chi2,
         "dof": result.dof,
         "crushes": result.crushes,
-        "wall_time_s": round(result.wall_time, 1),
+        "wall_time_s": round(result.wall_time, 1),  # of the fit itself (cached candidates cost nothing)
+        "crush_time_s": round(sum(e.crush_seconds for e in result.evaluations), 1),  # LAMMPS, every candidate
         "fitted": {k: {"value": v["value"], "ci95": v["ci95"], "sd_log": v["sd_log"]} for k, v in result.params.items()},
     }
     if result.predictions:
