@@ -416,10 +416,7 @@ def shipped_profiles() -> list[str]:
 
 def command_profile(name: str | None) -> str | None:
     """The profile a command runs with: ``name``; the default profile when ``name`` is None; no
-    profile for ``"none"``.
-
-    A folder without the default profile (an installation from a source tree that lacks it) gets
-    no profile rather than an error, and says so through :func:`profile_resolution_warning`'s caller.
+    profile for ``"none"`` (or when the default profile is not installed).
     """
     if name is None:
         return DEFAULT_PROFILE if DEFAULT_PROFILE in shipped_profiles() else None
@@ -430,13 +427,7 @@ def command_profile(name: str | None) -> str | None:
 
 def profile_provenance(name: str | Path) -> dict[str, Any]:
     """The ``[profile]`` block of a profile (empty for a plain configuration file)."""
-    from .store import read_text
-
-    path = profile_path(name)
-    try:
-        block = tomllib.loads(read_text(path, "TOML configuration file")).get("profile", {})
-    except (DataError, tomllib.TOMLDecodeError, ValueError) as exc:
-        raise ConfigError(f"{path}: {exc}") from None
+    block = read_toml_document(profile_path(name)).get("profile", {})
     return block if isinstance(block, dict) else {}
 
 
@@ -486,6 +477,19 @@ def read_toml(p: str | Path) -> dict[str, Any]:
     Raises
     ------
     ConfigError
+        As :func:`read_toml_document`.
+    """
+    data = read_toml_document(p)
+    data.pop("profile", None)  # provenance block of calibrated profiles
+    return data
+
+
+def read_toml_document(p: str | Path) -> dict[str, Any]:
+    """A TOML file as it is, ``[profile]`` block included.
+
+    Raises
+    ------
+    ConfigError
         Naming the file when it is missing, not a regular file, unreadable, not UTF-8 or not TOML.
     """
     from .store import read_text  # the one guarded reader of small text files
@@ -497,7 +501,6 @@ def read_toml(p: str | Path) -> dict[str, Any]:
         raise ConfigError(str(exc)) from None
     except (tomllib.TOMLDecodeError, ValueError) as exc:  # ValueError: an integer of too many digits
         raise ConfigError(f"{p}: not valid TOML: {exc}") from None
-    data.pop("profile", None)  # provenance block of calibrated profiles
     return data
 
 

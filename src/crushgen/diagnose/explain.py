@@ -313,6 +313,11 @@ def _separation(problem: Gap, keys: list[tuple[str, str]], a: Candidate, b: Cand
     return Separation((a.name, b.name), float(chi), keys[k], float(parts[k] / parts.sum()) if parts.sum() else 0.0)
 
 
+def _level_mask(keys: list[tuple[str, str]]) -> np.ndarray:
+    """1 on the ln σ0 entries of a fit vector: the ones a strength level shifts."""
+    return np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in keys])
+
+
 def akaike_weights(aiccs: list[float]) -> np.ndarray:
     a = np.asarray(aiccs, float)
     w = np.exp(-(a - np.nanmin(a)) / 2)
@@ -333,7 +338,7 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     holdout = [c for c in (holdout or []) if c not in sizes]
     g, se, keys = gap.fit_vector(sizes)
     k = len(g)
-    level = np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in keys]) if free_level else None
+    level = _level_mask(keys) if free_level else None
     problem = Gap(g, se, level)
     names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
     sigs = {n: Signature.from_table(signatures, n, keys, pool=not EFFECTS[n].size_dependent) for n in names}
@@ -341,15 +346,13 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     if holdout:
         hg, hse, hkeys = gap.fit_vector(holdout)
         hsigs = {n: Signature.from_table(signatures, n, hkeys, pool=not EFFECTS[n].size_dependent) for n in names}
-        hlevel = np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in hkeys])
+        hlevel = _level_mask(hkeys)
 
     def held_out(effects_, theta, lvl) -> tuple[float, float]:
+        """χ² and p of the held-out gap at the fitted θ, shifted by the fitted level (not refitted)."""
         if not holdout:
             return float("nan"), float("nan")
-        used = [hsigs[e] for e in effects_]
-        r = hg + sum((s_.delta(t) for s_, t in zip(used, theta)), np.zeros_like(hg)) + (lvl or 0.0) * hlevel
-        var = hse**2 + sum((s_.se(t) ** 2 for s_, t in zip(used, theta)), np.zeros_like(hg))
-        chi = float(np.sum(r**2 / var))
+        chi = Gap(hg + (lvl or 0.0) * hlevel, hse).chi2([hsigs[e] for e in effects_], theta)
         return chi, float(sps.chi2.sf(chi, len(hg)))
     unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
     notes: list[str] = []
@@ -384,9 +387,12 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         theta, chi, ci = _fit_single(problem, sigs[n], spans[n])
         cands.append(candidate((n,), (theta,), (ci,), chi))
 
-    def done(verdict: str, members: list[Candidate], separations: list[Separation] | None = None) -> Explanation:
+    def weigh() -> None:
         for c, w in zip([null, *cands], akaike_weights([c.aicc for c in (null, *cands)])):
             c.weight = float(w)
+
+    def done(verdict: str, members: list[Candidate], separations: list[Separation] | None = None) -> Explanation:
+        weigh()  # over every candidate tried, pairs included
         for c in members:
             if c.on_bound:
                 notes.append(f"θ of {c.name} ends on the edge of its measured range {spans[c.effects[0]]}: "
@@ -408,11 +414,10 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         members = [c for c in fitting if c.aicc - fitting[0].aicc < SET_DAICC]
         if len(members) == 1:
             return done(members[0].name, members)
-        weights = akaike_weights([c.aicc for c in (null, *cands)])
-        w = {c.name: float(wt) for c, wt in zip((null, *cands), weights)}
+        weigh()
         seps = [_separation(problem, keys, a, b, sigs, spans) for a, b in itertools.combinations(members, 2)]
         notes.append("the data cannot tell these apart (Akaike weights " +
-                     ", ".join(f"{c.name} {w[c.name]:.2f}" for c in members) + ")")
+                     ", ".join(f"{c.name} {c.weight:.2f}" for c in members) + ")")
         notes += [sp.advice() for sp in seps]
         return done(" or ".join(c.name for c in members), members, seps)
     if pairs and k > 3 + problem.nuisance:
