@@ -94,9 +94,8 @@ def _case_seeds(i: int, seed: int) -> dict:
     return {"case": f"case{i:03d}", "seed": 10_000 + 97 * i + seed, "baseline_seed": 500_000 + 97 * i + seed}
 
 
-def case_baseline(root: str | Path, case: str, plan: dict | BenchmarkPlan) -> Path:
+def case_baseline(root: str | Path, case: str, independent: bool) -> Path:
     """The baseline campaign case ``case`` is diagnosed against."""
-    independent = plan.independent if isinstance(plan, BenchmarkPlan) else plan.get("independent", False)
     return Path(root) / "cases" / case / "baseline" if independent else Path(root) / "baseline"
 
 
@@ -163,7 +162,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     calls = {}
     for case in cases:
         lab = make_case(root, load_spec(baseline), case, workers=workers, **sweep_kw)
-        own = case_baseline(root, case["case"], plan)
+        own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
         calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES)
@@ -244,16 +243,16 @@ def power_table(root: str | Path) -> pd.DataFrame:
     root = Path(root)
     labels = read_json(root / "truth" / "labels.json")
     signatures = read_parquet(root / "signatures" / SIGNATURES)
-    plan = saved_plan(root)
+    independent = saved_plan(root).get("independent", False)  # older directories: one shared baseline
     rows = []
     for case in labels:
-        baseline = from_sweep(case_baseline(root, case["case"], plan))
+        baseline = from_sweep(case_baseline(root, case["case"], independent))
         g, se, keys = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv")).fit_vector()
         k, crit = len(g), float(sps.chi2.isf(ALPHA, len(g)))
         row = {"case": case["case"], "truth": case["truth"], "theta": case["theta"], "statistics": k,
                "observed_chi2": float(np.sum(g**2 / se**2)), "noncentrality": None, "detection_power": None}
         if case["effect"]:
-            sig = Signature.from_table(signatures, case["effect"], keys, pool=not EFFECTS[case["effect"]].size_dependent)
+            sig = Signature.of_effect(signatures, case["effect"], keys)
             lam = float(np.sum(sig.delta(case["theta"]) ** 2 / (se**2 + sig.se(case["theta"]) ** 2)))
             row.update(noncentrality=lam, detection_power=float(sps.ncx2.sf(crit, k, lam)))
         rows.append(row)

@@ -106,6 +106,11 @@ class Signature:
                 d[i, k], s[i, k] = idx.loc[(t, stat, size), ["delta", "se"]]
         return cls(effect, np.array(thetas), d, s, pool, tuple(keys))
 
+    @classmethod
+    def of_effect(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]]) -> "Signature":
+        """The signature of a registered effect, pooled over classes unless the effect is size-dependent."""
+        return cls.from_table(table, effect, keys, pool=not EFFECTS[effect].size_dependent)
+
     def _interp(self, values: np.ndarray, theta: float) -> np.ndarray:
         t = self.thetas
         if theta <= t[0]:
@@ -341,11 +346,11 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     level = _level_mask(keys) if free_level else None
     problem = Gap(g, se, level)
     names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
-    sigs = {n: Signature.from_table(signatures, n, keys, pool=not EFFECTS[n].size_dependent) for n in names}
+    sigs = {n: Signature.of_effect(signatures, n, keys) for n in names}
     spans = {n: sigs[n].span(EFFECTS[n].bounds) for n in names}
     if holdout:
         hg, hse, hkeys = gap.fit_vector(holdout)
-        hsigs = {n: Signature.from_table(signatures, n, hkeys, pool=not EFFECTS[n].size_dependent) for n in names}
+        hsigs = {n: Signature.of_effect(signatures, n, hkeys) for n in names}
         hlevel = _level_mask(hkeys)
 
     def held_out(effects_, theta, lvl) -> tuple[float, float]:
