@@ -63,3 +63,31 @@ def test_seating_tilt_changes_the_orientation_not_the_shape():
     g0, g1 = grain(), grain("grain.seating_tilt=40")
     assert g1.polyhedron.volume == pytest.approx(g0.polyhedron.volume, rel=1e-9)
     assert g1.height != pytest.approx(g0.height, rel=1e-3)
+
+
+def test_crack_density_follows_each_class_s_porosity():
+    """bonds.flaws_per_porosity: a class of porosity P % holds flaws_per_porosity × P cracks per m³
+    (Poisson), so cracks per volume rise with the porosity; the effect carries the study's Table 1."""
+    from crushgen.config import ConfigError
+    from crushgen.diagnose.effects import EFFECTS
+    from crushgen.diagnose.effects.flaws_by_porosity import table1_porosity
+
+    porosity = table1_porosity()
+    assert porosity["6-9"] == pytest.approx(0.00531) and porosity["18-21"] == pytest.approx(0.01134)
+    sets = EFFECTS["flaws_by_porosity"].settings(10.0, load_config(overrides=BASE))
+    per_volume = {}
+    for size in ("6-9", "18-21"):
+        cfg = load_config(overrides=[*BASE, f'grain.size_class="{size}"', *sets])
+        assert cfg.bonds.crack_density(size) == pytest.approx(10e6 * 100 * porosity[size])
+        grains = [build_grain(cfg.model_copy(update={"seed": k})) for k in range(8)]
+        per_volume[size] = sum(g.cracks for g in grains) / sum(g.polyhedron.volume for g in grains)
+    # Poisson counts of about 6 and 50 cracks per grain: the ratio of densities is 2.1 (Table 1)
+    assert per_volume["18-21"] / per_volume["6-9"] == pytest.approx(0.01134 / 0.00531, rel=0.35)
+    # a class without a porosity is refused before anything is built, naming the field and the class
+    with pytest.raises(ConfigError, match=r"bonds.class_porosity has no porosity for class 12-15"):
+        load_config(overrides=[*BASE, 'grain.size_class="12-15"', "bonds.flaws_per_porosity=1e6",
+                               'bonds.class_porosity={"6-9" = 0.005}'])
+    with pytest.raises(ConfigError, match=r"a porosity is a fraction"):
+        load_config(overrides=[*BASE, 'bonds.class_porosity={"9-12" = 0.874}'])
+    # at θ = 0 the baseline is untouched (its digest too)
+    assert EFFECTS["flaws_by_porosity"].settings(0.0, load_config(overrides=BASE)) == []

@@ -40,7 +40,7 @@ from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel
 
-from crushgen.config import ConfigError, CrushConfig, load_config
+from crushgen.config import SIZE_CLASSES, ConfigError, CrushConfig, load_config
 from crushgen.generator.deck import render, run_dir_name
 from crushgen.store import DECK, MANIFEST
 from crushgen.units import UNITS, to_si
@@ -118,6 +118,8 @@ def _leaves(model: type[BaseModel] = CrushConfig, prefix: str = "") -> list[Leaf
             kind, choices = "enum", tuple(e.value for e in ann)
         elif typing.get_origin(ann) is typing.Literal:  # a choice written as Literal["a", "b"]
             kind, choices = "enum", typing.get_args(ann)
+        elif typing.get_origin(ann) is dict:  # a value per sieve class, e.g. bonds.class_porosity
+            kind, choices = "table", tuple(SIZE_CLASSES)
         else:
             kind, choices = ("int" if ann is int else "float"), ()
         default = f.default.value if isinstance(f.default, Enum) else f.default
@@ -126,7 +128,7 @@ def _leaves(model: type[BaseModel] = CrushConfig, prefix: str = "") -> list[Leaf
 
 
 LEAVES = _leaves()
-NUMERIC = [leaf for leaf in LEAVES if leaf.kind != "enum"]
+NUMERIC = [leaf for leaf in LEAVES if leaf.kind not in ("enum", "table")]
 SECTIONS = sorted({leaf.section for leaf in LEAVES})  # "" is the top level
 
 
@@ -296,6 +298,11 @@ def _wrong_type(leaf: Leaf) -> st.SearchStrategy[str]:
         st.sampled_from(["[]", "[1.0]", "[1, 2]", "{}", "{x = 1}", "1979-05-27", "1979-05-27T07:32:00Z", "07:32:00"]),
         st.lists(st.integers(0, 9), min_size=1, max_size=3).map(toml_literal),
     )
+    if leaf.kind == "table":  # anything but a table of known classes and finite numbers
+        bad_tables = ['{x = 1}', '{"6-10" = 0.01}', '{"9-12" = "a"}', '{"9-12" = true}', '{"9-12" = [1]}',
+                      '{"9-12" = {a = 1}}', '{"9-12" = nan}', '{"9-12" = 0.9}', '{"9-12" = -0.1}']
+        return st.one_of(st.sampled_from(["[]", "[1.0]", "1", "0.5", "true", "1979-05-27", *bad_tables]),
+                         words.map(json.dumps))
     if leaf.kind == "enum":
         others = st.one_of(words, st.sampled_from([c.upper() for c in leaf.choices] + [c + " " for c in leaf.choices]))
         return st.one_of(common, st.sampled_from(["true", "false", "1", "0.5", "-1", "nan"]),
@@ -434,6 +441,8 @@ def _sensible(leaf: Leaf) -> st.SearchStrategy:
         return SENSIBLE[leaf.path]
     if leaf.kind == "enum":
         return st.sampled_from(leaf.choices)
+    if leaf.kind == "table":
+        return st.sampled_from([{}, {size: 0.005 + 0.001 * i for i, size in enumerate(SIZE_CLASSES)}])
     lo, lo_in = leaf.lower
     hi, hi_in = leaf.upper
     if leaf.kind == "int":
@@ -636,6 +645,9 @@ def _accepted_value_is_plain(cfg: CrushConfig, leaf: Leaf) -> None:
     if leaf.kind == "enum":
         value = node.value if isinstance(node, Enum) else node  # an Enum member, or a str of a Literal
         assert isinstance(value, str) and value in leaf.choices
+    elif leaf.kind == "table":
+        assert isinstance(node, dict) and set(node) <= set(SIZE_CLASSES)
+        assert all(isinstance(v, float) and math.isfinite(v) for v in node.values())
     else:
         assert node is None or (isinstance(node, (int, float)) and not isinstance(node, bool) and math.isfinite(node))
 

@@ -161,11 +161,37 @@ class BondConfig(Strict):
         description="pre-existing penny cracks per m3 of grain (Poisson); bonds crossing a crack are missing",
     )
     flaw_radius: Length = Field(1e-3, gt=1e-5, le=0.05, description="radius of each penny crack, m")
+    flaws_per_porosity: Ratio = Field(
+        0.0, ge=0.0, le=1e12,
+        description="more cracks where the rock is more porous: penny cracks per m3 per 1 % of the class's "
+        "measured porosity (bonds.class_porosity), on top of bonds.flaw_density",
+    )
+    class_porosity: dict[str, Ratio] = Field(
+        default_factory=dict,
+        description="measured porosity (a fraction, e.g. 0.00874) of each sieve class, as a study's Table 1; "
+        "read by bonds.flaws_per_porosity",
+    )
     correlated_fraction: Ratio = Field(
         0.0, ge=0.0, le=1.0,
         description="share of the bond-strength variance (normal scores) that is a spatially correlated field",
     )
     correlation_length: Length = Field(2e-3, gt=1e-5, le=0.1, description="correlation length of that field, m")
+
+    @model_validator(mode="after")
+    def _check_class_porosity(self) -> "BondConfig":
+        for size, value in self.class_porosity.items():
+            if size not in SIZE_CLASSES:
+                raise ValueError(f"bonds.class_porosity: unknown class {size!r}; valid: {', '.join(SIZE_CLASSES)}")
+            if not 0.0 <= value < 0.5:
+                raise ValueError(f"bonds.class_porosity[{size!r}] = {value:g}: a porosity is a fraction "
+                                 "(valid range: ge 0, lt 0.5; 1 % is 0.01)")
+        return self
+
+    def crack_density(self, size_class: str) -> float:
+        """Penny cracks per m3 in a grain of ``size_class``: the fixed density plus the porosity-led one."""
+        if self.flaws_per_porosity == 0.0:
+            return self.flaw_density
+        return self.flaw_density + self.flaws_per_porosity * 100.0 * self.class_porosity[size_class]
 
 
 class MaterialConfig(Strict):
@@ -282,6 +308,15 @@ class CrushConfig(Strict):
             )
         return self
 
+    @model_validator(mode="after")
+    def _check_flaw_porosity(self) -> "CrushConfig":
+        b, size = self.bonds, self.grain.size_class.value
+        if b.flaws_per_porosity > 0 and size not in b.class_porosity:
+            given = ", ".join(b.class_porosity) or "none"
+            raise ValueError(f"bonds.class_porosity has no porosity for class {size} (given: {given}); "
+                             "bonds.flaws_per_porosity needs the porosity of every class it crushes")
+        return self
+
     def platen_speed(self) -> float:
         """Top platen speed (m/s): the configured one, else the quasi-static speed.
 
@@ -338,6 +373,8 @@ DIGEST_OPTIONAL: dict[str, Any] = {
     "packing.reference_size": 10.5e-3,
     "bonds.flaw_density": 0.0,
     "bonds.flaw_radius": 1e-3,
+    "bonds.flaws_per_porosity": 0.0,
+    "bonds.class_porosity": {},
     "bonds.correlated_fraction": 0.0,
     "bonds.correlation_length": 2e-3,
 }
@@ -354,6 +391,10 @@ def _describe(err: ValidationError) -> str:
             msg = "unknown key"
         elif e["type"] == "enum":
             msg = f"invalid choice {e.get('input')!r}; valid: {ctx.get('expected', '')}"
+        elif e["type"] == "dict_type":
+            shown = repr(e.get("input"))
+            msg = (f"expected a table of sieve class = value, such as {{\"9-12\" = 0.00874}}; got "
+                   f"{shown[:60] + '…' if len(shown) > 60 else shown}")
         if bounds and "valid range" not in msg:
             msg += f" (valid range: {', '.join(bounds)})"
         lines.append(f"{field}: {msg}")

@@ -111,7 +111,8 @@ def build_grain(cfg: CrushConfig) -> Grain:
     factor = contact_free_factor(x, r, pairs)
     r = r * factor
     # cracks in the polyhedron's frame, before the grain is set on the platen
-    cut, cracks = cut_bonds(x, pairs, poly, cfg.bonds.flaw_density, cfg.bonds.flaw_radius, rng["flaws"])
+    cut, cracks = cut_bonds(x, pairs, poly, cfg.bonds.crack_density(cfg.grain.size_class.value),
+                             cfg.bonds.flaw_radius, rng["flaws"])
     x = x.copy()
     x[:, 2] -= (x[:, 2] - r).min()  # rest on the bottom platen
     table = build_bond_table(x, r, pairs, cfg.bonds, rng["strength"], rng["field"])
