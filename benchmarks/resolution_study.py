@@ -9,6 +9,14 @@ study resumes where it stopped, and a finer radius can be added later.
 
     python benchmarks/resolution_study.py --estimate                       # counts and cost only
     python benchmarks/resolution_study.py --radii 0.57,0.42 --grains 12    # run (resumable)
+    python benchmarks/resolution_study.py --radii 0.57 --flaws 15          # and cracks that follow porosity
+    python benchmarks/resolution_study.py --analyse                        # tables of what is done, no crush
+
+``--flaws θ`` adds, at each radius, a campaign of the same grains with the diagnosis's
+``flaws_by_porosity`` effect: penny cracks of radius 2 mm, θ per cm³ per 1 % of the class's porosity
+in the study's Table 1 (0.53 % at 6-9 mm to 1.13 % at 18-21 mm), so the larger classes hold more
+cracks per volume, as the laboratory's porosity says they should.  The tables cover every campaign
+found under ``--out``, so studies run in parts (or by two processes) end in one table.
 
 ``--estimate`` builds no grain (see crushgen.runs.estimate: sphere counts from polyhedra of the same
 seeds, the cost of a crush scaled from a measured 2,500-sphere crush by N·(d/R)).
@@ -17,6 +25,7 @@ seeds, the cost of a crush scaled from a measured 2,500-sphere crush by N·(d/R)
 from __future__ import annotations
 
 import argparse
+import re
 import subprocess
 import sys
 import time
@@ -24,13 +33,23 @@ from pathlib import Path
 
 
 from crushgen.analysis.sweep_stats import class_statistics, fit_size_effects, load_sweep, study_values
-from crushgen.config import SIZE_CLASSES
+from crushgen.config import SIZE_CLASSES, CrushConfig
+from crushgen.diagnose.effects import EFFECTS
 from crushgen.runs.estimate import campaign_estimate
 from crushgen.runs.sweep import SweepSpec, run_sweep
-from crushgen.store import write_json, write_text
+from crushgen.store import RESULTS, write_json, write_text
 
-def overrides(radius_mm: float) -> list[str]:
-    return ['packing.resolution="radius"', f'packing.sphere_radius="{radius_mm:g} mm"']
+#: campaign directories under --out: R<radius>mm, or R<radius>mm-flaws<θ> with porosity-led cracks
+CAMPAIGN = re.compile(r"^R(?P<radius>[0-9.]+)mm(?:-flaws(?P<flaws>[0-9.]+))?$")
+
+
+def overrides(radius_mm: float, flaws: float = 0.0) -> list[str]:
+    fixed = ['packing.resolution="radius"', f'packing.sphere_radius="{radius_mm:g} mm"']
+    return fixed + EFFECTS["flaws_by_porosity"].settings(flaws, CrushConfig())
+
+
+def campaign_name(radius_mm: float, flaws: float = 0.0) -> str:
+    return f"R{radius_mm:g}mm" + (f"-flaws{flaws:g}" if flaws else "")
 
 
 def estimate(radii: list[float], sizes: list[str], seed: int, grains: int, profile: str | None,
@@ -69,13 +88,17 @@ def markdown(study: dict) -> str:
     lines = ["# Resolution study: a fixed sphere radius in every class", "",
              f"Command: `{study['command']}` (crushgen commit {study['commit']}, campaign seed {study['seed']}, "
              f"profile {study['profile']}, {study['grains']} grains per class); the experiment's α is 0.47.", "",
-             "| R (mm) | class | grains | spheres (mean) | σ0 (MPa, 95 % CI) | m (95 % CI) | α (95 % CI) | LAMMPS time (h) |",
-             "|---|---|---|---|---|---|---|---|"]
-    for r, run in study["runs"].items():
+             "Flaws: θ of `flaws_by_porosity`, penny cracks (radius 2 mm) per cm³ per 1 % of the class's Table 1 "
+             "porosity (0 = none).", "",
+             "| R (mm) | flaws | class | grains | spheres (mean) | σ0 (MPa, 95 % CI) | m (95 % CI) | α (95 % CI) | "
+             "LAMMPS time (h) |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for run in study["runs"].values():
+        r, f = f"{run['radius_mm']:g}", f"{run['flaws']:g}"
         a = run["alpha"]
         alpha = "—" if a is None else f"{a:.2f} ({run['alpha_ci'][0]:.2f} – {run['alpha_ci'][1]:.2f})"
         for i, (size, c) in enumerate(run["classes"].items()):
-            lines.append(f"| {r} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
+            lines.append(f"| {r} | {f} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
                          f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
                          f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {(c['lammps_s'] or 0) / 3600:.2f} |")
     if study.get("estimate"):
@@ -96,9 +119,13 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("resolution-study"))
     ap.add_argument("--n-boot", type=int, default=2000)
+    ap.add_argument("--flaws", default="0", help="θ of flaws_by_porosity per campaign (cracks/cm³ per %% of "
+                    "Table 1 porosity), comma-separated; 0 = none")
     ap.add_argument("--estimate", action="store_true", help="sphere counts and cost only; nothing is crushed")
+    ap.add_argument("--analyse", action="store_true", help="only tabulate the campaigns under --out")
     args = ap.parse_args()
     radii = [float(r) for r in args.radii.split(",")]
+    flaws = [float(f) for f in args.flaws.split(",")]
     sizes = [s.strip() for s in args.sizes.split(",")]
     bad = [s for s in sizes if s not in SIZE_CLASSES]
     if bad:
@@ -109,14 +136,19 @@ def main() -> None:
              "seed": args.seed, "profile": args.profile, "grains": args.grains, "runs": {},
              "estimate": estimate(radii, sizes, args.seed, args.grains, args.profile, args.workers)}
     args.out.mkdir(parents=True, exist_ok=True)
-    if not args.estimate:
+    if not (args.estimate or args.analyse):
         for r in radii:
-            spec = SweepSpec.with_profile(args.profile, sizes=sizes, grains=args.grains, seed=args.seed,
-                                          overrides=overrides(r))
-            t0 = time.monotonic()
-            run_sweep(args.out / f"R{r:g}mm", spec, workers=args.workers)
-            print(f"R = {r:g} mm: campaign done in {time.monotonic() - t0:.0f} s", flush=True)
-            study["runs"][f"{r:g}"] = analyse(args.out / f"R{r:g}mm", args.n_boot, args.seed)
+            for f in flaws:
+                spec = SweepSpec.with_profile(args.profile, sizes=sizes, grains=args.grains, seed=args.seed,
+                                              overrides=overrides(r, f))
+                t0 = time.monotonic()
+                run_sweep(args.out / campaign_name(r, f), spec, workers=args.workers)
+                print(f"{campaign_name(r, f)}: campaign done in {time.monotonic() - t0:.0f} s", flush=True)
+    if not args.estimate:
+        found = sorted(((float(m["radius"]), float(m["flaws"] or 0)), d) for d in args.out.iterdir()
+                       if (m := CAMPAIGN.match(d.name)) and (d / RESULTS).exists())
+        for (r, f), d in sorted(found, key=lambda x: (-x[0][0], x[0][1])):
+            study["runs"][d.name] = {"radius_mm": r, "flaws": f, **analyse(d, args.n_boot, args.seed)}
     write_json(args.out / "resolution.json", study)
     write_text(args.out / "resolution.md", markdown(study))
     print(markdown(study))

@@ -138,7 +138,7 @@ def known_signatures(keys) -> pd.DataFrame:
     patterns = {
         "flaws": lambda stat, size: -0.03 * (1 + SIZES.index(size)) if stat == "ln_sigma0" else 0.0,  # per crack/cm³
         "cohesion": lambda stat, size: 0.2 if stat == "ln_sigma0" else 0.0,  # per log2 factor, uniform
-        "correlation": lambda stat, size: -1.5 if stat == "m" else 0.0,
+        "correlation": lambda stat, size: -1.5 if stat == "inv_m" else 0.0,
     }
     rows = []
     for effect, f in patterns.items():
@@ -173,20 +173,20 @@ def test_injected_flaw_signature_is_found_with_its_strength():
 
 
 def test_gap_within_noise_is_called_null():
-    g, keys = gap_with({("ln_sigma0", "6-9"): 0.02, ("m", "12-15"): -0.03})
+    g, keys = gap_with({("ln_sigma0", "6-9"): 0.02, ("inv_m", "12-15"): -0.03})
     assert explain(g, known_signatures(keys), effects=["flaws", "cohesion"]).verdict == NULL
 
 
 def test_gap_no_effect_can_produce_is_called_unexplained():
     # the middle class alone weaker in the laboratory: no signature has that shape
-    g, keys = gap_with({("ln_sigma0", "12-15"): 0.5, ("m", "6-9"): -0.4})
+    g, keys = gap_with({("ln_sigma0", "12-15"): 0.5, ("inv_m", "6-9"): -0.4})
     result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
     assert result.verdict == UNEXPLAINED
     assert result.chosen is None and result.notes
 
 
 def test_pair_is_tried_when_no_single_effect_suffices():
-    g, keys = gap_with({**{("ln_sigma0", c): -0.2 * 1.0 for c in SIZES}, **{("m", c): 1.5 * 0.7 for c in SIZES}})
+    g, keys = gap_with({**{("ln_sigma0", c): -0.2 * 1.0 for c in SIZES}, **{("inv_m", c): 1.5 * 0.7 for c in SIZES}})
     result = explain(g, known_signatures(keys), effects=["flaws", "cohesion", "correlation"])
     assert set(result.verdict.split("+")) == {"cohesion", "correlation"}
     assert dict(zip(result.chosen.effects, result.chosen.theta)) == pytest.approx({"cohesion": 1.0, "correlation": 0.7}, abs=0.1)
@@ -218,9 +218,9 @@ def test_two_effects_that_move_the_statistics_alike_give_a_set_verdict_with_desi
     result = explain(g, sigs, effects=["cohesion", "porosity"])
     assert set(result.named) == {"cohesion", "porosity"}
     (sep,) = result.separations
-    assert sep.key == ("m", "18-21") and sep.share > 0.9
+    assert sep.key == ("inv_m", "18-21") and sep.share > 0.9
     assert 1.5 < sep.grains_factor < 6  # expected χ² ≈ (0.035 / 0.033)² ≈ 1.1 of the 4 needed
-    assert any("m in 18-21" in n and "present grains" in n for n in result.notes)
+    assert any("inv_m in 18-21" in n and "present grains" in n for n in result.notes)
 
 
 def test_a_signature_within_its_noise_is_no_candidate():
@@ -412,3 +412,60 @@ def test_relevel_zeroes_the_mean_location_gap_of_the_fitted_classes_only():
     assert shifted[("m", "6-9")] == 4.0 and shifted[("m", "18-21")] == 2.0
     reps, shifts = relevel({k: np.array([v, v + 0.2]) for k, v in sim.items()}, real, ["6-9", "18-21"])
     np.testing.assert_allclose(shifts, [-0.15, -0.35])
+
+
+# ------------------------------------------------------------------ travel at the peak, 1/m
+
+def with_travel(data: StrengthData, median_mm: float, seed: int, missing: int = 0) -> StrengthData:
+    """``data`` with a lognormal travel at the peak per grain (the first ``missing`` left empty)."""
+    rng = np.random.default_rng(seed)
+    grains = data.grains.copy()
+    travel = median_mm * 1e-3 * np.exp(0.2 * rng.standard_normal(len(grains)))
+    travel[:missing] = np.nan
+    grains["travel_at_peak"] = travel
+    return StrengthData(data.name, data.source, grains=grains)
+
+
+def test_travel_at_the_peak_is_fitted_only_where_both_sides_record_it():
+    from crushgen.diagnose.stats import OPTIONAL_FIT_STATS
+
+    law = {s: 30e6 for s in SIZES}
+    sim, real = weibull_grains(law, 3.0, 20, 1), weibull_grains(law, 3.0, 20, 2)
+    # a laboratory without the column: ln σ0 and 1/m only, and no travel cell at all (not imputed)
+    plain = gap_map(with_travel(sim, 0.5, 3), real, n_boot=300)
+    assert plain.fit_statistics() == FIT_STATS == ("ln_sigma0", "inv_m")
+    assert "ln_travel" not in set(plain.table["statistic"])
+    # both record it: the simulation's grains travel 1.3× less far before their peak
+    g = gap_map(with_travel(sim, 0.5, 3), with_travel(real, 0.65, 4, missing=2), n_boot=300)
+    assert g.fit_statistics() == FIT_STATS + OPTIONAL_FIT_STATS
+    values, se, keys = g.fit_vector()
+    assert len(keys) == 3 * len(SIZES) and ("ln_travel", "18-21") in keys
+    row = g.table.set_index(["statistic", "size_class"]).loc[("ln_travel", "6-9")]
+    assert row["ratio"] == pytest.approx(1 / 1.3, rel=0.1) and row["significant"]
+    # se of a mean of 20 (or 18) logs with sd 0.2, on both sides
+    assert row["se"] == pytest.approx(np.sqrt(0.2**2 / 20 + 0.2**2 / 18), rel=0.3)
+    # signatures measured before travel was recorded: the travel gap is left out, and the note says why
+    sigs = known_signatures([(s, c) for c in SIZES for s in FIT_STATS])
+    result = explain(g, sigs, effects=["flaws", "cohesion", "correlation"])
+    assert all(stat != "ln_travel" for stat, _ in result.keys)
+    assert any("ln_travel" in n and "not fitted" in n for n in result.notes)
+    # an effect whose signature moves travel alone explains it, at the θ that closes it: the gap is
+    # sim − real = −ln 1.3, and adding the effect gives −ln 1.3 − 0.2 θ, so θ ≈ −ln(1.3)/0.2
+    sigs = _with_signature(known_signatures(keys), "rate",
+                           lambda s, c: -0.2 if s == "ln_travel" else 0.0, keys)
+    result = explain(g, sigs, effects=["cohesion", "rate"])
+    assert result.verdict == "rate" and result.chosen.theta[0] == pytest.approx(-np.log(1.3) / 0.2, rel=0.35)
+
+
+def test_the_inverse_modulus_stays_bounded_where_the_modulus_runs_off():
+    """At six grains a bootstrap resample can draw near-equal strengths: m runs off, 1/m does not."""
+    from crushgen.diagnose.stats import class_statistics
+
+    data = weibull_grains({"9-12": 30e6}, 3.0, 6, 7)
+    point, reps = class_statistics(data, "9-12", 2000, np.random.default_rng(0))
+    assert point["inv_m"] == pytest.approx(1 / point["m"])
+    m, inv = reps["m"][np.isfinite(reps["m"])], reps["inv_m"]
+    assert np.nanmax(inv) < 2.0 and np.nanmin(inv) >= 0.0
+    # the modulus's replicates have a tail many times its median; its inverse's spread is moderate
+    assert np.percentile(m, 99.5) > 4 * np.median(m)
+    assert np.nanstd(inv) < 0.6 * np.nanmedian(inv)

@@ -31,7 +31,7 @@ from ..runs.sweep import SweepSpec, read_results, run_sweep
 from ..store import read_json, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
-from .explain import NULL, REACH, UNEXPLAINED, Signature, explain
+from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
 from .gap import ALPHA, gap_map
 from .report import markdown_table
 from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
@@ -247,7 +247,8 @@ def power_table(root: str | Path) -> pd.DataFrame:
     rows = []
     for case in labels:
         baseline = from_sweep(case_baseline(root, case["case"], independent))
-        g, se, keys = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv")).fit_vector()
+        gap = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv"))
+        g, se, keys, _ = signed_fit_vector(gap, gap.sizes, signatures, [case["effect"]] if case["effect"] else [])
         k, crit = len(g), float(sps.chi2.isf(ALPHA, len(g)))
         row = {"case": case["case"], "truth": case["truth"], "theta": case["theta"], "statistics": k,
                "observed_chi2": float(np.sum(g**2 / se**2)), "noncentrality": None, "detection_power": None}

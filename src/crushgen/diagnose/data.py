@@ -66,6 +66,12 @@ class StrengthData:
             raise ValueError(f"{self.name}: only class summaries, no per-grain strengths")
         return self.grains.loc[self.grains["size_class"] == size, "sigma"].to_numpy(float)
 
+    def travel(self, size: str) -> np.ndarray | None:
+        """Platen travel at the peak force (m) of each grain of ``size`` (NaN where not recorded), or None."""
+        if self.grains is None or "travel_at_peak" not in self.grains:
+            return None
+        return self.grains.loc[self.grains["size_class"] == size, "travel_at_peak"].to_numpy(float)
+
     def modes(self, size: str) -> np.ndarray:
         return self.grains.loc[self.grains["size_class"] == size, "mode"].to_numpy(object)
 

@@ -1,7 +1,8 @@
 """Attribution: which effect of the library explains the gap, at what strength θ.
 
-Each effect's signature (its paired shift of every fit statistic at its
-probes) is interpolated linearly in θ through the baseline (θ = 0).  Adding the
+The fit statistics are ln σ0 and 1/m of every class, and the mean ln travel at
+the peak where both sides record it (``GapMap.fit_statistics``).  Each effect's
+signature (its paired shift of every fit statistic at its probes) is interpolated linearly in θ through the baseline (θ = 0).  Adding the
 effect at θ turns the gap g into g + Δ(θ); θ is fitted by weighted least
 squares, χ²(θ) = Σ (g + Δ(θ))² / (se_g² + se_Δ(θ)²), over the effect's range,
 with a profile-likelihood 95 % interval (Δχ² = 3.84).
@@ -323,6 +324,20 @@ def _level_mask(keys: list[tuple[str, str]]) -> np.ndarray:
     return np.array([1.0 if stat == "ln_sigma0" else 0.0 for stat, _ in keys])
 
 
+def signed_fit_vector(gap: GapMap, sizes: list[str], signatures: pd.DataFrame,
+                   names: list[str]) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]], list[str]]:
+    """The gap's fit vector on ``sizes``, restricted to the statistics every named effect's signature
+    holds; and the statistics left out for want of a signature."""
+    g, se, keys = gap.fit_vector(sizes)
+    if not names:
+        return g, se, keys, []
+    measured = signatures[signatures["effect"].isin(names)]
+    signed = set.intersection(*(set(measured.loc[measured["effect"] == n, "statistic"]) for n in names))
+    keep = [i for i, (stat, _) in enumerate(keys) if stat in signed]
+    unsigned = sorted({stat for stat, _ in keys} - signed)
+    return g[keep], se[keep], [keys[i] for i in keep], unsigned
+
+
 def akaike_weights(aiccs: list[float]) -> np.ndarray:
     a = np.asarray(aiccs, float)
     w = np.exp(-(a - np.nanmin(a)) / 2)
@@ -341,15 +356,15 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     """
     sizes = sizes or gap.sizes
     holdout = [c for c in (holdout or []) if c not in sizes]
-    g, se, keys = gap.fit_vector(sizes)
+    names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
+    g, se, keys, unsigned = signed_fit_vector(gap, sizes, signatures, names)
     k = len(g)
     level = _level_mask(keys) if free_level else None
     problem = Gap(g, se, level)
-    names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
     sigs = {n: Signature.of_effect(signatures, n, keys) for n in names}
     spans = {n: sigs[n].span(EFFECTS[n].bounds) for n in names}
     if holdout:
-        hg, hse, hkeys = gap.fit_vector(holdout)
+        hg, hse, hkeys, _ = signed_fit_vector(gap, holdout, signatures, names)
         hsigs = {n: Signature.of_effect(signatures, n, hkeys) for n in names}
         hlevel = _level_mask(hkeys)
 
@@ -361,6 +376,10 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         return chi, float(sps.chi2.sf(chi, len(hg)))
     unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
     notes: list[str] = []
+    if unsigned:
+        notes.append(f"the gap has {', '.join(unsigned)} but the signatures do not (measured before it was "
+                     "recorded, or a side lacks it): not fitted; measuring the signatures again (the probes are "
+                     "cached, nothing is crushed) adds it")
     if "scale_free" in signatures and bool(signatures["scale_free"].all()):
         notes.append("the baseline is scale-free (a fixed sphere count): the signatures of the size-independent "
                      "effects are pooled over the classes")

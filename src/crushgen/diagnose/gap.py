@@ -17,11 +17,11 @@ import pandas as pd
 from scipy import stats as sps
 
 from .data import StrengthData
-from .stats import FIT_STATS, statistics
+from .stats import FIT_STATS, OPTIONAL_FIT_STATS, statistics
 
 ALPHA = 0.05
 #: statistics on a log scale: their gap reads as a ratio
-LOG_STATS = {"ln_sigma0"}
+LOG_STATS = {"ln_sigma0", "ln_travel"}
 
 
 def holm(p: np.ndarray) -> np.ndarray:
@@ -59,11 +59,18 @@ class GapMap:
         cells = ", ".join(f"{r.statistic}[{r.size_class}]" for r in sig.itertuples())
         return f"significant gap in {len(sig)} of {len(self.table)} cells: {cells}"
 
+    def fit_statistics(self, sizes: list[str] | None = None) -> tuple[str, ...]:
+        """The statistics the attribution fits: ln σ0 and 1/m, and each optional one (ln travel) that
+        both sides hold for every class of ``sizes``."""
+        sizes = sizes or self.sizes
+        present = set(zip(self.table["statistic"], self.table["size_class"]))
+        return FIT_STATS + tuple(s for s in OPTIONAL_FIT_STATS if all((s, c) in present for c in sizes))
+
     def fit_vector(self, sizes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
-        """The gaps the attribution fits (location and scatter of ln σ per class), their se and keys."""
+        """The gaps the attribution fits (see :meth:`fit_statistics`), their se and keys."""
         sizes = sizes or self.sizes
         t = self.table.set_index(["statistic", "size_class"])
-        keys = [(s, c) for c in sizes for s in FIT_STATS]
+        keys = [(s, c) for c in sizes for s in self.fit_statistics(sizes)]
         return t.loc[keys, "gap"].to_numpy(float), t.loc[keys, "se"].to_numpy(float), keys
 
 

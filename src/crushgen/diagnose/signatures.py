@@ -20,7 +20,7 @@ from ..errors import DataError
 from ..runs.sweep import SweepSpec, run_sweep
 from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
-from .stats import FIT_STATS, row_statistics
+from .stats import FIT_STATS, OPTIONAL_FIT_STATS, row_statistics
 
 SIGNATURES = "signatures.parquet"
 
@@ -48,20 +48,30 @@ def effect_spec(spec: SweepSpec, effect: Effect, theta: float, grains: int | Non
 
 
 def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng) -> dict[str, tuple[float, float]]:
-    """Paired difference (probe - base) of each fit statistic in ``size`` and its bootstrap se."""
-    b = base[base["size_class"] == size].set_index("grain_index")["sigma"]
-    p = probe[probe["size_class"] == size].set_index("grain_index")["sigma"]
+    """Paired difference (probe - base) of each fit statistic in ``size`` and its bootstrap se.
+
+    ln travel (the mean ln of the platen travel at the peak) is among them when both campaigns record
+    the travel of every common grain.
+    """
+    b = base[base["size_class"] == size].set_index("grain_index")
+    p = probe[probe["size_class"] == size].set_index("grain_index")
     common = b.index.intersection(p.index)
     if len(common) < 3:
         raise RuntimeError(f"class {size}: only {len(common)} grains crushed in both baseline and probe")
-    xb, xp = b.loc[common].to_numpy(float), p.loc[common].to_numpy(float)
+    xb, xp = b.loc[common, "sigma"].to_numpy(float), p.loc[common, "sigma"].to_numpy(float)
     idx = rng.integers(0, len(common), size=(n_boot, len(common)))
     point_b, point_p = row_statistics(xb[None, :]), row_statistics(xp[None, :])
     reps_b, reps_p = row_statistics(xb[idx]), row_statistics(xp[idx])
+    if "travel_at_peak" in b and "travel_at_peak" in p:
+        tb = np.log(b.loc[common, "travel_at_peak"].to_numpy(float))
+        tp = np.log(p.loc[common, "travel_at_peak"].to_numpy(float))
+        if np.isfinite(tb).all() and np.isfinite(tp).all():
+            point_b["ln_travel"], point_p["ln_travel"] = tb.mean()[None], tp.mean()[None]
+            reps_b["ln_travel"], reps_p["ln_travel"] = tb[idx].mean(axis=1), tp[idx].mean(axis=1)
     inflate = np.sqrt(len(common) / (len(common) - 1))  # the bootstrap's small-sample shortfall, as in the gap map
     # a resample that drew one grain over and over has no Weibull modulus (m → ∞): leave it out
     return {s: (float(point_p[s][0] - point_b[s][0]), float(np.nanstd(reps_p[s] - reps_b[s], ddof=1)) * inflate)
-            for s in FIT_STATS}
+            for s in (*FIT_STATS, *OPTIONAL_FIT_STATS) if s in point_b}
 
 
 def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: str | Path, grains: int = 8,

@@ -1,9 +1,14 @@
 """The statistics a gap is measured in, with bootstrap replicates.
 
-Per class: ``ln_sigma0`` and ``m`` (Weibull maximum likelihood), ``mean``
-(MPa) and ``cv`` of the strengths, ``loc`` = mean(ln σ), and the fractions of failure modes I-III when
-the data carry modes.  Across classes: ``alpha``, the size-effect exponent of
-σ0 ∝ d^-α over the class midpoints.
+Per class: ``ln_sigma0``, ``m`` and ``inv_m`` = 1/m (Weibull maximum likelihood), ``mean`` (MPa)
+and ``cv`` of the strengths, ``loc`` = mean(ln σ), ``ln_travel`` = mean ln(platen travel at the
+peak force, m) when the data record it, and the fractions of failure modes I-III when the data carry
+modes.  Across classes: ``alpha``, the size-effect exponent of σ0 ∝ d^-α over the class midpoints.
+
+The attribution fits ln σ0 and 1/m of every class, and ln travel where both sides have it.  1/m in
+place of m: a bootstrap resample of a few grains can draw near-equal strengths, whose m runs off
+towards infinity (bootstrap se of m up to thousands at 6-20 grains); 1/m stays bounded near 0 and its
+replicates are close to normal.
 """
 
 from __future__ import annotations
@@ -18,9 +23,13 @@ from ..analysis.lab import MODES, MPA
 from .data import StrengthData
 
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
-#: what the attribution fits: the Weibull σ0 and m of every class (their bootstrap z is close to
-#: unit variance at 8-17 grains; the sample sd of ln σ was not: heavy tails, z variance 2.5)
-FIT_STATS = ("ln_sigma0", "m")
+#: what the attribution always fits: the Weibull σ0 and 1/m of every class (the sample sd of ln σ
+#: was tried and dropped: heavy tails, z variance 2.5 at 8-17 grains)
+FIT_STATS = ("ln_sigma0", "inv_m")
+#: fitted as well where both sides record it for the classes compared
+OPTIONAL_FIT_STATS = ("ln_travel",)
+#: fewest grains with a recorded travel for a class's ln travel
+MIN_TRAVELS = 3
 EULER = 0.5772156649015329
 
 
@@ -35,8 +44,8 @@ def row_statistics(x: np.ndarray) -> dict[str, np.ndarray]:
     ln = np.log(x)
     mean = x.mean(axis=1)
     return {
-        "ln_sigma0": np.log(s0), "m": m, "mean": mean / MPA, "cv": x.std(axis=1, ddof=1) / mean,
-        "loc": ln.mean(axis=1),
+        "ln_sigma0": np.log(s0), "m": m, "inv_m": 1.0 / m, "mean": mean / MPA,
+        "cv": x.std(axis=1, ddof=1) / mean, "loc": ln.mean(axis=1),
     }
 
 
@@ -44,7 +53,8 @@ def _summary_point(sigma0: float, m: float) -> dict[str, float]:
     """The statistics implied by a Weibull law (for data given as σ0, m, n)."""
     g1, g2 = math.gamma(1 + 1 / m), math.gamma(1 + 2 / m)
     return {
-        "ln_sigma0": math.log(sigma0), "m": m, "mean": sigma0 * g1 / MPA, "cv": math.sqrt(g2 / g1**2 - 1),
+        "ln_sigma0": math.log(sigma0), "m": m, "inv_m": 1.0 / m, "mean": sigma0 * g1 / MPA,
+        "cv": math.sqrt(g2 / g1**2 - 1),
         "loc": math.log(sigma0) - EULER / m,
     }
 
@@ -59,6 +69,11 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     else:
         row = data.summary.loc[data.summary["size_class"] == size].iloc[0]
         point = _summary_point(float(row.sigma0), float(row.m))
+    travel = data.travel(size)
+    if travel is not None and np.isfinite(travel).sum() >= MIN_TRAVELS:
+        ln_t = np.log(travel)  # a grain without a recorded travel is NaN: left out, not imputed
+        point["ln_travel"] = float(np.nanmean(ln_t))
+        reps["ln_travel"] = np.nanmean(ln_t[idx], axis=1)
     if modes and data.has_modes:
         labels = data.modes(size)
         for mode, key in zip(MODES, MODE_STATS):
