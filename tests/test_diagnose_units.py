@@ -469,3 +469,31 @@ def test_the_inverse_modulus_stays_bounded_where_the_modulus_runs_off():
     # the modulus's replicates have a tail many times its median; its inverse's spread is moderate
     assert np.percentile(m, 99.5) > 4 * np.median(m)
     assert np.nanstd(inv) < 0.6 * np.nanmedian(inv)
+
+
+def test_a_theta_on_the_edge_of_its_probes_asks_for_a_further_probe_there():
+    """flaws is probed at 15 cracks/cm³ and may be fitted up to 1.5× that (22.5); a gap that needs 30
+    ends on that edge: the explanation asks for a probe at 22.5, then at the effect's bound 25, then
+    for nothing more (the bound is measured)."""
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 30 * (1 + SIZES.index(c)) for c in SIZES})
+    sigs = known_signatures(keys)
+    flaws = lambda s, c: -0.03 * (1 + SIZES.index(c)) if s == "ln_sigma0" else 0.0  # noqa: E731
+    asked = []
+    for _ in range(3):
+        result = explain(g, sigs, effects=["flaws", "cohesion"], pairs=False)
+        more = result.further_probes()
+        asked.append(more)
+        for theta in more.get("flaws", []):
+            rows = [{"effect": "flaws", "theta": theta, "statistic": s, "size_class": c,
+                     "delta": flaws(s, c) * theta, "se": 0.01} for s, c in keys]
+            sigs = pd.concat([sigs, pd.DataFrame(rows)], ignore_index=True)
+    assert asked == [{"flaws": [22.5]}, {"flaws": [25.0]}, {}]
+    # at the bound the gap that needs 30 is still not closed: unexplained, with flaws best and on its edge
+    assert result.verdict == UNEXPLAINED and result.ranking[0] == "flaws"
+    best = next(c for c in result.candidates if c.name == "flaws")
+    assert best.on_bound and best.theta[0] == pytest.approx(25.0)
+    assert result.probed["flaws"] == (15.0, 22.5, 25.0)
+    # a gap inside the measured range asks for nothing
+    g, keys = gap_with({("ln_sigma0", c): 0.03 * 10 * (1 + SIZES.index(c)) for c in SIZES})
+    inside = explain(g, known_signatures(keys), effects=["flaws", "cohesion"], pairs=False)
+    assert inside.verdict == "flaws" and inside.further_probes() == {}

@@ -89,12 +89,15 @@ def explain(
     real: str = typer.Argument(..., help=REAL_HELP),
     out: Optional[Path] = typer.Option(None, help=OUT_HELP),
     effects: Optional[str] = typer.Option(None, help="effects to try, comma-separated (default: the whole library)"),
-    grains: int = typer.Option(8, min=3, max=10_000, help="grains per class of every signature sweep"),
+    grains: int = typer.Option(20, min=3, max=10_000, help="paired grains per class of every signature sweep "
+                               "(fewer make signatures too noisy to attribute with)"),
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on (default: all); the rest are held out"),
     workers: int = typer.Option(2, min=1, max=1024, help="Dask workers (one serial LAMMPS each)"),
     probes: str = typer.Option("all", help=PROBES_HELP),
     free_level: bool = typer.Option(False, "--free-level", help="also fit a common strength level (a re-calibrated "
                                     "strength scale), so that effects are judged on the gap's shape across classes"),
+    further_probes: int = typer.Option(1, min=0, max=5, help="rounds of further probes where a fitted θ ends on the "
+                                       "edge of its measured range (0: none; then the edge is only reported)"),
 ) -> None:
     """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
     from .diagnose.stages import run_explain
@@ -104,7 +107,7 @@ def explain(
         _fail(f"--probes {probes!r}; valid: all, first")
     result = run_explain(sim, real, out, _effects(effects), grains,
                     _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes,
-                    free_level=free_level)
+                    free_level=free_level, further_rounds=further_probes)
     _show(result.table(), "attribution (best first)")
     from .diagnose.report import write_diagnosis
 

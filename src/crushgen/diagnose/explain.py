@@ -284,6 +284,30 @@ class Explanation:
     separations: list[Separation] = field(default_factory=list)
     #: effects whose signature did not differ from the baseline at their probes (not candidates)
     unmeasurable: dict[str, float] = field(default_factory=dict)
+    #: the θ range each effect's fit could use (its bounds within REACH × its measured probes)
+    spans: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: the θ each effect's signature was measured at
+    probed: dict[str, tuple[float, ...]] = field(default_factory=dict)
+
+    def further_probes(self) -> dict[str, list[float]]:
+        """Probes to measure where the θ of a named effect, or of a best single effect (within
+        ``SET_DAICC``; an edge often leaves a residual that makes the verdict "unexplained"), ended on
+        the edge of its measured range: at that edge, so that a refit has a measurement there (none
+        where the edge is the effect's own bound and the probes already reach it)."""
+        singles = sorted((c for c in self.candidates if len(c.effects) == 1), key=lambda c: c.aicc)
+        best = [c for c in singles if c.aicc - singles[0].aicc < SET_DAICC]
+        out: dict[str, list[float]] = {}
+        for c in {c.name: c for c in (*self.members, *best)}.values():
+            if not c.on_bound:
+                continue
+            for effect, theta in zip(c.effects, c.theta):
+                lo, hi = self.spans[effect]
+                edge = hi if abs(theta - hi) <= abs(theta - lo) else lo
+                probe = float(f"{edge:.3g}")
+                measured = any(abs(probe - t) <= 1e-3 * (hi - lo) for t in self.probed.get(effect, ()))
+                if edge != 0.0 and abs(theta - edge) <= 1e-3 * (hi - lo) and not measured:
+                    out.setdefault(effect, []).append(probe)
+        return out
 
     @property
     def ranking(self) -> list[str]:
@@ -422,7 +446,8 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
                 notes.append(f"θ of {c.name} ends on the edge of its measured range {spans[c.effects[0]]}: "
                              "measure a further probe there before trusting it")
         return Explanation(verdict, members[0] if members else None, cands, null, keys, list(sizes), notes,
-                           members, separations or [], unmeasurable)
+                           members, separations or [], unmeasurable, spans,
+                           {n: tuple(float(t) for t in sigs[n].thetas if t != 0.0) for n in names})
 
     if null.p_residual >= ALPHA and null.passes_holdout():
         return done(NULL, [])

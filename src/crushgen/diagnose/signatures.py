@@ -74,13 +74,14 @@ def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng
             for s in (*FIT_STATS, *OPTIONAL_FIT_STATS) if s in point_b}
 
 
-def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: str | Path, grains: int = 8,
+def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: str | Path, grains: int = 20,
                        workers: int = 2, n_boot: int = 500, seed: int = 0, probes: str = "all",
-                       **sweep_kw) -> pd.DataFrame:
+                       further: dict[str, list[float]] | None = None, **sweep_kw) -> pd.DataFrame:
     """Run (or resume) the probes of ``effects`` on the baseline's first ``grains`` grains.
 
     ``probes="first"`` measures only each effect's first probe (half the cost for
-    two-sided effects; the other side is then a linear extrapolation).
+    two-sided effects; the other side is then a linear extrapolation).  ``further``
+    adds probes per effect name (a fit that ended on the edge of the measured range).
 
     Returns one row per effect, probe θ, class and statistic: ``delta`` (probe
     minus baseline) and its ``se``; the table is also written to
@@ -98,7 +99,8 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     scale_free = pk.resolution.value == "count" and pk.volume_exponent == 0
     rows = []
     for effect in effects:
-        for theta in effect.measured_probes(probes):
+        thetas = sorted({*effect.measured_probes(probes), *(further or {}).get(effect.name, [])}, key=abs)
+        for theta in thetas:
             sweep_dir = root / "probes" / f"{effect.name}@{theta:g}"
             probe = run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
             check_same_measure(summary_version(baseline), summary_version(probe), f"baseline {baseline_dir}",
@@ -113,5 +115,6 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     write_parquet(root / SIGNATURES, table)
     write_json(root / "signatures.json",
                {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
+                "further_probes": further or {},
                 "baseline_spec": asdict(spec)})
     return table

@@ -51,18 +51,31 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
 
 
 def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: list[str] | None = None,
-                grains: int = 8, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
-                probes: str = "all", free_level: bool = False, **sweep_kw):
+                grains: int = 20, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
+                probes: str = "all", free_level: bool = False, further_rounds: int = 1, **sweep_kw):
+    """The attribution stage.  When a named effect's θ ends on the edge of the range its probes
+    measured, a further probe is measured there (resumable, like every probe) and the fit repeated,
+    up to ``further_rounds`` times, rather than trusting the straight line past the last probe."""
     out = Path(out)
     gap, origin = _gap_stage(sim_dir, load_data(real_spec), real_spec, out, n_boot=n_boot)
     chosen = get_effects(effects)
-    signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
-                                    probes=probes, **sweep_kw)
-    signature_figure(signatures, out / "signatures.png")
     # the classes left out of the fit check it: a candidate must leave their gap within noise too
     holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else []
-    result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level,
-                     holdout=holdout)
+    further: dict[str, list[float]] = {}
+    for round_ in range(further_rounds + 1):
+        signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
+                                        probes=probes, further=further, **sweep_kw)
+        result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level,
+                         holdout=holdout)
+        more = result.further_probes()
+        if not more or round_ == further_rounds:
+            break
+        for effect, thetas in more.items():
+            further.setdefault(effect, []).extend(thetas)
+    if further:
+        result.notes.append("further probes measured where a fit ended on the edge of its range: " + ", ".join(
+            f"{e} at θ = {', '.join(f'{t:g}' for t in ts)}" for e, ts in further.items()))
+    signature_figure(signatures, out / "signatures.png")
     write_csv(out / "explanation.csv", result.table())
     record = {
         "verdict": result.verdict, "notes": result.notes, "fit_sizes": result.sizes,
@@ -76,7 +89,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
         "unmeasurable": result.unmeasurable,
         "free_level": free_level, "null_level": result.null.level,
         "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "statistics": [list(k) for k in result.keys],
-        "signature_grains": grains, "probes": probes,
+        "signature_grains": grains, "probes": probes, "further_probes": further,
         "provenance": {**origin, "signatures": str(out / "signatures")},
     }
     write_json(out / "explanation.json", record)
