@@ -497,3 +497,37 @@ def test_a_theta_on_the_edge_of_its_probes_asks_for_a_further_probe_there():
     g, keys = gap_with({("ln_sigma0", c): 0.03 * 10 * (1 + SIZES.index(c)) for c in SIZES})
     inside = explain(g, known_signatures(keys), effects=["flaws", "cohesion"], pairs=False)
     assert inside.verdict == "flaws" and inside.further_probes() == {}
+
+
+def test_outside_cases_come_in_two_kinds_and_labs_may_record_travel():
+    """Out-of-library cases are a weaker-rock mixture or a bedding plane of weak bonds; adding kinds
+    keeps every other case of a plan's seed; a laboratory file may carry the travel at the peak."""
+    from crushgen.diagnose.benchmark import (LAB_COLUMNS, OUTSIDE, TRAVEL_COLUMN, WEAK_PLANE, BenchmarkPlan,
+                                             _lab_table, plan_cases)
+
+    plan = BenchmarkPlan(sizes=["6-9", "18-21"], cases=200, probes="first", p_null=0.2, p_outside=0.3)
+    cases = plan_cases(plan)
+    outside = [c for c in cases if c["truth"] == OUTSIDE]
+    kinds = {c["kind"] for c in outside}
+    assert kinds == {"mixture", "weak_plane"} and len(outside) > 40
+    only = plan_cases(BenchmarkPlan(sizes=["6-9", "18-21"], cases=200, probes="first", p_null=0.2, p_outside=0.3,
+                                    outside_kinds=["mixture"]))
+    strip = lambda cs: [{k: v for k, v in c.items() if k != "kind"} for c in cs]  # noqa: E731
+    assert strip(only) == strip(cases)  # the same cases, whatever the kinds
+    with pytest.raises(ValueError, match="outside_kinds.*valid: mixture, weak_plane"):
+        BenchmarkPlan(sizes=["6-9"], outside_kinds=["meteorite"])
+    # the bedding plane is a configuration the generator understands (and no effect of the library has)
+    cfg = load_config(overrides=WEAK_PLANE)
+    assert cfg.bonds.weak_plane_factor == 0.2 and cfg.bonds.weak_plane_width == pytest.approx(1.5e-3)
+    results = pd.DataFrame({"size_class": ["6-9"] * 4, "sigma": [30e6, 31e6, 32e6, 33e6],
+                            "travel_at_peak": [4e-4, 5e-4, 6e-4, 7e-4]})
+    plane = {"case": "c", "seed": 3, "truth": OUTSIDE, "kind": "weak_plane"}
+    lab = _lab_table(results, plane)
+    assert list(lab.columns) == LAB_COLUMNS and sorted(lab["sigma_mpa"]) == [30.0, 31.0, 32.0, 33.0]
+    with_travel = _lab_table(results, plane, travel=True)
+    assert list(with_travel.columns) == [*LAB_COLUMNS, TRAVEL_COLUMN]
+    assert sorted(with_travel[TRAVEL_COLUMN]) == pytest.approx([0.4, 0.5, 0.6, 0.7])
+    many = pd.DataFrame({"size_class": ["6-9"] * 40, "sigma": [30e6] * 40, "travel_at_peak": [5e-4] * 40})
+    mixed = _lab_table(many, {**plane, "kind": "mixture", "seed": 1})["sigma_mpa"]
+    weak = np.isclose(mixed, 30.0 * 0.45)
+    assert (weak | np.isclose(mixed, 30.0)).all() and 4 <= weak.sum() <= 24  # about 30 % of the grains

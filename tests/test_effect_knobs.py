@@ -91,3 +91,30 @@ def test_crack_density_follows_each_class_s_porosity():
         load_config(overrides=[*BASE, 'bonds.class_porosity={"9-12" = 0.874}'])
     # at θ = 0 the baseline is untouched (its digest too)
     assert EFFECTS["flaws_by_porosity"].settings(0.0, load_config(overrides=BASE)) == []
+
+
+def test_a_weak_plane_weakens_a_band_of_bonds_and_nothing_else():
+    """bonds.weak_plane_factor: the bonds of one band through the grain's centre keep their spheres and
+    draws but carry factor × their strengths, as bond types of their own; the rest are untouched."""
+    g0 = grain()
+    g1 = grain("bonds.weak_plane_factor=0.25", 'bonds.weak_plane_width="2 mm"')
+    assert np.array_equal(g0.positions, g1.positions) and g0.n_bonds == g1.n_bonds
+    b0, b1 = g0.bonds.bonds, g1.bonds.bonds
+    weak = b1["tensile_strength"].to_numpy() < b0["tensile_strength"].to_numpy()
+    assert weak.sum() == g1.weak_plane_bonds and 0.03 < weak.mean() < 0.5
+    np.testing.assert_allclose(b1.loc[weak, "tensile_strength"], 0.25 * b0.loc[weak, "tensile_strength"])
+    np.testing.assert_allclose(b1.loc[weak, "cohesion"], 0.25 * b0.loc[weak, "cohesion"])
+    assert np.array_equal(b1.loc[~weak, "type"], b0.loc[~weak, "type"])
+    # the weak bonds are those whose midpoints lie within 1 mm of the plane through the spheres' centre
+    from crushgen.generator.grain import streams
+    from crushgen.generator.weak_plane import random_normal
+
+    normal = random_normal(streams(5)["plane"])
+    mid = 0.5 * (g1.positions[b1["id1"] - 1] + g1.positions[b1["id2"] - 1])
+    distance = np.abs((mid - g1.positions.mean(axis=0)) @ normal)
+    assert np.array_equal(weak, distance < 1e-3)
+    # each type's row holds the strength of its bonds (the deck reads the type table)
+    types = g1.bonds.types.set_index("type").loc[b1["type"]]
+    np.testing.assert_allclose(types["tensile_strength"].to_numpy(), b1["tensile_strength"].to_numpy())
+    assert len(g1.bonds.types) == 2 * len(g0.bonds.types)
+    assert load_config(overrides=[*BASE, "bonds.weak_plane_factor=1"]).digest() == load_config(overrides=BASE).digest()

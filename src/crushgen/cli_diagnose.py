@@ -144,7 +144,7 @@ def report(out: Path = typer.Argument(..., help="a diagnosis directory")) -> Non
 def benchmark(
     out: Path = typer.Option(Path("diagnose-benchmark"), help="benchmark directory (resumable)"),
     cases: int = typer.Option(24, min=1, max=10_000, help="synthetic laboratories"),
-    grains: int = typer.Option(8, min=3, max=10_000, help="grains per class everywhere"),
+    grains: int = typer.Option(20, min=3, max=10_000, help="grains per class everywhere (the laboratory had 35)"),
     sizes: str = typer.Option("6-9,12-15,18-21", help="classes of every campaign"),
     effects: Optional[str] = typer.Option(None, help="effects in play (default: the whole library)"),
     seed: int = typer.Option(1, min=0, help="seed of the baseline and of the cases' draws"),
@@ -155,13 +155,19 @@ def benchmark(
     independent: bool = typer.Option(True, "--independent/--shared-baseline",
                                      help="give every case a baseline campaign of its own (independent draws, as "
                                      "a user's data are), or compare all with one shared baseline (cheaper, biased)"),
+    outside: str = typer.Option("mixture,weak_plane", help="causes outside the library the 'outside' cases draw "
+                                "from: mixture (a share of weaker rock), weak_plane (a bedding plane of weak bonds)"),
+    lab_travel: bool = typer.Option(False, "--lab-travel", help="the laboratory files also record the platen "
+                                    "travel at the peak (then a fitted statistic)"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
-    from .diagnose.benchmark import BenchmarkPlan, confusion, metrics, run_benchmark, write_benchmark_report
+    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, metrics, run_benchmark,
+                                     write_benchmark_report)
 
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
-                         independent=independent)
+                         independent=independent, outside_kinds=_list(outside, list(OUTSIDE_KINDS), "outside kind"),
+                         lab_travel=lab_travel)
     scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

@@ -176,6 +176,12 @@ class BondConfig(Strict):
         description="share of the bond-strength variance (normal scores) that is a spatially correlated field",
     )
     correlation_length: Length = Field(2e-3, gt=1e-5, le=0.1, description="correlation length of that field, m")
+    weak_plane_factor: Ratio = Field(
+        1.0, gt=0.0, le=1.0,
+        description="a bedding plane of weak bonds: strengths of the bonds in a band through the grain's centre "
+        "(random orientation) times this factor; 1 = no plane",
+    )
+    weak_plane_width: Length = Field(1e-3, gt=1e-6, le=0.05, description="width of that band, m")
 
     @model_validator(mode="after")
     def _check_class_porosity(self) -> "BondConfig":
@@ -377,6 +383,8 @@ DIGEST_OPTIONAL: dict[str, Any] = {
     "bonds.class_porosity": {},
     "bonds.correlated_fraction": 0.0,
     "bonds.correlation_length": 2e-3,
+    "bonds.weak_plane_factor": 1.0,
+    "bonds.weak_plane_width": 1e-3,
 }
 
 

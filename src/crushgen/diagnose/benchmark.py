@@ -38,8 +38,13 @@ from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
 
 OUTSIDE = "outside"
 LAB_COLUMNS = ["size_class", "sigma_mpa"]
-#: the out-of-library cause: this share of the grains is of a rock this much weaker
+#: the optional column a laboratory may also record (BenchmarkPlan.lab_travel)
+TRAVEL_COLUMN = "travel_at_peak_mm"
+#: out-of-library cause "mixture": this share of the grains is of a rock this much weaker
 MIXTURE_SHARE, MIXTURE_FACTOR = 0.3, 0.45
+#: out-of-library cause "weak_plane": a bedding plane, a band of bonds this much weaker, this wide
+WEAK_PLANE = ["bonds.weak_plane_factor=0.2", 'bonds.weak_plane_width="1.5 mm"']
+OUTSIDE_KINDS = ("mixture", "weak_plane")
 #: a case's θ as a share of a measured probe: weak cases up to the reach of the fit (explain.REACH)
 THETA_SHARE = (0.25, REACH)
 
@@ -47,7 +52,7 @@ THETA_SHARE = (0.25, REACH)
 @dataclass
 class BenchmarkPlan:
     sizes: list[str]
-    grains: int = 8  # per class, in the baseline, the signatures and every case
+    grains: int = 20  # per class, in the baseline, the signatures and every case
     cases: int = 24
     seed: int = 1
     overrides: list[str] = field(default_factory=list)
@@ -60,6 +65,15 @@ class BenchmarkPlan:
     fixed: list[dict] | None = None
     #: every case with a baseline campaign of its own (see the module docstring)
     independent: bool = True
+    #: the causes outside the library an "outside" case draws from (OUTSIDE_KINDS)
+    outside_kinds: list[str] = field(default_factory=lambda: list(OUTSIDE_KINDS))
+    #: the laboratory files also record the platen travel at the peak (a fitted statistic then)
+    lab_travel: bool = False
+
+    def __post_init__(self) -> None:
+        bad = [k for k in self.outside_kinds if k not in OUTSIDE_KINDS]
+        if bad or not self.outside_kinds:
+            raise ValueError(f"outside_kinds {bad or '[]'}: valid: {', '.join(OUTSIDE_KINDS)} (at least one)")
 
 
 def plan_cases(plan: BenchmarkPlan) -> list[dict]:
@@ -67,7 +81,8 @@ def plan_cases(plan: BenchmarkPlan) -> list[dict]:
     rng = np.random.default_rng([plan.seed, 7])
     names = [e.name for e in get_effects(plan.effects)]
     if plan.fixed is not None:
-        return [{**_case_seeds(i, plan.seed), "effect": None, "theta": None, **c,
+        return [{**_case_seeds(i, plan.seed), "effect": None, "theta": None,
+                 **({"kind": "mixture"} if c["truth"] == OUTSIDE else {}), **c,
                  **({"effect": c["truth"]} if c["truth"] in EFFECTS else {})} for i, c in enumerate(plan.fixed)]
     cases = []
     for i in range(plan.cases):
@@ -76,7 +91,9 @@ def plan_cases(plan: BenchmarkPlan) -> list[dict]:
         if u < plan.p_null:
             case["truth"] = "null"
         elif u < plan.p_null + plan.p_outside:
-            case["truth"] = OUTSIDE
+            # a stream of its own, so that adding kinds keeps every other case of a plan's seed
+            kind = np.random.default_rng([plan.seed, 11, i]).integers(len(plan.outside_kinds))
+            case.update(truth=OUTSIDE, kind=plan.outside_kinds[int(kind)])
         else:
             effect = EFFECTS[names[int(rng.integers(len(names)))]]
             # a side of the effect the signatures measured, from weak to the fit's reach, so that
@@ -99,27 +116,38 @@ def case_baseline(root: str | Path, case: str, independent: bool) -> Path:
     return Path(root) / "cases" / case / "baseline" if independent else Path(root) / "baseline"
 
 
-def _lab_table(results: pd.DataFrame, case: dict) -> pd.DataFrame:
+def outside_kind(case: dict) -> str | None:
+    """The out-of-library cause of a case (labels written before there were kinds: the mixture)."""
+    return case.get("kind", "mixture") if case["truth"] == OUTSIDE else None
+
+
+def _lab_table(results: pd.DataFrame, case: dict, travel: bool = False) -> pd.DataFrame:
     lab = pd.DataFrame({"size_class": results["size_class"], "sigma_mpa": results["sigma"] / 1e6})
-    if case["truth"] == OUTSIDE:
+    columns = [*LAB_COLUMNS]
+    if travel:
+        lab[TRAVEL_COLUMN] = results["travel_at_peak"].to_numpy(float) * 1e3
+        columns.append(TRAVEL_COLUMN)
+    if outside_kind(case) == "mixture":
         rng = np.random.default_rng(case["seed"])
         weak = rng.random(len(lab)) < MIXTURE_SHARE
         lab.loc[weak, "sigma_mpa"] *= MIXTURE_FACTOR
     # shuffled within the file so that row order carries nothing
-    return lab.sample(frac=1.0, random_state=case["seed"] % 2**32).reset_index(drop=True)[LAB_COLUMNS]
+    return lab.sample(frac=1.0, random_state=case["seed"] % 2**32).reset_index(drop=True)[columns]
 
 
-def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, **sweep_kw) -> Path:
+def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel: bool = False,
+              **sweep_kw) -> Path:
     """Crush the case's campaign (under truth/) and write the laboratory CSV the diagnosis sees."""
     sims = root / "truth" / "sims" / case["case"]
     if case["effect"]:
         case_spec = effect_spec(spec, EFFECTS[case["effect"]], case["theta"], seed=case["seed"])
     else:
-        case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"]})
+        extra = WEAK_PLANE if outside_kind(case) == "weak_plane" else []
+        case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"], "overrides": [*spec.overrides, *extra]})
     results = run_sweep(sims, case_spec, workers=workers, **sweep_kw)
     lab = root / "cases" / case["case"] / "lab.csv"
     lab.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(lab, _lab_table(results, case))
+    write_csv(lab, _lab_table(results, case, travel))
     return lab
 
 
@@ -161,7 +189,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     write_json(root / "plan.json", asdict(plan))
     calls = {}
     for case in cases:
-        lab = make_case(root, load_spec(baseline), case, workers=workers, **sweep_kw)
+        lab = make_case(root, load_spec(baseline), case, workers=workers, travel=plan.lab_travel, **sweep_kw)
         own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
@@ -198,7 +226,8 @@ def score(root: str | Path) -> pd.DataFrame:
         est = d["theta"].get(truth) if case["effect"] else None
         named = d.get("named", [d["call"]])  # diagnoses written before set verdicts name one call
         rows.append({
-            "case": case["case"], "truth": truth, "theta_true": case["theta"], "call": d["call"],
+            "case": case["case"], "truth": truth, "kind": outside_kind(case), "theta_true": case["theta"],
+            "call": d["call"],
             "top1": d["call"] == truth, "top2": truth in d["top2"] or truth in d["call"].split("+"),
             "in_named_set": truth in named or any(truth in n.split("+") for n in named),
             "named_alone": named == [truth],
@@ -224,6 +253,8 @@ def metrics(scored: pd.DataFrame) -> dict:
         "null_cases": len(by("null")),
         "outside_called_unexplained": float((by(OUTSIDE)["call"] == OUTSIDE).mean()) if len(by(OUTSIDE)) else None,
         "outside_cases": len(by(OUTSIDE)),
+        **{f"outside_{kind}_called_unexplained": float((sub["call"] == OUTSIDE).mean())
+           for kind, sub in by(OUTSIDE).groupby("kind")},
         "theta_rel_error_median": float(rel.median()) if len(rel) else None,
     }
 

@@ -18,6 +18,7 @@ from .bonds import BondTable, build_bond_table, drop_bonds, find_bonds, largest_
 from .flaws import cut_bonds
 from .geometry import Polyhedron, make_polyhedron
 from .packing import Packing, pack_spheres
+from .weak_plane import weaken_plane
 
 
 @dataclass(frozen=True)
@@ -30,6 +31,7 @@ class Grain:
     rattlers: int  # spheres dropped because no bond tied them to the grain
     radius_factor: float  # radii shrink that removed the last overlaps (<= 1)
     cracks: int = 0  # pre-existing penny cracks drawn (bonds.flaw_density)
+    weak_plane_bonds: int = 0  # bonds in the weak band (bonds.weak_plane_factor < 1)
 
     @property
     def n_spheres(self) -> int:
@@ -84,7 +86,7 @@ class Grain:
 
 def streams(seed: int) -> dict[str, np.random.Generator]:
     # appending names keeps the earlier streams: SeedSequence children are indexed
-    names = ("geometry", "packing", "strength", "flaws", "field")
+    names = ("geometry", "packing", "strength", "flaws", "field", "plane")
     children = np.random.SeedSequence(seed).spawn(len(names))
     return {n: np.random.default_rng(s) for n, s in zip(names, children)}
 
@@ -118,7 +120,9 @@ def build_grain(cfg: CrushConfig) -> Grain:
     table = build_bond_table(x, r, pairs, cfg.bonds, rng["strength"], rng["field"])
     # strengths were drawn for every pair first, so a crack removes bonds without reshuffling the others
     table = drop_bonds(table, cut)
-    return Grain(poly, x, r, table, packing, int((~keep).sum()), factor, cracks)
+    table, weakened = weaken_plane(table, x, x.mean(axis=0), cfg.bonds.weak_plane_factor, cfg.bonds.weak_plane_width,
+                                   rng["plane"])
+    return Grain(poly, x, r, table, packing, int((~keep).sum()), factor, cracks, weakened)
 
 
 def contact_free_factor(x: np.ndarray, r: np.ndarray, pairs: np.ndarray) -> float:
