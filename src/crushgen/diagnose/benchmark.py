@@ -71,6 +71,8 @@ class BenchmarkPlan:
     lab_travel: bool = False
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.p_null + self.p_outside <= 1.0:
+            raise ValueError(f"p_null + p_outside = {self.p_null + self.p_outside:g}; valid range: 0 to 1")
         bad = [k for k in self.outside_kinds if k not in OUTSIDE_KINDS]
         if bad or not self.outside_kinds:
             raise ValueError(f"outside_kinds {bad or '[]'}: valid: {', '.join(OUTSIDE_KINDS)} (at least one)")
