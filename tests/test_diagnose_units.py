@@ -531,3 +531,22 @@ def test_outside_cases_come_in_two_kinds_and_labs_may_record_travel():
     mixed = _lab_table(many, {**plane, "kind": "mixture", "seed": 1})["sigma_mpa"]
     weak = np.isclose(mixed, 30.0 * 0.45)
     assert (weak | np.isclose(mixed, 30.0)).all() and 4 <= weak.sum() <= 24  # about 30 % of the grains
+
+
+def test_a_published_table_is_compared_with_the_estimator_it_was_made_with():
+    """The study's Table 3 is least squares on Ps = i/N: the simulated grains are estimated the same
+    way against it (and the table's parametric replicates re-estimated so); grains against grains: MLE."""
+    from crushgen.analysis.weibull import linear_fit
+
+    exp = from_study("qiu2023")
+    assert exp.estimator == "rank"
+    sizes = ["6-9", "9-12", "18-21"]
+    sim = weibull_grains({s: 33e6 for s in sizes}, 2.9, 35, 5)
+    g = gap_map(sim, exp, sizes=sizes, n_boot=300)
+    assert g.estimator == "rank"
+    t = g.table.set_index(["statistic", "size_class"])
+    fit = linear_fit(sim.strengths("9-12"), "rank")
+    assert t.loc[("m", "9-12"), "sim"] == pytest.approx(fit.m)
+    assert t.loc[("ln_sigma0", "9-12"), "sim"] == pytest.approx(np.log(fit.sigma0))
+    assert t.loc[("m", "9-12"), "real"] == pytest.approx(2.93) and t.loc[("inv_m", "9-12"), "real"] == pytest.approx(1 / 2.93)
+    assert gap_map(sim, weibull_grains({s: 33e6 for s in sizes}, 2.9, 35, 6), n_boot=100).estimator == "mle"

@@ -414,3 +414,18 @@ def test_mle_fit_offers_pivotal_intervals():
     assert fit.m_unbiased == pytest.approx(fit.m / 1.226, rel=0.02)
     with pytest.raises(ValueError, match="valid: percentile, pivotal"):
         mle_fit(x, interval="bca")
+
+
+def test_the_study_s_estimator_vectorised_over_rows_matches_the_weibull_plot_fit():
+    from crushgen.analysis.weibull import rank_fit_rows
+
+    rng = np.random.default_rng(0)
+    x = 30e6 * rng.weibull(3.0, size=(4, 35))
+    x[1, :5] = x[1, 5]  # tied weakest grains: all at Ps = 1, left out
+    x[2, 10:13] = x[2, 0]  # ties elsewhere share their i
+    m, s0 = rank_fit_rows(x)
+    for row in range(4):
+        fit = linear_fit(x[row], "rank")
+        assert m[row] == pytest.approx(fit.m, rel=1e-12) and s0[row] == pytest.approx(fit.sigma0, rel=1e-12)
+    flat = rank_fit_rows(np.full((1, 6), 2e7))
+    assert np.isnan(flat[0]).all() and np.isnan(flat[1]).all()

@@ -258,6 +258,34 @@ def mle_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return m, np.exp(log_s0)
 
 
+def rank_fit_rows(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The study's estimator on each row of ``x``: shape and scale of the least-squares line of
+    ``ln ln(1/Ps)`` on ``ln σ`` with ``Ps = i/N`` (:func:`linear_fit` with ``"rank"``, vectorised over
+    rows; the ``Ps = 1`` points are left out).  NaN for rows with fewer than 2 distinct values left."""
+    xs = np.sort(np.asarray(x, float), axis=1)
+    n = xs.shape[1]
+    # i = grains with strength >= the value: N minus the first position of that value (ties share it)
+    pos = np.broadcast_to(np.arange(n), xs.shape)
+    new_value = np.ones_like(xs, dtype=bool)
+    new_value[:, 1:] = xs[:, 1:] != xs[:, :-1]
+    first = np.maximum.accumulate(np.where(new_value, pos, 0), axis=1)
+    ps = (n - first) / n
+    use = ps < 1.0
+    with np.errstate(divide="ignore"):
+        lx, ly = np.log(xs), np.log(np.log(1.0 / np.where(use, ps, 0.5)))
+    k = use.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        mx = np.where(use, lx, 0.0).sum(axis=1) / k
+        my = np.where(use, ly, 0.0).sum(axis=1) / k
+        dx = np.where(use, lx - mx[:, None], 0.0)
+        sxx = (dx**2).sum(axis=1)
+        m = (dx * np.where(use, ly - my[:, None], 0.0)).sum(axis=1) / sxx
+        log_s0 = mx - my / m
+    bad = (k < 2) | ~(sxx > 0)
+    m, log_s0 = np.where(bad, np.nan, m), np.where(bad, np.nan, log_s0)
+    return m, np.exp(log_s0)
+
+
 def weibull_mle(strengths) -> tuple[float, float]:
     """Two-parameter Weibull MLE ``(m, σ0)`` from the profile-likelihood equation.
 

@@ -26,6 +26,7 @@ from ..store import check_same_measure
 from ..runs.sweep import run_sweep
 from .data import StrengthData, from_sweep
 from .effects import get_effects
+from .gap import comparison_estimator
 from .signatures import effect_spec, load_spec
 from .stats import FIT_STATS, statistics
 
@@ -72,9 +73,10 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
     before, after = from_sweep(baseline_dir), from_sweep(sweep_dir)
     check_same_measure(before.summary_version, after.summary_version, f"baseline {baseline_dir}",
                        f"confirmation campaign {sweep_dir}")
-    bp, br = statistics(before, sizes, n_boot, 1)
-    ap, ar = statistics(after, sizes, n_boot, 2)
-    rp, rr = statistics(real, sizes, n_boot, 3)
+    estimator = comparison_estimator(real)
+    bp, br = statistics(before, sizes, n_boot, 1, estimator=estimator)
+    ap, ar = statistics(after, sizes, n_boot, 2, estimator=estimator)
+    rp, rr = statistics(real, sizes, n_boot, 3, estimator=estimator)
     levels = None
     if free_level:
         (bp, lb), (ap, la) = relevel(bp, rp, fit_sizes), relevel(ap, rp, fit_sizes)

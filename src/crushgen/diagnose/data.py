@@ -45,6 +45,8 @@ class StrengthData:
     summary: pd.DataFrame | None = None
     #: how a crushgen campaign's strengths were summarised (postproc.crush.SUMMARY_VERSION); None for lab data
     summary_version: int | None = None
+    #: how a summary's σ0 and m were estimated: "mle", or "rank" (least squares on Ps = i/N, the study's)
+    estimator: str = "mle"
 
     @property
     def classes(self) -> list[str]:
@@ -107,7 +109,8 @@ def from_study(name: str, source: str = "experiment") -> StrengthData:
     summary = pd.DataFrame({
         "size_class": rows["size_class"], "sigma0": rows["sigma0_mpa"] * MPA, "m": rows["m"], "n": rows["n"],
     })
-    return StrengthData(name, f"{name} Table 3 ({source})", summary=summary)
+    # the study fitted its Weibull plots (Eq. 17) by least squares on Ps = i/N (Eq. 16)
+    return StrengthData(name, f"{name} Table 3 ({source})", summary=summary, estimator="rank")
 
 
 def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:

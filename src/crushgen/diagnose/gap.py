@@ -46,6 +46,8 @@ class GapMap:
     n_boot: int
     seed: int
     sizes: list[str] = field(default_factory=list)
+    #: how σ0 and m were estimated on both sides ("mle", or "rank": a published summary's least squares)
+    estimator: str = "mle"
 
     @property
     def significant(self) -> pd.DataFrame:
@@ -103,6 +105,12 @@ def gap_table(sim_point, sim_reps, real_point, real_reps, sim_n: dict, real_n: d
     return table
 
 
+def comparison_estimator(*sides: StrengthData) -> str:
+    """How σ0 and m are estimated on every side: like with like, so a published summary's own
+    estimator (the study's is least squares on Ps = i/N) when one side is a summary, else MLE."""
+    return next((d.estimator for d in sides if d.summary is not None), "mle")
+
+
 def gap_map(sim: StrengthData, real: StrengthData, sizes: list[str] | None = None, n_boot: int = 1000,
             seed: int = 0, modes: bool = False) -> GapMap:
     """Compare ``sim`` with ``real`` on the classes both hold (or ``sizes``)."""
@@ -117,7 +125,8 @@ def gap_map(sim: StrengthData, real: StrengthData, sizes: list[str] | None = Non
         short = [c for c in sizes if data.n(c) < 3]
         if short:
             raise ValueError(f"{data.name}: class {short[0]} has {data.n(short[0])} grains; at least 3 are needed")
-    sp, sr = statistics(sim, sizes, n_boot, seed, modes)
-    rp, rr = statistics(real, sizes, n_boot, seed + 1, modes)
+    estimator = comparison_estimator(real, sim)
+    sp, sr = statistics(sim, sizes, n_boot, seed, modes, estimator)
+    rp, rr = statistics(real, sizes, n_boot, seed + 1, modes, estimator)
     table = gap_table(sp, sr, rp, rr, small_sample_factor(sim, sizes), small_sample_factor(real, sizes))
-    return GapMap(table, sim.source, real.source, n_boot, seed, list(sizes))
+    return GapMap(table, sim.source, real.source, n_boot, seed, list(sizes), estimator)

@@ -46,6 +46,7 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
     gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
     origin = provenance(sim_dir, real, real_spec=real_spec)
     write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
+                                   "estimator": gap.estimator,
                                    "correction": "Holm, family-wise alpha 0.05", "provenance": origin})
     return gap, origin
 

@@ -18,7 +18,7 @@ import math
 import numpy as np
 
 from ..config import SIZE_CLASSES
-from ..analysis.weibull import mle_rows, ls_slopes
+from ..analysis.weibull import ls_slopes, mle_rows, rank_fit_rows
 from ..analysis.lab import MODES, MPA
 from .data import StrengthData
 
@@ -38,9 +38,13 @@ def midpoint(size: str) -> float:
     return 0.5 * (lo + hi) * 1e-3
 
 
-def row_statistics(x: np.ndarray) -> dict[str, np.ndarray]:
-    """Every class statistic of each row of ``x`` (replicates × grains)."""
-    m, s0 = mle_rows(x)
+#: how σ0 and m are estimated: maximum likelihood, or the study's least squares on Ps = i/N
+ESTIMATORS = {"mle": mle_rows, "rank": rank_fit_rows}
+
+
+def row_statistics(x: np.ndarray, estimator: str = "mle") -> dict[str, np.ndarray]:
+    """Every class statistic of each row of ``x`` (replicates × grains); σ0 and m by ``estimator``."""
+    m, s0 = ESTIMATORS[estimator](x)
     ln = np.log(x)
     mean = x.mean(axis=1)
     return {
@@ -60,12 +64,15 @@ def _summary_point(sigma0: float, m: float) -> dict[str, float]:
 
 
 def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.Generator,
-                     modes: bool = False) -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """Point values and ``n_boot`` bootstrap replicates of every statistic of one class."""
+                     modes: bool = False, estimator: str = "mle") -> tuple[dict[str, float], dict[str, np.ndarray]]:
+    """Point values and ``n_boot`` bootstrap replicates of every statistic of one class.
+
+    A published summary's point values are its own σ0 and m, so ``estimator`` should be the one the
+    publication used (``StrengthData.estimator``); its replicates re-estimate them the same way."""
     boot, idx = data.resample(size, n_boot, rng)
-    reps = row_statistics(boot)
+    reps = row_statistics(boot, estimator)
     if data.grains is not None:
-        point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :]).items()}
+        point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :], estimator).items()}
     else:
         row = data.summary.loc[data.summary["size_class"] == size].iloc[0]
         point = _summary_point(float(row.sigma0), float(row.m))
@@ -92,13 +99,13 @@ def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | floa
     return alpha if ls.ndim > 1 else float(alpha[0])
 
 
-def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: int = 0,
-               modes: bool = False) -> tuple[dict[tuple[str, str], float], dict[tuple[str, str], np.ndarray]]:
+def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: int = 0, modes: bool = False,
+               estimator: str = "mle") -> tuple[dict[tuple[str, str], float], dict[tuple[str, str], np.ndarray]]:
     """Point values and replicates keyed by (statistic, class); ``alpha`` has class "all"."""
     rng = np.random.default_rng(seed)
     point, reps = {}, {}
     for size in sizes:
-        p, r = class_statistics(data, size, n_boot, rng, modes)
+        p, r = class_statistics(data, size, n_boot, rng, modes, estimator)
         point.update({(k, size): v for k, v in p.items()})
         reps.update({(k, size): v for k, v in r.items()})
     if len(sizes) >= 2:
