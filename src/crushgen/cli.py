@@ -9,7 +9,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from .cli_common import Typer, console, err, fail
+from .cli_common import Typer, console, echo_table, err, fail
 from .config import (DEFAULT_PROFILE, SIZE_CLASSES, CrushConfig, command_profile, load_config,
                      profile_resolution_warning, shipped_profiles)
 from .store import MANIFEST_KEYS, RESULTS, RunDir, write_text
@@ -300,19 +300,35 @@ def inspect(
     frame: Optional[int] = typer.Option(None, help="one dump frame (negative counts from the end)"),
     json_out: bool = typer.Option(False, "--json", help="print the summary as JSON"),
     pictures: Optional[Path] = typer.Option(None, help="write grain and force-displacement pictures (PNG) here"),
+    bonds: Optional[Path] = typer.Option(None, help="a foreign dump's bond dump (dump local of batom1 batom2): "
+                                         "pieces from its intact bonds"),
+    contact_tolerance: float = typer.Option(0.05, min=0.0, max=1.0, help="a foreign dump without bonds: spheres "
+                                            "closer than this share of ri + rj form one piece (an approximation)"),
 ) -> None:
-    """Per dump frame: platen gap, force, broken bonds and fragments (sizes as fractions of the grain's mass)."""
-    from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary
+    """Per dump frame: platen gap, force, broken bonds and fragments (sizes as fractions of the grain's mass).
 
-    if json_out or not target.is_dir():  # a bare dump has no platen table: its summary is the answer
-        console.print_json(json.dumps(inspect_summary(target, frame), default=float))
+    Any LAMMPS atom dump works too (plain or gzip, any name, scaled or triclinic): per frame its atoms,
+    height, fastest sphere and pieces (from its bond dump, or from contacts as a stated approximation).
+    """
+    import pandas as pd
+
+    from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary, is_run_dir
+
+    if json_out or not is_run_dir(target):
+        summary = inspect_summary(target, frame, bonds, contact_tolerance)
+        if json_out:
+            console.print_json(json.dumps(summary, default=float))
+        else:
+            rows = summary["frames"] if frame is None else [summary["frame"]]
+            echo_table(pd.DataFrame(rows).drop(columns=["fragment_sizes"], errors="ignore"),
+                       f"{summary['atom_dump']}: {summary['n_frames']} frame(s), columns {' '.join(summary['columns'])}")
     else:
         table = frame_table(target).drop(columns=["fragment_sizes"], errors="ignore")
         if frame is not None:
             fragments = fragments_of_frame(target, frame)  # refuses a frame the dump does not have
             table = table.iloc[[frame]]
-            console.print(fragments.to_string(index=False))
-        console.print(table.to_string(index=False))
+            echo_table(fragments, f"fragments at step {fragments.attrs['step']}")
+        echo_table(table, "frames")
     if pictures is not None:
         from .postproc.pictures import run_pictures
 

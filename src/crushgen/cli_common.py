@@ -58,3 +58,19 @@ class Typer(typer.Typer):
     def command(self, *args, **kwargs):
         register = super().command(*args, **kwargs)
         return lambda fn: register(guarded(fn))
+
+
+#: units of the columns the commands print (JSON output keeps the bare names, in SI)
+COLUMN_UNITS = {
+    "time": "s", "travel": "m", "gap": "m", "F_top": "N", "F_bottom": "N", "largest": "mass share",
+    "second": "mass share", "mass_fraction": "mass share", "z_bottom": "dump length unit",
+    "z_top": "dump length unit", "height": "dump length unit", "speed_max": "dump speed unit",
+}
+
+
+def echo_table(table, title: str) -> None:
+    """A table printed whole, never wrapped at the terminal's width (a redirected output stays one row
+    per line), with the unit of each column in its header."""
+    typer.echo(f"# {title}")
+    named = table.rename(columns={c: f"{c} [{COLUMN_UNITS[c]}]" for c in table.columns if c in COLUMN_UNITS})
+    typer.echo(named.to_string(index=False))

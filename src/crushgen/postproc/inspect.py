@@ -33,6 +33,7 @@ or before the frame's step), the record every other crushgen table uses;
 
 from __future__ import annotations
 
+import gzip
 import math
 import warnings
 from dataclasses import dataclass
@@ -105,14 +106,25 @@ class DumpFrame:
         return np.array([[lx, 0.0, 0.0], [xy, ly, 0.0], [xz, yz, lz]])
 
 
+GZIP_MAGIC = b"\x1f\x8b"
+
+
+def open_dump(path: str | Path):
+    """A dump opened for binary reading: plain text, or gzip (``dump ... *.gz``), told apart by content."""
+    path = Path(path)
+    with open(path, "rb") as f:
+        gz = f.read(2) == GZIP_MAGIC
+    return gzip.open(path, "rb") if gz else open(path, "rb")
+
+
 def scan_dump(path: str | Path) -> list[DumpFrame]:
-    """Frame headers of a LAMMPS text dump, without reading the data rows into memory.
+    """Frame headers of a LAMMPS text dump (plain or gzip), without reading the data rows into memory.
 
     A last frame cut short (a run stopped while writing) is dropped with a warning.
     """
     path = Path(path)
     frames: list[DumpFrame] = []
-    with open(path, "rb") as f:
+    with open_dump(path) as f:
         while True:
             header = _read_header(f, path)
             if header is None:
@@ -177,8 +189,9 @@ def coordinate_convention(columns, source: str = "dump") -> str:
     return found
 
 
-def _read_rows(path: Path, frame: DumpFrame) -> pd.DataFrame:
-    with open(path, "rb") as f:
+def read_rows(path: Path, frame: DumpFrame) -> pd.DataFrame:
+    """The data rows of one frame, with the frame's column names."""
+    with open_dump(path) as f:
         f.seek(frame.offset)
         return pd.read_csv(f, sep=r"\s+", header=None, names=list(frame.columns), nrows=frame.rows, index_col=False)
 
@@ -192,7 +205,7 @@ def read_frame(path: str | Path, frame: DumpFrame) -> pd.DataFrame:
     """
     path = Path(path)
     convention = coordinate_convention(frame.columns, str(path))
-    atoms = _read_rows(path, frame).sort_values("id", kind="stable").reset_index(drop=True)
+    atoms = read_rows(path, frame).sort_values("id", kind="stable").reset_index(drop=True)
     cols = list(COORDINATES[convention])
     xyz = atoms[cols].to_numpy(dtype=float)
     if convention.startswith("scaled"):
@@ -206,7 +219,7 @@ def read_frame(path: str | Path, frame: DumpFrame) -> pd.DataFrame:
 # ---------------------------------------------------------------- run directories
 
 
-def _is_run_dir(path: Path) -> bool:
+def is_run_dir(path: Path) -> bool:
     return path.is_dir() and (path / MANIFEST).exists()
 
 
@@ -306,7 +319,7 @@ def open_universe(run_dir_or_dump: str | Path):
             f"{dump}: atom count ({sorted(counts)}), columns or header layout change between frames; "
             "MDAnalysis needs them fixed (crushgen.postproc.inspect.read_frame reads such dumps)"
         )
-    run_dir = dump.parent if _is_run_dir(dump.parent) else None
+    run_dir = dump.parent if is_run_dir(dump.parent) else None
     manifest = read_manifest(run_dir, *PARSE_KEYS) if run_dir else None
     dt = float(manifest["deck"]["dt"]) if manifest else 1.0
 
@@ -362,7 +375,7 @@ def _broken_mask(bonds: pd.DataFrame, breaks: pd.DataFrame, step: int) -> np.nda
     return bonds["bond"].isin(breaks.loc[breaks["step"] <= step, "bond"]).to_numpy()
 
 
-def _fragment_stats(table: pd.DataFrame) -> dict:
+def fragment_stats_row(table: pd.DataFrame) -> dict:
     summary = fragment_summary(table)
     masses = table["mass_fraction"].to_numpy()
     counted = masses[(table["spheres"].to_numpy() >= MIN_SPHERES) & (masses >= MIN_MASS)]
@@ -420,7 +433,7 @@ def frame_table(run_dir: str | Path) -> pd.DataFrame:
             "broken_weak": int((broken & weak_bond).sum()),
             "broken_strong": int((broken & ~weak_bond).sum()),
             "broken_dump": len(bonds) - dumped[frame.step] if frame.step in dumped else math.nan,
-            **_fragment_stats(fragment_table(radii, labels)),
+            **fragment_stats_row(fragment_table(radii, labels)),
         })
     return pd.DataFrame(rows)
 
@@ -477,17 +490,22 @@ def _dump_info(dump: Path | None) -> dict:
     }
 
 
-def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
-    """What the dumps of a run (or a bare dump file) hold, as a JSON-ready dict.
+def inspect_summary(run_dir: str | Path, frame: int | None = None, bond_dump: str | Path | None = None,
+                    contact_tolerance: float = 0.05) -> dict:
+    """What the dumps of a run (or any LAMMPS atom dump) hold, as a JSON-ready dict.
 
     Parameters
     ----------
     run_dir : str or Path
-        A crushgen run directory, or any LAMMPS dump file.
+        A crushgen run directory, any LAMMPS atom dump file (plain or gzip), or a folder holding one.
     frame : int, optional
         A dump frame (negative counts from the end): adds its row of
-        :func:`frame_table` and its fragment table under ``"frame"``. None
-        gives the whole frame table under ``"frames"``.
+        :func:`frame_table` (for a foreign dump, of
+        :func:`~crushgen.postproc.foreign.dump_frame_table`) and, for a run, its fragment table under
+        ``"frame"``. None gives the whole frame table under ``"frames"``.
+    bond_dump, contact_tolerance
+        For a foreign dump: its bonds' ``dump local``, or the contact rule of the piece count
+        (see :mod:`crushgen.postproc.foreign`).
 
     Returns
     -------
@@ -499,14 +517,18 @@ def inspect_summary(run_dir: str | Path, frame: int | None = None) -> dict:
         the run) and the frame information.
     """
     target = Path(run_dir)
-    if not _is_run_dir(target):
-        info = {"source": str(target), **_dump_info(_dump_path(target))}
+    if not is_run_dir(target):
+        from .foreign import dump_frame_table, find_dump
+
+        dump = find_dump(target) if target.is_dir() else _dump_path(target)
+        info = {"source": str(target), **_dump_info(dump)}
         if info["columns"]:
-            info["coordinates"] = coordinate_convention(info["columns"], str(target))  # id, positions, radius
-        if frame is not None:
-            frames = scan_dump(target)
-            chosen = frames[check_frame(frame, len(frames), target)]
-            info["frame"] = {"step": chosen.step, "atoms": chosen.rows}
+            info["coordinates"] = coordinate_convention(info["columns"], str(dump))  # id, positions, radius
+        table = dump_frame_table(dump, bond_dump, contact_tolerance)
+        if frame is None:
+            info["frames"] = _records(table)
+        else:
+            info["frame"] = _records(table.iloc[[check_frame(frame, len(table), dump)]])[0]
         return info
     manifest = read_manifest(target, "grain", *PARSE_KEYS)
     platen = force_displacement(target)
