@@ -234,6 +234,10 @@ def test_vtk_series(dumped_crush, tmp_path):
         lines = _arrays(piece, "Lines")
         cells, point_data = _arrays(piece, "CellData"), _arrays(piece, "PointData")
         assert points.shape == (200, 3) and lines["connectivity"].size == 2 * len(bonds)
+        # a vertex cell per sphere first, then the bonds: cell arrays span both, cell_kind tells them apart
+        assert int(piece.get("NumberOfVerts")) == 200 and (_arrays(piece, "Verts")["connectivity"] == np.arange(200)).all()
+        assert (cells["cell_kind"] == 0).sum() == 200 and (cells["cell_kind"][:200] == 0).all()
+        cells = {k: v[cells["cell_kind"] == 1] for k, v in cells.items()}
         assert (cells["state"] == 0).sum() == table["broken"].iloc[i]
         assert len(np.unique(point_data["fragment"])) == table["pieces"].iloc[i]
         np.testing.assert_allclose(np.sort(cells["tensile_strength"]), np.sort(bonds["tensile_strength"]))

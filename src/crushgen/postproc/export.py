@@ -1,9 +1,11 @@
-"""Export a crush frame by frame as VTK PolyData (``.vtp``) plus a ``.pvd`` time series.
+"""Export a crush frame by frame as VTK PolyData (``.vtp``) and UnstructuredGrid (``.vtu``), with ``.pvd``
+time series of each.
 
-One ``grain_NNNN.vtp`` per atom-dump frame (VTK XML PolyData, written here
-with numpy and the standard library, no VTK dependency), in SI units (m):
+One ``grain_NNNN.vtp`` and one ``grain_NNNN.vtu`` per atom-dump frame (VTK XML, written here with
+numpy and the standard library, no VTK dependency), in SI units (m).  The two hold the same data:
+ParaView and pyvista open either, meshio and OVITO's mesh import the ``.vtu``:
 
-* points: the sphere centres, with point data ``id``, ``radius``,
+* points: the sphere centres (one vertex cell each), with point data ``id``, ``radius``,
   ``fragment`` (label as in
   :func:`~crushgen.postproc.inspect.fragments_of_frame`), ``fragment_mass``
   (mass fraction of the sphere's piece), ``counted`` (1 when the piece counts
@@ -12,7 +14,8 @@ with numpy and the standard library, no VTK dependency), in SI units (m):
   0 broken at or before the frame's step), ``tensile_strength`` (Pa),
   ``weak`` (1 below the manifest's Φ) and ``bond`` (id in ``bonds.csv``).
 
-``grain.pvd`` lists the frames with their simulation time (s).
+Cell data covers the vertex cells too (``cell_kind`` 0) with -1 or NaN in the bond arrays.
+``grain.pvd`` (the ``.vtp``) and ``grain_vtu.pvd`` list the frames with their simulation time (s).
 
 Viewing in ParaView: File > Open ``grain.pvd`` (the whole series at once,
 time = simulation time). For the spheres add a *Glyph* filter: Glyph Type
@@ -41,7 +44,8 @@ from .crush import bond_breaks
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
 from .inspect import read_frame, scan_dump
 
-_VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32"}
+_VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32",
+              np.dtype(np.uint8): "UInt8"}
 
 
 def _data_array(name: str, values: np.ndarray, binary: bool) -> str:
@@ -78,22 +82,76 @@ def write_vtp(path: str | Path, points: np.ndarray, lines: np.ndarray, point_dat
         Inline base64 (compact) or ASCII (readable) arrays.
     """
     lines = np.asarray(lines, dtype=np.int64).reshape(-1, 2)
+    n = len(points)
+    # one vertex cell per sphere, so that readers which draw cells (not bare points) show the spheres;
+    # VTK orders a PolyData's cell data verts first, then lines
+    cells = _cell_arrays(n, len(lines), cell_data)
     pd_xml = "".join(_data_array(k, np.asarray(v), binary) for k, v in point_data.items())
-    cd_xml = "".join(_data_array(k, np.asarray(v), binary) for k, v in cell_data.items())
-    offsets = np.arange(2, 2 * len(lines) + 1, 2, dtype=np.int64)
+    cd_xml = "".join(_data_array(k, v, binary) for k, v in cells.items())
     text = (
         '<?xml version="1.0"?>\n'
         '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
         "<PolyData>\n"
-        f'<Piece NumberOfPoints="{len(points)}" NumberOfVerts="0" NumberOfLines="{len(lines)}" '
+        f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="{len(lines)}" '
         'NumberOfStrips="0" NumberOfPolys="0">\n'
         f"<PointData>{pd_xml}</PointData>\n<CellData>{cd_xml}</CellData>\n"
-        f"<Points>{_data_array('Points', np.asarray(points, dtype=np.float64).reshape(-1, 3), binary)}</Points>\n"
+        f"<Points>{_points(points, binary)}</Points>\n"
+        f"<Verts>{_data_array('connectivity', np.arange(n, dtype=np.int64), binary)}"
+        f"{_data_array('offsets', np.arange(1, n + 1, dtype=np.int64), binary)}</Verts>\n"
         f"<Lines>{_data_array('connectivity', lines.ravel(), binary)}"
-        f"{_data_array('offsets', offsets, binary)}</Lines>\n"
+        f"{_data_array('offsets', np.arange(2, 2 * len(lines) + 1, 2, dtype=np.int64), binary)}</Lines>\n"
         "</Piece>\n</PolyData>\n</VTKFile>\n"
     )
     return write_text(path, text)
+
+
+def write_vtu(path: str | Path, points: np.ndarray, lines: np.ndarray, point_data: dict, cell_data: dict,
+              binary: bool = True) -> Path:
+    """The same frame as an UnstructuredGrid (``.vtu``): a vertex cell per sphere, then a line per bond.
+
+    Readers without PolyData (meshio, and OVITO's mesh import) open this form. Cell arrays hold one
+    value per cell: the bonds' arrays are -1 (integers) or NaN on the sphere cells, and ``cell_kind``
+    tells them apart (0 sphere, 1 bond).
+    """
+    lines = np.asarray(lines, dtype=np.int64).reshape(-1, 2)
+    n, m = len(points), len(lines)
+    cells = _cell_arrays(n, m, cell_data)
+    connectivity = np.concatenate([np.arange(n, dtype=np.int64), lines.ravel()])
+    offsets = np.concatenate([np.arange(1, n + 1), n + np.arange(2, 2 * m + 1, 2)]).astype(np.int64)
+    types = np.concatenate([np.full(n, VTK_VERTEX), np.full(m, VTK_LINE)]).astype(np.uint8)
+    pd_xml = "".join(_data_array(k, np.asarray(v), binary) for k, v in point_data.items())
+    cd_xml = "".join(_data_array(k, v, binary) for k, v in cells.items())
+    text = (
+        '<?xml version="1.0"?>\n'
+        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
+        "<UnstructuredGrid>\n"
+        f'<Piece NumberOfPoints="{n}" NumberOfCells="{n + m}">\n'
+        f"<PointData>{pd_xml}</PointData>\n<CellData>{cd_xml}</CellData>\n"
+        f"<Points>{_points(points, binary)}</Points>\n"
+        f"<Cells>{_data_array('connectivity', connectivity, binary)}{_data_array('offsets', offsets, binary)}"
+        f"{_data_array('types', types, binary)}</Cells>\n"
+        "</Piece>\n</UnstructuredGrid>\n</VTKFile>\n"
+    )
+    return write_text(path, text)
+
+
+#: VTK cell type numbers
+VTK_VERTEX, VTK_LINE = 1, 3
+
+
+def _points(points: np.ndarray, binary: bool) -> str:
+    return _data_array("Points", np.asarray(points, dtype=np.float64).reshape(-1, 3), binary)
+
+
+def _cell_arrays(n_spheres: int, n_bonds: int, bond_data: dict) -> dict[str, np.ndarray]:
+    """Per-cell arrays over the sphere (vertex) cells then the bond (line) cells: each bond array padded
+    with -1 or NaN on the spheres, and ``cell_kind`` (0 sphere, 1 bond)."""
+    out = {"cell_kind": np.concatenate([np.zeros(n_spheres), np.ones(n_bonds)]).astype(np.int32)}
+    for name, values in bond_data.items():
+        values = np.asarray(values)
+        fill = np.full(n_spheres, np.nan) if values.dtype.kind == "f" else np.full(n_spheres, -1, dtype=values.dtype)
+        out[name] = np.concatenate([fill, values])
+    return out
 
 
 def write_pvd(path: str | Path, files: list[Path], times: list[float]) -> Path:
@@ -166,8 +224,11 @@ def export_vtk(run_dir: str | Path, out_dir: str | Path | None = None, binary: b
             "weak": weak[keep],
             "bond": bonds["bond"].to_numpy(dtype=np.int64)[keep],
         }
+        xyz = atoms[["x", "y", "z"]].to_numpy(dtype=float)
         path = out / f"grain_{i:04d}.vtp"
-        write_vtp(path, atoms[["x", "y", "z"]].to_numpy(dtype=float), ends[keep], point_data, cell_data, binary)
+        write_vtp(path, xyz, ends[keep], point_data, cell_data, binary)
+        write_vtu(path.with_suffix(".vtu"), xyz, ends[keep], point_data, cell_data, binary)
         files.append(path)
         times.append(step * manifest["deck"]["dt"])
+    write_pvd(out / "grain_vtu.pvd", [f.with_suffix(".vtu") for f in files], times)
     return [*files, write_pvd(out / "grain.pvd", files, times)]
