@@ -85,24 +85,14 @@ def write_vtp(path: str | Path, points: np.ndarray, lines: np.ndarray, point_dat
     n = len(points)
     # one vertex cell per sphere, so that readers which draw cells (not bare points) show the spheres;
     # VTK orders a PolyData's cell data verts first, then lines
-    cells = _cell_arrays(n, len(lines), cell_data)
-    pd_xml = "".join(_data_array(k, np.asarray(v), binary) for k, v in point_data.items())
-    cd_xml = "".join(_data_array(k, v, binary) for k, v in cells.items())
-    text = (
-        '<?xml version="1.0"?>\n'
-        '<VTKFile type="PolyData" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
-        "<PolyData>\n"
-        f'<Piece NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="{len(lines)}" '
-        'NumberOfStrips="0" NumberOfPolys="0">\n'
-        f"<PointData>{pd_xml}</PointData>\n<CellData>{cd_xml}</CellData>\n"
-        f"<Points>{_points(points, binary)}</Points>\n"
+    topology = (
         f"<Verts>{_data_array('connectivity', np.arange(n, dtype=np.int64), binary)}"
         f"{_data_array('offsets', np.arange(1, n + 1, dtype=np.int64), binary)}</Verts>\n"
         f"<Lines>{_data_array('connectivity', lines.ravel(), binary)}"
         f"{_data_array('offsets', np.arange(2, 2 * len(lines) + 1, 2, dtype=np.int64), binary)}</Lines>\n"
-        "</Piece>\n</PolyData>\n</VTKFile>\n"
     )
-    return write_text(path, text)
+    sizes = f'NumberOfPoints="{n}" NumberOfVerts="{n}" NumberOfLines="{len(lines)}" NumberOfStrips="0" NumberOfPolys="0"'
+    return write_text(path, _vtk_xml("PolyData", sizes, points, lines, point_data, cell_data, topology, binary))
 
 
 def write_vtu(path: str | Path, points: np.ndarray, lines: np.ndarray, point_data: dict, cell_data: dict,
@@ -115,24 +105,29 @@ def write_vtu(path: str | Path, points: np.ndarray, lines: np.ndarray, point_dat
     """
     lines = np.asarray(lines, dtype=np.int64).reshape(-1, 2)
     n, m = len(points), len(lines)
-    cells = _cell_arrays(n, m, cell_data)
     connectivity = np.concatenate([np.arange(n, dtype=np.int64), lines.ravel()])
     offsets = np.concatenate([np.arange(1, n + 1), n + np.arange(2, 2 * m + 1, 2)]).astype(np.int64)
     types = np.concatenate([np.full(n, VTK_VERTEX), np.full(m, VTK_LINE)]).astype(np.uint8)
+    topology = (f"<Cells>{_data_array('connectivity', connectivity, binary)}{_data_array('offsets', offsets, binary)}"
+                f"{_data_array('types', types, binary)}</Cells>\n")
+    sizes = f'NumberOfPoints="{n}" NumberOfCells="{n + m}"'
+    return write_text(path, _vtk_xml("UnstructuredGrid", sizes, points, lines, point_data, cell_data, topology, binary))
+
+
+def _vtk_xml(kind: str, sizes: str, points, lines, point_data: dict, cell_data: dict, topology: str,
+             binary: bool) -> str:
+    """One VTK XML file of a single piece: its data arrays, points and the kind's cell topology."""
+    cells = _cell_arrays(len(points), len(lines), cell_data)
     pd_xml = "".join(_data_array(k, np.asarray(v), binary) for k, v in point_data.items())
     cd_xml = "".join(_data_array(k, v, binary) for k, v in cells.items())
-    text = (
+    return (
         '<?xml version="1.0"?>\n'
-        '<VTKFile type="UnstructuredGrid" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
-        "<UnstructuredGrid>\n"
-        f'<Piece NumberOfPoints="{n}" NumberOfCells="{n + m}">\n'
+        f'<VTKFile type="{kind}" version="1.0" byte_order="LittleEndian" header_type="UInt64">\n'
+        f"<{kind}>\n<Piece {sizes}>\n"
         f"<PointData>{pd_xml}</PointData>\n<CellData>{cd_xml}</CellData>\n"
-        f"<Points>{_points(points, binary)}</Points>\n"
-        f"<Cells>{_data_array('connectivity', connectivity, binary)}{_data_array('offsets', offsets, binary)}"
-        f"{_data_array('types', types, binary)}</Cells>\n"
-        "</Piece>\n</UnstructuredGrid>\n</VTKFile>\n"
+        f"<Points>{_points(points, binary)}</Points>\n{topology}"
+        f"</Piece>\n</{kind}>\n</VTKFile>\n"
     )
-    return write_text(path, text)
 
 
 #: VTK cell type numbers
