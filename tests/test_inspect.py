@@ -275,3 +275,38 @@ def test_a_run_without_dumps_still_inspects(dumped_crush, tmp_path):
         warnings.simplefilter("always")
         paths = export_vtk(bare, tmp_path / "bare_vtk")
     assert len(paths) == 2 and any("initial grain only" in str(w.message) for w in caught)
+
+
+@pytest.mark.lammps
+def test_pictures_of_a_chosen_frame_keep_the_grain_in_view(dumped_crush, tmp_path):
+    """--frame picks the frame drawn (-1: the end state), refused out of range; fragments get distinct
+    colours up to the palette's length and one colour for the rest; the panels hold the grain, not the
+    spheres thrown far away."""
+    from crushgen.errors import FrameOutOfRange
+    from crushgen.postproc import pictures
+
+    last = scan_dump(dumped_crush / ATOM_DUMP)[-1].step
+    assert pictures.frame_step(dumped_crush, -1) == last and pictures.frame_step(dumped_crush, 0) == 0
+    with pytest.raises(FrameOutOfRange, match="valid: 0 to"):
+        pictures.frame_step(dumped_crush, 99)
+    grain, curve = pictures.run_pictures(dumped_crush, tmp_path / "end", frame=-1)
+    assert _png_size(grain)[1] == _png_size(pictures.grain_picture(dumped_crush, tmp_path / "one.png", step=last))[1]
+    run = pictures._Run(dumped_crush)
+    colours, legend = pictures._colours(run, np.ones(len(run.bonds), dtype=bool))  # every bond broken
+    assert set(colours) == {pictures.DEBRIS}  # single spheres are debris
+    colours, legend = pictures._colours(run, run.broken(last))
+    shown = [c for c, _ in legend]
+    assert len(set(shown)) == len(shown)  # no colour stands for two legend lines
+    for view in pictures.VIEWS:
+        (lo, hi), (z_lo, z_hi) = pictures._view_limits(run, view)
+        x0 = run.spheres[["x", "y", "z"]].to_numpy()[:, view[0]]
+        assert lo < x0.min() and hi > x0.max() and z_lo < 0 < run.gap(0) < z_hi
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+
+    bare = tmp_path / "bare.dump"
+    shutil.copy(dumped_crush / ATOM_DUMP, bare)
+    result = CliRunner().invoke(app, ["inspect", str(bare), "--pictures", str(tmp_path / "p")])
+    assert result.exit_code == 2 and "--pictures draws crushgen run directories" in result.output
+    assert "frame" not in result.output.split("error:")[0]  # refused before any table is printed

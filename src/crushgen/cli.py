@@ -314,6 +314,9 @@ def inspect(
 
     from .postproc.inspect import fragments_of_frame, frame_table, inspect_summary, is_run_dir
 
+    if pictures is not None and not is_run_dir(target):  # refused before anything is printed
+        fail(f"{target}: --pictures draws crushgen run directories (they hold the platen table and the bond "
+             "record); this is not one")
     if json_out or not is_run_dir(target):
         summary = inspect_summary(target, frame, bonds, contact_tolerance)
         if json_out:
@@ -332,7 +335,7 @@ def inspect(
     if pictures is not None:
         from .postproc.pictures import run_pictures
 
-        for path in run_pictures(target, pictures):
+        for path in run_pictures(target, pictures, frame):
             console.print(f"picture: {path}")
 
 

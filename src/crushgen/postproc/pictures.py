@@ -30,13 +30,19 @@ from ..store import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, PARSE_KEYS, read_
 from .canvas import save_png
 from .crush import bond_breaks, force_displacement
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
-from .inspect import read_frame, scan_dump
+from .inspect import check_frame, read_frame, scan_dump
 
 WEAK, STRONG = "#d62728", "#111111"
-#: Light fragment colours, so the weak/strong segments stay readable on top.
-PALETTE = ["#9ecae1", "#a1d99b", "#fdd0a2", "#bcbddc", "#fdae6b", "#c7e9c0", "#6baed6", "#dadaeb", "#74c476"]
+#: Light, mutually distinct fragment colours (the weak/strong segments stay readable on top); the
+#: fragments beyond them by mass rank share one colour, OTHERS, and one legend line
+PALETTE = ["#9ecae1", "#a1d99b", "#fdd0a2", "#bcbddc", "#fdae6b", "#c7e9c0", "#6baed6", "#fcbba1",
+           "#74c476", "#dadaeb", "#fee391", "#c994c7"]
+OTHERS = "#8c6d31"
 DEBRIS = "#bdbdbd"
 MM = 1e3
+#: the view holds the initial grain's footprint this many times over (horizontally) and the
+#: platen gap (vertically); spheres thrown further are counted, not drawn at the panel's cost
+VIEW_SPREAD = 1.6
 
 
 def _save(fig: Figure, path: str | Path) -> Path:
@@ -83,14 +89,30 @@ class _Run:
         return float(np.interp(step, self.platen["step"], self.platen["gap"]))
 
 
-def _colours(run: _Run, broken: np.ndarray) -> tuple[list[str], list[tuple[str, float]]]:
-    """A colour per sphere by fragment mass rank, and the legend entries (colour, mass fraction)."""
+def _colours(run: _Run, broken: np.ndarray) -> tuple[list[str], list[tuple[str, str]]]:
+    """A colour per sphere by fragment mass rank, and the legend entries (colour, label): one per
+    fragment up to the palette's length, then one line for all the others."""
     labels = fragment_labels(len(run.spheres), run.bonds["id1"], run.bonds["id2"], ~broken)
     table = fragment_table(run.spheres["radius"].to_numpy(), labels)
     counted = table[(table["spheres"] >= MIN_SPHERES) & (table["mass_fraction"] >= MIN_MASS)]
-    by_label = {lab: PALETTE[k % len(PALETTE)] for k, lab in enumerate(counted["fragment"])}
-    legend = [(by_label[lab], m) for lab, m in zip(counted["fragment"], counted["mass_fraction"])]
+    named, rest = counted.iloc[:len(PALETTE)], counted.iloc[len(PALETTE):]
+    by_label = {lab: PALETTE[k] for k, lab in enumerate(named["fragment"])}
+    by_label.update({lab: OTHERS for lab in rest["fragment"]})
+    legend = [(PALETTE[k], f"fragment {k + 1}: {m:.1%}") for k, m in enumerate(named["mass_fraction"])]
+    if len(rest):
+        legend.append((OTHERS, f"{len(rest)} other fragments: {rest['mass_fraction'].sum():.1%}"))
     return [by_label.get(lab, DEBRIS) for lab in labels], legend
+
+
+def _view_limits(run: _Run, view: tuple[int, int, int, float]) -> tuple[tuple[float, float], tuple[float, float]]:
+    """Panel limits (m): the initial grain's footprint spread VIEW_SPREAD times, and the platens."""
+    h = view[0]
+    x0 = run.spheres[["x", "y", "z"]].to_numpy()[:, h]
+    r = run.spheres["radius"].to_numpy()
+    centre, half = 0.5 * ((x0 - r).min() + (x0 + r).max()), 0.5 * ((x0 + r).max() - (x0 - r).min())
+    gap = run.gap(0)
+    pad = 0.05 * gap
+    return (centre - VIEW_SPREAD * half, centre + VIEW_SPREAD * half), (-pad, gap + pad)
 
 
 #: Views as (horizontal axis, vertical axis, depth axis, sign of depth away from the viewer):
@@ -98,9 +120,12 @@ def _colours(run: _Run, broken: np.ndarray) -> tuple[list[str], list[tuple[str, 
 VIEWS = ((0, 2, 1, 1.0), (1, 2, 0, -1.0))
 
 
-def _draw_view(ax, xyzr, colours, segments, weak, gap, view: tuple[int, int, int, float]) -> None:
+def _draw_view(ax, xyzr, colours, segments, weak, gap, view: tuple[int, int, int, float], limits) -> int:
+    """One projection; returns how many spheres lie outside its limits (thrown off the grain)."""
     h, v, depth, away = view
+    (x_lo, x_hi), (z_lo, z_hi) = limits
     ok = ~np.isnan(xyzr[:, 0])
+    inside = ok & (xyzr[:, h] >= x_lo) & (xyzr[:, h] <= x_hi) & (xyzr[:, v] >= z_lo) & (xyzr[:, v] <= z_hi)
     order = np.argsort(-away * xyzr[ok, depth])  # far spheres first, near ones drawn over them
     pts = xyzr[ok][order] * MM
     cols = np.asarray(colours, dtype=object)[ok][order]
@@ -112,17 +137,17 @@ def _draw_view(ax, xyzr, colours, segments, weak, gap, view: tuple[int, int, int
     )
     if len(segments):
         seg = segments[:, :, [h, v]] * MM
-        ax.add_collection(LineCollection(seg, colors=np.where(weak, WEAK, STRONG), linewidths=0.9, zorder=3))
-    lo = np.nanmin(xyzr[:, [h, v]] - xyzr[:, [3]], axis=0) * MM
-    hi = np.nanmax(xyzr[:, [h, v]] + xyzr[:, [3]], axis=0) * MM
-    pad = 0.08 * (hi - lo).max()
-    ax.set_xlim(lo[0] - pad, hi[0] + pad)
-    ax.set_ylim(min(lo[1], 0.0) - pad, max(hi[1], gap * MM) + pad)
+        # a broken bond to a sphere thrown far away is drawn up to the panel's edge, not beyond
+        ax.add_collection(LineCollection(seg, colors=np.where(weak, WEAK, STRONG), linewidths=0.9, zorder=3,
+                                         clip_on=True))
+    ax.set_xlim(x_lo * MM, x_hi * MM)
+    ax.set_ylim(z_lo * MM, z_hi * MM)
     for z in (0.0, gap * MM):
         ax.axhline(z, color="#888888", linewidth=2.0, zorder=0)
     ax.set_aspect("equal")
     ax.set_xlabel(f"{'xyz'[h]} (mm)")
     ax.set_ylabel("z (mm)")
+    return int((ok & ~inside).sum())
 
 
 def grain_picture(run_dir: str | Path, path: str | Path, step: int | None = None) -> Path:
@@ -174,9 +199,11 @@ def grain_picture(run_dir: str | Path, path: str | Path, step: int | None = None
             fontsize=9,
         )
         axes = sub.subplots(1, 2)
-        for ax, view in zip(axes, VIEWS):
-            _draw_view(ax, xyzr, colours, segments[keep], run.weak[broken][keep], run.gap(shown), view)
-        handles = [Patch(color=c, label=f"fragment {k + 1}: {m:.1%}") for k, (c, m) in enumerate(legend[:6])]
+        outside = max(_draw_view(ax, xyzr, colours, segments[keep], run.weak[broken][keep], run.gap(shown), view,
+                                 _view_limits(run, view)) for ax, view in zip(axes, VIEWS))
+        if outside:
+            axes[0].set_title(f"{outside} sphere(s) thrown outside the view", fontsize=8)
+        handles = [Patch(color=c, label=text) for c, text in legend]
         handles += [Patch(color=DEBRIS, label="debris")]
         handles += [Line2D([], [], color=c, label=f"broken {k} bond") for c, k in ((WEAK, "weak"), (STRONG, "strong"))]
         axes[1].legend(handles=handles, loc="center left", bbox_to_anchor=(1.02, 0.5), fontsize=8, frameon=False)
@@ -232,7 +259,17 @@ def curve_picture(run_dir: str | Path, path: str | Path) -> Path:
     return _save(fig, path)
 
 
-def run_pictures(run_dir: str | Path, out_dir: str | Path) -> list[Path]:
-    """Both pictures of a run into ``out_dir`` (``grain.png``, ``curve.png``)."""
+def frame_step(run_dir: str | Path, frame: int) -> int:
+    """The step of dump frame ``frame`` (negative counts from the end) of a run, refused naming the valid range."""
+    run = _Run(run_dir)
+    if not run.frames:
+        raise FileNotFoundError(f"{run.dir / ATOM_DUMP}: no atom dump, so no frame {frame} (loading.dump_interval = 0)")
+    return run.frames[check_frame(frame, len(run.frames), run.dump)].step
+
+
+def run_pictures(run_dir: str | Path, out_dir: str | Path, frame: int | None = None) -> list[Path]:
+    """Both pictures of a run into ``out_dir`` (``grain.png``, ``curve.png``): the grain before loading
+    and after the peak, or at dump frame ``frame`` alone (``-1``: the end state)."""
     out_dir = Path(out_dir)
-    return [grain_picture(run_dir, out_dir / "grain.png"), curve_picture(run_dir, out_dir / "curve.png")]
+    step = None if frame is None else frame_step(run_dir, frame)
+    return [grain_picture(run_dir, out_dir / "grain.png", step), curve_picture(run_dir, out_dir / "curve.png")]
