@@ -2,7 +2,8 @@
 
 A run rendered with ``loading.dump_interval > 0`` writes ``dump.atoms``
 (``dump custom``: ``id mol type radius x y z vx vy vz fx fy fz``) and
-``dump.bonds`` (``dump local``: the intact bonds, ``batom1 batom2 btype``)
+``dump.bonds`` (``dump local``: the intact bonds, columns named ``batom1 batom2 btype``; runs rendered
+before they were named have ``c_bond_list[1..3]``)
 every few thousand steps. This module reads them:
 
 * :func:`scan_dump` / :func:`read_frame`: a small reader of any LAMMPS text
