@@ -247,3 +247,46 @@ def test_sweep_with_no_finished_crush_reports_empty_classes(tmp_path):
     for name in referenced_pngs(index):
         assert_valid_png(index.parent / name)
 
+
+
+#: a page that loads the report in a frame and writes what the browser made of it into its own DOM
+BROWSER_HARNESS = """<!DOCTYPE html><html><body><iframe id="report" src="{src}" width="1200" height="900"></iframe>
+<script>
+document.getElementById("report").onload = function () {{
+  var doc = this.contentDocument;
+  var images = Array.prototype.map.call(doc.images, function (i) {{
+    return {{src: i.getAttribute("src"), loaded: i.complete && i.naturalWidth > 0, width: i.naturalWidth}};
+  }});
+  var links = Array.prototype.map.call(doc.querySelectorAll("a[href]"), function (a) {{ return a.getAttribute("href"); }});
+  var out = document.createElement("pre");
+  out.id = "verdict";
+  out.textContent = JSON.stringify({{title: doc.title, images: images, links: links}});
+  document.body.appendChild(out);
+}};
+</script></body></html>"""
+
+
+@pytest.mark.lammps
+def test_the_report_opens_in_a_real_browser_with_every_figure_and_link(report, tmp_path):
+    """Headless Chromium (Debian's `chromium`) loads index.html: every figure decodes, every local link
+    points at a file that exists."""
+    import html
+    import subprocess
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser") or shutil.which("google-chrome")
+    if browser is None:
+        pytest.skip("no headless browser: apt-get install chromium")
+    harness = tmp_path / "harness.html"
+    harness.write_text(BROWSER_HARNESS.format(src=report.resolve().as_uri()))
+    done = subprocess.run([browser, "--headless", "--no-sandbox", "--disable-gpu", "--allow-file-access-from-files",
+                           f"--user-data-dir={tmp_path / 'profile'}", "--virtual-time-budget=15000", "--dump-dom",
+                           harness.as_uri()], capture_output=True, text=True, timeout=180)
+    found = re.search(r'<pre id="verdict">(.*?)</pre>', done.stdout, re.S)
+    assert found, (done.stdout[-2000:], done.stderr[-2000:])
+    verdict = json.loads(html.unescape(found.group(1)))
+    images = verdict["images"]
+    assert {i["src"] for i in images} == referenced_pngs(report) and len(images) >= len(FIGURES)
+    assert all(i["loaded"] and i["width"] > 100 for i in images), [i for i in images if not i["loaded"]]
+    local = [h for h in verdict["links"] if not re.match(r"^[a-z]+:|^#", h)]
+    missing = [h for h in local if not (report.parent / h.split("#")[0]).exists()]
+    assert not missing, missing
