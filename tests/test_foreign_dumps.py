@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import gzip
 import json
+import re
 import shutil
 import subprocess
 
@@ -58,6 +59,7 @@ compute         pairs all property/local batom1 batom2
 timestep        1.0e-7
 dump            atoms all custom 1600 atomDump id type x y z radius vx vy vz c_frag
 dump            bonds all local 1600 bondDump c_pairs[1] c_pairs[2]
+dump_modify     atoms time yes units yes
 thermo_modify   lost ignore lost/bond ignore
 run             8000
 """
@@ -77,6 +79,7 @@ def foreign_run(tmp_path_factory, engine):
 def test_pieces_from_a_foreign_bond_dump_agree_with_lammps_own_fragment_count(foreign_run):
     table = dump_frame_table(foreign_run / "atomDump", foreign_run / "bondDump")
     frames = scan_dump(foreign_run / "atomDump")
+    assert (foreign_run / "atomDump").read_text().startswith("ITEM: UNITS")  # TIME and UNITS headers are read
     assert len(table) == len(frames) == 6 and (table["pieces_by"] == "bonds").all()
     for frame, row in zip(frames, table.itertuples()):
         atoms = read_frame(foreign_run / "atomDump", frame)
@@ -122,8 +125,10 @@ def test_the_command_line_reads_a_foreign_dump_plain_gzip_or_in_a_folder(foreign
 def test_a_foreign_dump_agrees_with_mdanalysis(foreign_run, tmp_path):
     import MDAnalysis as mda
 
-    # MDAnalysis reads no dump whose atom count changes: the frames before spheres left the box
-    chunks = ["ITEM: TIMESTEP" + c for c in (foreign_run / "atomDump").read_text().split("ITEM: TIMESTEP")[1:]]
+    # MDAnalysis reads no dump whose atom count changes, nor TIME/UNITS headers (crushgen reads both):
+    # the frames before spheres left the box, without those headers
+    text = re.sub(r"ITEM: (UNITS|TIME)\n[^\n]*\n", "", (foreign_run / "atomDump").read_text())
+    chunks = ["ITEM: TIMESTEP" + c for c in text.split("ITEM: TIMESTEP")[1:]]
     whole = [c for c in chunks if c.split("\n")[3].strip() == "126"]
     assert 3 <= len(whole) < len(chunks)  # this deck does lose spheres, which crushgen's reader follows
     dump = tmp_path / "whole.dump"
