@@ -1,27 +1,53 @@
-"""The cost estimate of a campaign: sphere counts per class without building a grain."""
+"""The cost estimate of a campaign: sphere counts per class and the steps and time of a crush,
+without building a grain."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 from typer.testing import CliRunner
 
 from crushgen.cli import app
-from crushgen.runs.estimate import REFERENCE, campaign_estimate
+from crushgen.runs.estimate import SPHERE_STEP_S, campaign_estimate
 from crushgen.runs.sweep import SweepSpec
 
 
-def test_a_fixed_radius_campaign_grows_as_d_cubed_and_its_cost_as_n_d_over_r():
+def test_a_fixed_radius_campaign_grows_as_d_cubed_and_its_steps_as_d():
     spec = SweepSpec(sizes=["6-9", "18-21"], grains=6, seed=1,
                      overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.42 mm"'])
     table = campaign_estimate(spec).set_index("size_class")
     small, large = table.loc["6-9"], table.loc["18-21"]
     assert large["spheres"] / small["spheres"] == pytest.approx((large["d_over_R"] / small["d_over_R"]) ** 3, rel=0.15)
-    assert large["crush_s"] / small["crush_s"] == pytest.approx(
-        large["spheres"] * large["d_over_R"] / (small["spheres"] * small["d_over_R"]), rel=0.05)
-    # at the reference's own resolution the estimate is the reference
-    ref = campaign_estimate(SweepSpec(sizes=["9-12"], grains=6, seed=1)).iloc[0]
-    assert ref["spheres"] == REFERENCE["spheres"]
-    assert ref["crush_s"] == pytest.approx(REFERENCE["seconds"], rel=0.15)
+    # one sphere radius, one time step: the steps grow with the platen gap, about as d
+    assert large["steps"] / small["steps"] == pytest.approx(large["d_over_R"] / small["d_over_R"], rel=0.3)
+    for row in (small, large):
+        assert row["lammps_s"] == pytest.approx(SPHERE_STEP_S * row["spheres"] * row["steps"], rel=0.05)
+        assert row["crush_s"] > row["lammps_s"]  # and the grain's building, rendering and summary
+
+
+def test_weaker_bonds_mean_a_slower_platen_and_proportionally_more_steps():
+    """The quasi-static platen speed follows the bond strength: Table 2 as published needs about
+    19.6× the steps of the calibrated default profile, which a count-based estimate cannot see."""
+    calibrated = campaign_estimate(SweepSpec.with_profile("qiu2023-basalt", sizes=["9-12"], grains=4, seed=1))
+    bare = campaign_estimate(SweepSpec(sizes=["9-12"], grains=4, seed=1))
+    assert bare["steps"].iloc[0] / calibrated["steps"].iloc[0] == pytest.approx(19.63, rel=0.02)
+
+
+@pytest.mark.lammps
+def test_the_estimate_predicts_a_measured_crush_s_steps(small_crush):
+    """Against a real crush of the small grain (250 spheres, strengths × 20): the predicted steps and
+    spheres lie within 40 % of what LAMMPS ran."""
+    from crushgen.store import MANIFEST
+
+    run_dir, result = small_crush
+    manifest = json.loads((run_dir / MANIFEST).read_text())
+    cfg = manifest["config"]
+    spec = SweepSpec(sizes=[cfg["grain"]["size_class"]], grains=6, seed=cfg["seed"],
+                     overrides=["packing.spheres=250", "bonds.strength_scale=20"])
+    row = campaign_estimate(spec).iloc[0]
+    assert row["spheres"] == 250
+    assert row["steps"] == pytest.approx(result["steps"], rel=0.4)
 
 
 def test_sweep_estimate_prints_counts_and_runs_nothing(tmp_path):
@@ -30,4 +56,5 @@ def test_sweep_estimate_prints_counts_and_runs_nothing(tmp_path):
                                       "--set", "packing.resolution=radius", "--set", 'packing.sphere_radius="0.6 mm"'])
     assert result.exit_code == 0, result.output
     assert "spheres" in result.output and "h in all" in result.output.replace("\n", " ")
+    assert "steps" in result.output
     assert not out.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 from pathlib import Path
 from typing import Optional
 
@@ -235,8 +236,8 @@ def sweep(
         table = campaign_estimate(spec, workers=workers)
         console.print(table.rename(columns={"crush_s": "s per crush", "class_h": f"h per class ({workers} workers)"})
                       .to_string(index=False))
-        console.print(f"about {table['class_h'].sum():.2f} h in all (estimated from a measured 2,500-sphere crush "
-                      "scaled by spheres x d/R; a guide, not a promise)")
+        console.print(f"about {table['class_h'].sum():.2f} h in all (spheres x steps to the stop rule x the measured "
+                      "cost of a sphere-step; a guide, not a promise)")
         return
     _engine(None)  # a missing engine is reported before any cluster starts
     slurm_opts = None
@@ -249,17 +250,34 @@ def sweep(
         TimeElapsedColumn(), TimeRemainingColumn(), console=console,
     )
     task = bar.add_task("sweep", total=None, failed=0, running=0)
+    from .runs.estimate import CLUSTER_START_S, campaign_estimate
+
+    expected = campaign_estimate(spec, workers=workers)["class_h"].sum()  # the whole campaign, on these workers
+    started = {}
 
     def show(p) -> None:
+        if not started and p.total:
+            started.update(t=time.monotonic(), todo=p.total - p.skipped,
+                           hours=expected * (p.total - p.skipped) / p.total + CLUSTER_START_S / 3600)
+            if started["todo"]:
+                console.print(f"expected: about {_duration(started['hours'])} for {started['todo']} crushes on "
+                              f"{workers} worker(s) (crushgen.runs.estimate)")
         bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running)
 
     with bar:
         table = run_sweep(out, spec, workers=workers, scheduler=scheduler, slurm=slurm_opts, on_progress=show)
+    if started.get("todo"):
+        took = (time.monotonic() - started["t"]) / 3600
+        console.print(f"took {_duration(took)} for {started['todo']} crushes (expected {_duration(started['hours'])})")
     console.print(f"{len(table)} crushes in {out / RESULTS}")
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
         console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
+
+
+def _duration(hours: float) -> str:
+    return f"{hours:.2f} h" if hours >= 1 else f"{hours * 60:.1f} min"
 
 
 @app.command()

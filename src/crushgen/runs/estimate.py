@@ -2,9 +2,13 @@
 
 No grain is built: each class's count follows from the polyhedra of the campaign's own seeds and
 the packing's estimate (a fixed count, or ``packing.resolution = "radius"``: counts growing as d³).
-The time of a crush is scaled from a reference crush by N·(d/R), the spheres times the steps: at a
-fixed sphere radius the time step is fixed and the platen travel grows with d.  The reference is a
-measurement of this kind of machine (``REFERENCE``), so the estimate is a guide, not a promise.
+The time of a crush is the work of its time steps, spheres × steps × the cost of one sphere-step:
+
+* steps = the platen travel to the stop rule / (platen speed × time step), with the speed and the
+  time step the deck would use (``CrushConfig.platen_speed``, ``timestep_factor`` × the critical
+  step of the smallest sphere) and the travel ``TRAVEL_TO_STOP`` of the platen gap;
+* the cost of a sphere-step, ``SPHERE_STEP_S``, and the travel share are medians measured on this
+  kind of machine (one serial LAMMPS per core), so the estimate is a guide, not a promise.
 """
 
 from __future__ import annotations
@@ -15,29 +19,59 @@ import pandas as pd
 from ..config import load_config
 from ..generator.geometry import make_polyhedron
 from ..generator.grain import streams
+from ..generator.micro import critical_timestep
 from ..generator.packing import sphere_count_and_radius
 
-#: one 2,500-sphere crush at the defaults took this many seconds of LAMMPS on a 2-core machine
-#: (benchmarks/results/performance.md), at d/R of about 34 (N ≈ 0.064 (d/R)³ for these grains)
-REFERENCE = {"spheres": 2500, "seconds": 157.0, "d_over_r": (2500 / 0.064) ** (1.0 / 3.0)}
+#: LAMMPS seconds per sphere per step of one serial crush, the median of 183 crushes of 134-2,500
+#: spheres (1.17-1.58 µs by campaign, one crush per core; a busier machine is slower)
+SPHERE_STEP_S = 1.25e-6
+#: platen travel to the default stop rule, as a share of the platen gap: the median of the same
+#: crushes (0.14-0.22 by class and resolution)
+TRAVEL_TO_STOP = 0.17
+#: the contact-free radius shrink of a packing (about 0.94: docs/model.md)
+SHRINK = 0.94
+#: seconds a crush costs besides LAMMPS's steps: building and rendering the grain, starting LAMMPS,
+#: summarising (measured 3.4 s at 150 spheres, 7.4 s at 2,500, plus about 1 s to start and summarise)
+OVERHEAD_S, OVERHEAD_PER_SPHERE_S = 4.0, 2.0e-3
+#: starting a local Dask cluster and its workers, once per sweep
+CLUSTER_START_S = 10.0
+
+
+def crush_seconds(cfg, spheres: float, radius: float, height: float) -> tuple[float, float]:
+    """(steps, LAMMPS seconds) of one crush of ``spheres`` spheres of mean radius ``radius`` in a grain
+    ``height`` high (the platen gap), at the configuration's speed and time step."""
+    ld = cfg.loading
+    rho = cfg.material.density * ld.density_scale
+    r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
+    dt = ld.timestep_factor * critical_timestep(cfg.material, r_min, rho)
+    steps = TRAVEL_TO_STOP * height / (cfg.platen_speed() * dt)
+    return steps, SPHERE_STEP_S * spheres * steps
 
 
 def campaign_estimate(spec, sample: int = 6, workers: int = 2) -> pd.DataFrame:
-    """Per class of ``spec`` (a :class:`~crushgen.runs.sweep.SweepSpec`): mean sphere count, d/R,
-    estimated seconds per crush and hours for the class on ``workers`` workers."""
+    """Per class of ``spec`` (a :class:`~crushgen.runs.sweep.SweepSpec`): mean sphere count, d/R, the
+    estimated steps, LAMMPS seconds and whole seconds (with the overhead) per crush, and hours for the
+    class on ``workers`` workers."""
     base = spec.base_tree()
     rows = []
     for size in spec.sizes:
-        counts, d_over_r = [], []
+        counts, d_over_r, steps, seconds = [], [], [], []
         for i in range(min(sample, spec.grains)):
             cfg = load_config(None, [f'grain.size_class="{size}"', f"seed={spec.grain_seed(size, i)}",
                                      *spec.overrides], base=base)
             poly = make_polyhedron(cfg.grain, streams(cfg.seed)["geometry"])
             n, r = sphere_count_and_radius(cfg.packing, poly.volume)
+            # the grain rests on a face: its height is about the smallest extent of the polyhedron
+            height = float(np.ptp(poly.vertices, axis=0).min())
+            k, s = crush_seconds(cfg, n, r, height)
             counts.append(n)
             d_over_r.append(poly.sieve_size / r)
-        n, dr = float(np.mean(counts)), float(np.mean(d_over_r))
-        seconds = REFERENCE["seconds"] * n / REFERENCE["spheres"] * dr / REFERENCE["d_over_r"]
-        rows.append({"size_class": size, "spheres": round(n), "d_over_R": round(dr, 1), "crush_s": round(seconds),
-                     "class_h": round(seconds * spec.grains / workers / 3600.0, 2)})
+            steps.append(k)
+            seconds.append(s)
+        lammps = float(np.mean(seconds))
+        per_crush = lammps + OVERHEAD_S + OVERHEAD_PER_SPHERE_S * float(np.mean(counts))
+        rows.append({"size_class": size, "spheres": round(float(np.mean(counts))),
+                     "d_over_R": round(float(np.mean(d_over_r)), 1), "steps": round(float(np.mean(steps)), -2),
+                     "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
+                     "class_h": round(per_crush * spec.grains / workers / 3600.0, 3)})
     return pd.DataFrame(rows)
