@@ -19,7 +19,8 @@ cracks per volume, as the laboratory's porosity says they should.  The tables co
 found under ``--out``, so studies run in parts (or by two processes) end in one table.
 
 ``--estimate`` builds no grain (see crushgen.runs.estimate: sphere counts from polyhedra of the same
-seeds, the cost of a crush scaled from a measured 2,500-sphere crush by N·(d/R)).
+seeds, each crush's steps and LAMMPS time predicted from the deck's numbers and a measured cost
+of a sphere-step).
 """
 
 from __future__ import annotations
