@@ -550,3 +550,18 @@ def test_a_published_table_is_compared_with_the_estimator_it_was_made_with():
     assert t.loc[("ln_sigma0", "9-12"), "sim"] == pytest.approx(np.log(fit.sigma0))
     assert t.loc[("m", "9-12"), "real"] == pytest.approx(2.93) and t.loc[("inv_m", "9-12"), "real"] == pytest.approx(1 / 2.93)
     assert gap_map(sim, weibull_grains({s: 33e6 for s in sizes}, 2.9, 35, 6), n_boot=100).estimator == "mle"
+
+
+def test_the_signature_summary_says_which_statistics_each_effect_moves():
+    from crushgen.diagnose.signatures import signature_summary
+
+    keys = [(s, c) for c in SIZES for s in FIT_STATS]
+    table = known_signatures(keys)
+    summary = signature_summary(table).set_index(["effect", "statistic"])
+    # cohesion moves ln σ0 of every class by 0.2 per unit θ (probes ±1), and 1/m not at all
+    up = summary[summary["theta"] == 1.0].loc[("cohesion", "ln_sigma0")]
+    assert up["delta"] == pytest.approx(0.2) and up["moves"] == "yes" and up["classes"] == ", ".join(SIZES)
+    assert summary[summary["theta"] == 1.0].loc[("cohesion", "inv_m"), "moves"] == "no"
+    # the mean's se is the classes' combined: 0.01 / √3
+    assert up["se"] == pytest.approx(0.01 / np.sqrt(3))
+    assert summary.loc[("correlation", "inv_m"), "moves"] == "yes"

@@ -34,7 +34,7 @@ from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
 from .gap import ALPHA, gap_map
 from .report import markdown_table
-from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures
+from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures, signature_markdown
 
 OUTSIDE = "outside"
 LAB_COLUMNS = ["size_class", "sigma_mpa"]
@@ -363,6 +363,9 @@ def write_benchmark_report(root: str | Path) -> Path:
         markdown_table(conf.rename_axis(None, axis=1).reset_index().rename(columns={"truth": "truth \\ call"})), "",
         markdown_table(cases, ".2f"), "",
     ]
+    lines += ["What each effect moves at the signature baseline (mean shift over the classes at each probe, "
+              "with its z; bold: |z| > 2):", "",
+              signature_markdown(read_parquet(root / "signatures" / SIGNATURES)), ""]
     power = power_table(root)
     write_csv(root / "power.csv", power)
     curve = power_curve(scored, power)

@@ -64,7 +64,14 @@ def write_diagnosis(out: str | Path) -> Path:
             parts += ["Free level (`--free-level`): every model, the null one included, also fits a common shift of "
                       "ln σ0 (a re-calibrated strength scale; column `strength_factor`), so effects are judged on "
                       "the shape of the gap across classes.", ""]
-        parts += ["![signatures](signatures.png)", "", markdown_table(pd.read_csv(out / "explanation.csv")), ""]
+        parts += ["![signatures](signatures.png)", ""]
+        sig_path = out / "signatures" / "signatures.parquet"
+        if sig_path.exists():
+            from .signatures import signature_markdown
+
+            parts += ["What each effect moves (mean shift over the classes at each probe, with its z; bold: "
+                      "|z| > 2):", "", signature_markdown(pd.read_parquet(sig_path)), ""]
+        parts += [markdown_table(pd.read_csv(out / "explanation.csv")), ""]
     co = out / "confirmation.json"
     if co.exists():
         c = read_json(co)

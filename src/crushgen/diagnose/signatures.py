@@ -118,3 +118,49 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
                 "further_probes": further or {},
                 "baseline_spec": asdict(spec)})
     return table
+
+
+def signature_summary(table: pd.DataFrame) -> pd.DataFrame:
+    """What each effect moves: per effect, probe and statistic, the inverse-variance mean shift over the
+    classes, its se and z, and the classes where the shift alone is significant (|z| > 2).
+
+    One row per (effect, theta, statistic): ``delta``, ``se``, ``z``, ``moves`` ("yes" when |z| > 2,
+    "no" otherwise) and ``classes`` (the classes of |Δ/se| > 2).  Read it as the signature table of the
+    effect library at the baseline it was measured on (``signatures.json`` names it).
+    """
+    rows = []
+    for (effect, theta, stat), grp in table.groupby(["effect", "theta", "statistic"], sort=False):
+        se = grp["se"].to_numpy(float)
+        d = grp["delta"].to_numpy(float)
+        ok = np.isfinite(se) & (se > 0) & np.isfinite(d)
+        if not ok.any():
+            continue
+        w = 1.0 / se[ok] ** 2
+        mean, err = float(np.sum(w * d[ok]) / w.sum()), float(1.0 / np.sqrt(w.sum()))
+        strong = grp.loc[ok & (np.abs(d / np.where(ok, se, 1.0)) > 2), "size_class"]
+        rows.append({"effect": effect, "theta": float(theta), "statistic": stat, "delta": mean, "se": err,
+                     "z": mean / err, "moves": "yes" if abs(mean / err) > 2 else "no",
+                     "classes": ", ".join(strong) or "–"})
+    return pd.DataFrame(rows)
+
+
+def signature_markdown(table: pd.DataFrame) -> str:
+    """:func:`signature_summary` as a Markdown table: one row per effect and probe, one column per
+    statistic, each cell the mean shift and its z, in bold where the effect moves the statistic."""
+    summary = signature_summary(table)
+    if summary.empty:
+        return "(no signature measured)"
+    stats = list(dict.fromkeys(summary["statistic"]))
+    lines = ["| effect | θ | " + " | ".join(stats) + " |", "|---|---|" + "---|" * len(stats)]
+    for (effect, theta), grp in summary.groupby(["effect", "theta"], sort=False):
+        cells = grp.set_index("statistic")
+        row = []
+        for stat in stats:
+            if stat not in cells.index:
+                row.append("–")
+                continue
+            c = cells.loc[stat]
+            text = f"{c['delta']:+.3g} (z {c['z']:+.1f})"
+            row.append(f"**{text}**" if c["moves"] == "yes" else text)
+        lines.append(f"| {effect} | {theta:g} | " + " | ".join(row) + " |")
+    return "\n".join(lines)
