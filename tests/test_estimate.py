@@ -58,3 +58,14 @@ def test_sweep_estimate_prints_counts_and_runs_nothing(tmp_path):
     assert "spheres" in result.output and "h in all" in result.output.replace("\n", " ")
     assert "steps" in result.output
     assert not out.exists()
+
+
+def test_a_sweep_submits_the_largest_class_first():
+    """The campaign's last minutes are not one big grain running alone: 18-21 goes before 6-9, and
+    within a class the grains keep their order."""
+    from crushgen.runs.sweep import largest_first
+
+    todo = [(size, i, None) for size in ("6-9", "12-15", "18-21") for i in range(3)]
+    order = largest_first(todo)
+    assert [s for s, _, _ in order] == ["18-21"] * 3 + ["12-15"] * 3 + ["6-9"] * 3
+    assert [i for _, i, _ in order[:3]] == [0, 1, 2]

@@ -198,6 +198,13 @@ def upgrade_sweep(root: str | Path) -> int:
     return changed
 
 
+def largest_first(todo: list[tuple[str, int, CrushConfig]]) -> list[tuple[str, int, CrushConfig]]:
+    """Crushes in the order they are submitted: the largest class first (then by grain index), so that
+    the campaign does not end with one big grain running alone while the other workers idle; Dask runs
+    earlier submissions first.  At a fixed sphere radius the cost grows about as d⁴."""
+    return sorted(todo, key=lambda item: (-SIZE_CLASSES[item[0]][1], item[1]))
+
+
 def make_client(workers: int, scheduler: str | None = None, slurm: dict | None = None, connect_timeout: float = 10.0):
     """A Dask client: an existing scheduler, a SLURM cluster, or a loopback-only LocalCluster."""
     from dask.distributed import Client, LocalCluster
@@ -306,6 +313,7 @@ def run_sweep(
         if on_progress:
             on_progress(progress)
         if todo:
+            todo = largest_first(todo)
             client = make_client(workers, scheduler, slurm)
             try:
                 submit = lambda cfg: client.submit(  # noqa: E731
