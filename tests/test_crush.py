@@ -150,3 +150,34 @@ def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
     row = run_lammps(render(cfg, tmp_path), engine)
     assert row["broken_peak"] >= cfg.loading.stop_broken * row["bonds"]
     assert row["sigma"] > 5e6, row["sigma"]
+
+
+def test_post_peak_speedup_keeps_the_peak_and_saves_steps(small_crush, tmp_path, engine):
+    """After the failure the platen may finish faster: up to the speed-up the crush is the constant-speed
+    crush step for step, so the crushing force is the same; then the platen moves 4x faster and the
+    crush ends in fewer steps."""
+    run_dir, row = small_crush
+    fast_dir = render(small_config("loading.post_peak_speedup=4"), tmp_path)
+    fast = run_lammps(fast_dir, engine)
+    assert row["speedup_step"] is None
+    assert fast["speedup_step"] is not None and fast["speedup_step"] > fast["step_at_peak"]
+    assert (fast["peak_force"], fast["step_at_peak"]) == (row["peak_force"], row["step_at_peak"])
+    assert fast["complete"] and fast["steps"] < row["steps"]
+    table = force_displacement(fast_dir)
+    speed = np.diff(table["travel"]) / np.diff(table["time"])
+    after = table["step"].to_numpy()[1:] > fast["speedup_step"]
+    v = RunDir(fast_dir).manifest()["deck"]["speed"]
+    np.testing.assert_allclose(speed[~after], v, rtol=1e-6)
+    np.testing.assert_allclose(speed[after][1:], 4 * v, rtol=1e-6)
+
+
+def test_end_of_run_line_reports_the_crushing_force(small_crush):
+    """The log's last line gives the support's peak over the table rows: result.json's peak force."""
+    run_dir, row = small_crush
+    done = [line for line in RunDir(run_dir).log_text().splitlines() if line.startswith("CRUSHGEN_DONE")]
+    assert len(done) == 1
+    words = done[0].split()
+    fields = dict(zip(words[1::2], map(float, words[2::2])))
+    assert fields["support_peak_N"] == pytest.approx(row["peak_force"], rel=1e-12)
+    assert fields["travel_m"] == pytest.approx(row["final_travel"], rel=1e-9)
+    assert fields["stop_rule_peak_top_N"] <= row["peak_force_top"]

@@ -243,6 +243,24 @@ class LoadingConfig(Strict):
         "platen, with its first contact sphere knocked away, is not crushed yet",
     )
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
+    # once the grain has failed its crushing force is known and the rest of the crush only decides its
+    # fragments: the platen may finish faster
+    post_peak_speedup: Ratio = Field(
+        1.0, ge=1.0, le=20.0,
+        description="platen speed × this once the force has fallen past the peak (post_peak_drop, "
+        "post_peak_travel, post_peak_broken); 1: constant speed",
+    )
+    post_peak_drop: Ratio = Field(
+        0.7, gt=0.0, lt=1.0, description="speed up once the moving platen's force < this × its peak ...",
+    )
+    post_peak_travel: Ratio = Field(
+        0.01, ge=0.0, le=0.5, description="... and the travel past that peak > this × gap ...",
+    )
+    # an early drop, the first contact sphere knocked away, breaks about 2 % of the bonds; a crushing
+    # peak a quarter of them
+    post_peak_broken: Ratio = Field(
+        0.1, ge=0.0, le=1.0, description="... and at least this share of the bonds broken",
+    )
     output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
     dump_interval: Length = Field(0.0, ge=0.0, le=1e-2, description="platen travel between dumps, m (0: no dumps)")
 
@@ -353,6 +371,10 @@ class CrushConfig(Strict):
             section, key = dotted.split(".")
             if tree[section].get(key) == default:
                 del tree[section][key]
+        if tree["loading"].get("post_peak_speedup", 1.0) == 1.0:  # the rule's thresholds then change nothing
+            tree["loading"].pop("post_peak_drop", None)
+            tree["loading"].pop("post_peak_travel", None)
+            tree["loading"].pop("post_peak_broken", None)
         tree["generation"] = GENERATION
         return tree
 
@@ -385,6 +407,10 @@ DIGEST_OPTIONAL: dict[str, Any] = {
     "bonds.correlation_length": 2e-3,
     "bonds.weak_plane_factor": 1.0,
     "bonds.weak_plane_width": 1e-3,
+    "loading.post_peak_speedup": 1.0,
+    "loading.post_peak_drop": 0.7,
+    "loading.post_peak_travel": 0.01,
+    "loading.post_peak_broken": 0.1,
 }
 
 

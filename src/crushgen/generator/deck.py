@@ -185,6 +185,11 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
         stop_broken=int(np.ceil(ld.stop_broken * grain.n_bonds)),
         chunk=p.chunk,
         max_chunks=p.max_chunks,
+        speedup=ld.post_peak_speedup,
+        speed_extra=p.speed * (ld.post_peak_speedup - 1.0),
+        fast_drop=ld.post_peak_drop,
+        fast_travel=ld.post_peak_travel * p.z_top0,
+        fast_broken=int(np.ceil(ld.post_peak_broken * grain.n_bonds)),
     )
     x, r = grain.positions, grain.radii
     span = float(np.ptp(x[:, :2], axis=0).max()) + 2 * float(r.max())

@@ -39,6 +39,8 @@ OUTPUTS = (LOG, SCREEN, PLATEN_TABLE, BREAKS, ATOM_DUMP, BOND_DUMP)
 
 #: the line the deck prints as its last command (templates/in.crush.j2): a log without it did not finish
 DONE = "CRUSHGEN_DONE"
+#: the line a deck prints when its platen speeds up after the peak
+SPEEDUP = "CRUSHGEN_SPEEDUP"
 
 #: the platen table's column that is the crushing force (the deck's stop rule watches the other): the
 #: fixed (bottom) platen's, the load the grain transmits to its support.  The moving platen also
