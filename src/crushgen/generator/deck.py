@@ -190,6 +190,8 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
         fast_drop=ld.post_peak_drop,
         fast_travel=ld.post_peak_travel * p.z_top0,
         fast_broken=int(np.ceil(ld.post_peak_broken * grain.n_bonds)),
+        slow_rise=0.5 * (1.0 + ld.post_peak_drop),
+        chunk_cut=p.chunk - p.out_every * max(1, round(p.chunk / p.out_every / ld.post_peak_speedup)),
     )
     x, r = grain.positions, grain.radii
     span = float(np.ptp(x[:, :2], axis=0).max()) + 2 * float(r.max())

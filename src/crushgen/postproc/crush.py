@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..store import (BOND_TABLE, BREAKS, DONE, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
+from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
                      SUMMARY_VERSION, RunDir)
 from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
@@ -127,10 +127,16 @@ def _structure(run_dir: Path, grain: dict, bonds: pd.DataFrame) -> dict:
     }
 
 
-def speedup_step(log_text: str) -> int | None:
-    """The step at which the platen sped up after the peak (loading.post_peak_speedup), None if it never did."""
-    found = log_value(log_text, SPEEDUP + " step ")
-    return int(found.split()[0]) if found else None
+def speed_changes(log_text: str) -> tuple[int | None, int]:
+    """The step at which the platen first sped up after the peak (loading.post_peak_speedup; None if it
+    never did), and how often it slowed down again for a second peak."""
+    first, slowdowns = None, 0
+    for line in log_text.splitlines():
+        if line.startswith(SPEEDUP + " step ") and first is None:
+            first = int(line.split()[2])
+        elif line.startswith(SLOWDOWN + " step "):
+            slowdowns += 1
+    return first, slowdowns
 
 
 def summarise(run_dir: str | Path) -> dict:
@@ -193,8 +199,8 @@ def summarise(run_dir: str | Path) -> dict:
         "complete": complete,
         "lost_spheres": lost,
         "lammps_wall_time": log_value(log_text, "Total wall time:"),
-        "speedup_step": speedup_step(log_text),
     }
+    row["speedup_step"], row["slowdowns"] = speed_changes(log_text)
     row.update({f"{k}_peak": _finite_or_none(v) for k, v in at_peak.items()})
     row.update({f"{k}_end": _finite_or_none(v) for k, v in at_end.items()})
     row["broken_peak"] = int(at_peak["broken"])

@@ -41,6 +41,8 @@ OUTPUTS = (LOG, SCREEN, PLATEN_TABLE, BREAKS, ATOM_DUMP, BOND_DUMP)
 DONE = "CRUSHGEN_DONE"
 #: the line a deck prints when its platen speeds up after the peak
 SPEEDUP = "CRUSHGEN_SPEEDUP"
+#: ... and when it slows down again, for a second peak
+SLOWDOWN = "CRUSHGEN_SLOWDOWN"
 
 #: the platen table's column that is the crushing force (the deck's stop rule watches the other): the
 #: fixed (bottom) platen's, the load the grain transmits to its support.  The moving platen also
