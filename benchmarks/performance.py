@@ -182,7 +182,7 @@ def bare(spec: dict) -> dict:
     wall = time.perf_counter() - t0
     cpu, maxrss = _children()
     log = (dst / "log.lammps").read_text(errors="replace")
-    done = re.search(r"^CRUSHGEN_DONE peak [-0-9.eE+]+", log, flags=re.M) is not None
+    done = re.search(r"^CRUSHGEN_DONE ", log, flags=re.M) is not None
     from crushgen.postproc.crush import force_displacement
 
     table = force_displacement(dst)

@@ -154,21 +154,28 @@ def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
 
 def test_post_peak_speedup_keeps_the_peak_and_saves_steps(small_crush, tmp_path, engine):
     """After the failure the platen may finish faster: up to the speed-up the crush is the constant-speed
-    crush step for step, so the crushing force is the same; then the platen moves 4x faster and the
-    crush ends in fewer steps."""
+    crush step for step, so the crushing force is the same; then the platen moves 4x faster (or at the
+    quasi-static speed again while a second peak builds) and the crush ends in fewer steps."""
     run_dir, row = small_crush
     fast_dir = render(small_config("loading.post_peak_speedup=4"), tmp_path)
     fast = run_lammps(fast_dir, engine)
-    assert row["speedup_step"] is None
+    assert row["speedup_step"] is None and row["slowdowns"] == 0
     assert fast["speedup_step"] is not None and fast["speedup_step"] > fast["step_at_peak"]
     assert (fast["peak_force"], fast["step_at_peak"]) == (row["peak_force"], row["step_at_peak"])
     assert fast["complete"] and fast["steps"] < row["steps"]
+    # the platen's speed in every table interval: v, and 4 v from each speed-up to the next slow-down
+    switches = [(int(line.split()[2]), line.startswith("CRUSHGEN_SPEEDUP"))
+                for line in RunDir(fast_dir).log_text().splitlines()
+                if line.startswith(("CRUSHGEN_SPEEDUP", "CRUSHGEN_SLOWDOWN"))]
+    assert switches[0] == (fast["speedup_step"], True) and len(switches) == 1 + 2 * fast["slowdowns"]
     table = force_displacement(fast_dir)
-    speed = np.diff(table["travel"]) / np.diff(table["time"])
-    after = table["step"].to_numpy()[1:] > fast["speedup_step"]
+    ends = table["step"].to_numpy()[1:]
+    is_fast = np.zeros(len(ends), bool)
+    for step, up in switches:
+        is_fast[ends > step] = up
     v = RunDir(fast_dir).manifest()["deck"]["speed"]
-    np.testing.assert_allclose(speed[~after], v, rtol=1e-6)
-    np.testing.assert_allclose(speed[after][1:], 4 * v, rtol=1e-6)
+    speed = np.diff(table["travel"]) / np.diff(table["time"])
+    np.testing.assert_allclose(speed, np.where(is_fast, 4 * v, v), rtol=1e-6)
 
 
 def test_end_of_run_line_reports_the_crushing_force(small_crush):
