@@ -110,9 +110,19 @@ def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     # into the benchmark's directory: the signature sweeps there are resumed, not crushed again
     result = run_explain(root / "baseline", str(lab), root, effects=EFFECTS, grains=8, fit_sizes=["18-21"],
                          probes="first")
-    assert result.verdict == "cohesion"
+    # fitted on one class of 8 tiny grains the attribution finds the injected effect and its strength; the
+    # verdict may still be "unexplained", as it is at this seed: ln σ0 and 1/m leave one degree of freedom,
+    # whose residual (χ² 5.1, p = 0.024) fails the 5 % test, as a true effect does in about 5 % of draws
+    # (more at 8 grains, whose bootstrap se of 1/m is about 13 % too small)
+    best = min(result.candidates, key=lambda c: c.aicc)
+    assert best.name == "cohesion" and best.weight > 0.5
+    assert best.theta[0] == pytest.approx(INJECTED, abs=0.3)
+    assert result.verdict in ("cohesion", "unexplained")
     assert (root / "gap.png").stat().st_size > 0 and (root / "signatures.png").stat().st_size > 0
-    confirmation = run_confirm(root / "baseline", str(lab), root, workers=2)
+    if result.verdict != "cohesion":
+        with pytest.raises(ValueError, match="confirm a candidate by name"):
+            run_confirm(root / "baseline", str(lab), root, workers=2)
+    confirmation = run_confirm(root / "baseline", str(lab), root, workers=2, effect="cohesion")
     fitted = confirmation.summary.set_index("classes").loc["fitted"]
     # measured on a fresh campaign: most of the standardised squared gap of the fitted class is gone
     assert fitted["remaining_share"] < 0.5, confirmation.table

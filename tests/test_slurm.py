@@ -120,6 +120,7 @@ def _result_times(out: Path) -> dict[str, float]:
 
 def test_a_sweep_on_slurm_survives_a_killed_job_and_resumes_losing_nothing(slurm, tmp_path):
     out = tmp_path / "sweep"
+    strays = set(Path.cwd().glob("slurm-*.out"))
     cmd = [*CRUSHGEN, "sweep", "--slurm", "--jobs", "1", "--cores", "1", "--memory", "1GB",
            "--walltime", "00:15:00", *TINY, "--out", str(out)]
     first = subprocess.Popen(cmd, env=slurm, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -152,6 +153,8 @@ def test_a_sweep_on_slurm_survives_a_killed_job_and_resumes_losing_nothing(slurm
     # the crushes ran in SLURM jobs: the controller allocated one for each of the two sweeps
     log = (Path(slurm["SLURM_CONF"]).parent / "slurmctld.log").read_text()
     assert log.count("sched: Allocate JobId=") >= 2, log[-2000:]
+    # the jobs' output files are kept in the sweep, not dropped where the sweep was started
+    assert list((out / "slurm-logs").glob("*.out")) and set(Path.cwd().glob("slurm-*.out")) == strays
 
 
 def test_a_sweep_runs_on_a_scheduler_and_worker_started_separately(tmp_path):

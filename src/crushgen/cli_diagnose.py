@@ -121,13 +121,16 @@ def confirm(
     out: Optional[Path] = typer.Option(None, help=OUT_HELP + " (must hold explanation.json)"),
     grains: Optional[int] = typer.Option(None, min=3, max=10_000, help="grains per class (default: the campaign's)"),
     workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
+    effect: Optional[str] = typer.Option(
+        None, help="confirm this candidate of the explanation (e.g. a member of a set verdict) instead of "
+        "the chosen effect; names as in explanation.csv"),
 ) -> None:
     """Re-simulate with the chosen effect at its fitted θ (new seeds) and measure the remaining gap."""
     from .diagnose.report import write_diagnosis
     from .diagnose.stages import run_confirm
 
     out = out or sim / "diagnosis"
-    result = run_confirm(sim, real, out, grains, workers)
+    result = run_confirm(sim, real, out, grains, workers, effect=effect)
     _show(result.summary, "remaining share of the gap (after / before)")
     console.print(f"report: {write_diagnosis(out)}")
 

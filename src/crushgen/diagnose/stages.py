@@ -84,6 +84,11 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
                                                       "ci95": result.chosen.ci, "explained": result.chosen.explained,
                                                       "level": result.chosen.level},
         "named": result.named, "holdout": holdout,
+        # every candidate tried, so that any of them (a member of a set verdict, the leading one of an
+        # "unexplained") can be confirmed on fresh grains
+        "candidates": [{"name": c.name, "effects": list(c.effects), "theta": list(c.theta),
+                        "ci95": [list(ci) for ci in c.ci], "level": c.level, "weight": c.weight,
+                        "p_residual": c.p_residual, "p_holdout": c.p_holdout} for c in result.candidates],
         "akaike_weights": {"(none)": result.null.weight, **{c.name: c.weight for c in result.candidates}},
         "separations": [{"effects": list(sp.effects), "expected_chi2": sp.expected_chi2, "key": list(sp.key),
                          "share": sp.share, "grains_factor": sp.grains_factor} for sp in result.separations],
@@ -97,17 +102,31 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
     return result
 
 
+def _candidate_to_confirm(record: dict, path: Path, effect: str | None) -> dict:
+    """The verdict's chosen effect, or the candidate named ``effect`` (a ValueError listing the valid ones)."""
+    candidates = {c["name"]: c for c in record.get("candidates", [])}
+    if effect is None:
+        if record["chosen"] is None:
+            hint = f"; confirm a candidate by name ({', '.join(candidates)})" if candidates else ""
+            raise ValueError(f"{path}: verdict {record['verdict']!r}; there is no chosen effect to confirm{hint}")
+        return record["chosen"]
+    if effect not in candidates:
+        raise ValueError(f"effect {effect!r} is not a candidate of {path}; valid: "
+                         f"{', '.join(candidates) or '(none recorded: run diagnose explain again)'}")
+    return candidates[effect]
+
+
 def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: int | None = None, workers: int = 2,
-                **sweep_kw):
+                effect: str | None = None, **sweep_kw):
+    """Re-simulate with the verdict's effect (or the candidate ``effect``) at its fitted θ on new seeds."""
     out = Path(out)
     path = out / "explanation.json"
     if not path.exists():
         raise FileNotFoundError(f"{out}: no explanation.json; run `crushgen diagnose explain` into it first")
     record = read_json(path)
-    if record["chosen"] is None:
-        raise ValueError(f"{path}: verdict {record['verdict']!r}; there is no effect to confirm")
+    chosen = _candidate_to_confirm(record, path, effect)
     real = load_data(real_spec)
-    result = confirm(sim_dir, real, tuple(record["chosen"]["effects"]), tuple(record["chosen"]["theta"]), out,
+    result = confirm(sim_dir, real, tuple(chosen["effects"]), tuple(chosen["theta"]), out,
                      record["fit_sizes"], grains=grains, workers=workers,
                      free_level=bool(record.get("free_level", False)), **sweep_kw)
     write_csv(out / "confirmation.csv", result.table)

@@ -314,6 +314,9 @@ def run_sweep(
             on_progress(progress)
         if todo:
             todo = largest_first(todo)
+            if slurm is not None and "log_directory" not in slurm:
+                # the jobs' output files in the sweep, not in whatever folder the sweep was started from
+                slurm = {**slurm, "log_directory": str(sweep.root / "slurm-logs")}
             client = make_client(workers, scheduler, slurm)
             try:
                 submit = lambda cfg: client.submit(  # noqa: E731
