@@ -9,7 +9,7 @@ import pytest
 from typer.testing import CliRunner
 
 from crushgen.cli import app
-from crushgen.runs.estimate import SPHERE_STEP_S, campaign_estimate
+from crushgen.runs.estimate import SPHERE_STEP_S, TRAVEL_TO_STOP, campaign_estimate, travel_at_loading_speed
 from crushgen.runs.sweep import SweepSpec
 
 
@@ -69,3 +69,14 @@ def test_a_sweep_submits_the_largest_class_first():
     order = largest_first(todo)
     assert [s for s, _, _ in order] == ["18-21"] * 3 + ["12-15"] * 3 + ["6-9"] * 3
     assert [i for _, i, _ in order[:3]] == [0, 1, 2]
+
+
+def test_a_post_peak_speedup_costs_fewer_steps_and_never_none():
+    """The travel after the speed-up counts at 1/speedup: fewer steps than at constant speed, more than
+    the travel to the speed-up alone, and the estimate shrinks with the factor."""
+    plain = SweepSpec(sizes=["9-12"], grains=2, seed=1)
+    fast = [SweepSpec(sizes=["9-12"], grains=2, seed=1, overrides=[f"loading.post_peak_speedup={k}"]) for k in (2, 8)]
+    steps = [campaign_estimate(spec)["steps"].iloc[0] for spec in (plain, *fast)]
+    assert steps[0] > steps[1] > steps[2] > 0
+    assert steps[1] / steps[0] == pytest.approx(travel_at_loading_speed(2) / TRAVEL_TO_STOP, rel=0.02)
+    assert 0.5 < travel_at_loading_speed(2) / TRAVEL_TO_STOP < 1.0

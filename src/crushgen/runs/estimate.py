@@ -7,8 +7,9 @@ The time of a crush is the work of its time steps, spheres × steps × the cost 
 * steps = the platen travel to the stop rule / (platen speed × time step), with the speed and the
   time step the deck would use (``CrushConfig.platen_speed``, ``timestep_factor`` × the critical
   step of the smallest sphere) and the travel ``TRAVEL_TO_STOP`` of the platen gap;
-* with ``loading.post_peak_speedup`` = k the travel after the speed-up (at ``TRAVEL_TO_SPEEDUP`` of the
-  gap) costs 1/k of its steps, and the stop comes at ``TRAVEL_TO_STOP_FAST`` of the gap;
+* with ``loading.post_peak_speedup`` = k the platen speeds up at ``SPEEDUP_AT`` of that travel and stops
+  at ``STOP_AFTER_SPEEDUP`` of it (its rules then watch the support), the part after the speed-up
+  costing 1/k of its steps;
 * the cost of a sphere-step, ``SPHERE_STEP_S``, and the travel shares are medians measured on this
   kind of machine (one serial LAMMPS per core), so the estimate is a guide, not a promise.
 """
@@ -30,9 +31,10 @@ SPHERE_STEP_S = 1.25e-6
 #: platen travel to the default stop rule, as a share of the platen gap: the median of the same
 #: crushes (0.14-0.22 by class and resolution)
 TRAVEL_TO_STOP = 0.17
-#: with the post-peak speed-up: the travel at which the platen speeds up, and the travel to the stop,
-#: as shares of the gap (medians over a 175-crush campaign of 400 spheres at speed-up 2)
-TRAVEL_TO_SPEEDUP, TRAVEL_TO_STOP_FAST = 0.0, 0.0
+#: with the post-peak speed-up: the travel at which the platen speeds up and the travel to its stop, as
+#: shares of the travel to the stop at constant speed (medians 0.101 and 0.143 of the gap against 0.157,
+#: 400-sphere crushes of the same grains at speed-up 2 and at constant speed)
+SPEEDUP_AT, STOP_AFTER_SPEEDUP = 0.64, 0.91
 #: the contact-free radius shrink of a packing (about 0.94: docs/model.md)
 SHRINK = 0.94
 #: seconds a crush costs besides LAMMPS's steps: building and rendering the grain, starting LAMMPS,
@@ -58,7 +60,7 @@ def travel_at_loading_speed(speedup: float) -> float:
     speed-up of ``speedup`` at 1/speedup (so that steps = share × gap / (v × dt))."""
     if speedup <= 1.0:
         return TRAVEL_TO_STOP
-    return TRAVEL_TO_SPEEDUP + (TRAVEL_TO_STOP_FAST - TRAVEL_TO_SPEEDUP) / speedup
+    return TRAVEL_TO_STOP * (SPEEDUP_AT + (STOP_AFTER_SPEEDUP - SPEEDUP_AT) / speedup)
 
 
 def campaign_estimate(spec, sample: int = 6, workers: int = 2) -> pd.DataFrame:
