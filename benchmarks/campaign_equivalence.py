@@ -39,6 +39,18 @@ def _paired(ref: pd.Series, fast: pd.Series) -> tuple[float, float, float]:
     return float(r.mean()), float(r.mean() - half), float(r.mean() + half)
 
 
+def shared_grains(ref: pd.DataFrame, fast: pd.DataFrame, min_grains: int) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """Both tables cut to the grains both hold (a campaign still running), without classes of fewer
+    than ``min_grains`` such grains; the classes left out are printed."""
+    keys = ref[KEYS].merge(fast[KEYS])
+    counts = keys["size_class"].value_counts()
+    keep = keys[keys["size_class"].isin(counts[counts >= min_grains].index)]
+    left_out = sorted((set(ref["size_class"]) | set(fast["size_class"])) - set(keep["size_class"]))
+    if left_out:
+        print(f"classes left out (fewer than {min_grains} grains in both): {', '.join(left_out)}", file=sys.stderr)
+    return ref.merge(keep, on=KEYS), fast.merge(keep, on=KEYS)
+
+
 def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
     # a moving-platen table against a support table would "find" a 15-20 % difference
     check_same_measure(summary_version(ref), summary_version(fast), "the reference", "the fast campaign")
@@ -83,8 +95,9 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--labels", nargs=2, default=["reference", "fast"])
     ap.add_argument("--name", default="campaign_equivalence")
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
+    ap.add_argument("--min-grains", type=int, default=10, help="leave out classes with fewer grains in both")
     a = ap.parse_args(argv)
-    ref, fast = read_parquet(a.reference), read_parquet(a.fast)
+    ref, fast = shared_grains(read_parquet(a.reference), read_parquet(a.fast), a.min_grains)
     rows = compare(ref, fast)
     report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows,
               "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},
