@@ -36,7 +36,9 @@ def test_platen_table_holds_both_forces_and_the_stop_rule_watches_the_moving_pla
     deck = (run_dir / DECK).read_text()
     table_columns = re.search(r'fix\s+platen_table .* title "([^"]+)"', deck).group(1).split()
     assert LOAD_CELL in table_columns and "F_top" in table_columns and PLATEN_TABLE in deck
-    assert "v_F_top < " in deck and '"${F_top} > ${peak}"' in deck
+    # the force the rules watch is the moving platen's (the support's only after a post-peak speed-up)
+    assert re.search(r"^variable\s+F_watch equal v_F_top$", deck, flags=re.M)
+    assert "v_F_watch < " in deck and '"${F_watch} > ${peak}"' in deck
 
 
 def test_manifest_records_parameters_and_hash(run_dir):
