@@ -21,7 +21,7 @@ deck loads the intact grain; after failure the cost per step changes for both sp
 from __future__ import annotations
 
 import argparse
-import json
+import math
 import os
 import re
 import shutil
@@ -31,34 +31,26 @@ from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from performance import code_version, generate, load_average, one, other_lammps  # noqa: E402
+from performance import code_version, edit_deck, generate, load_average, one, other_lammps  # noqa: E402
 
 from crushgen.runs.engine import find_engine  # noqa: E402
 from crushgen.runs.launch import run_lammps  # noqa: E402
-from crushgen.store import INPUTS, LOG, RunDir, write_json, write_text  # noqa: E402
+from crushgen.store import INPUTS, LOG, MANIFEST, write_json, write_text  # noqa: E402
 
 #: sphere-steps of each measured run (about 50 s of one serial LAMMPS here)
 WORK = 4.0e7
 LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps", re.M)
-SETUP_DONE = re.compile(r"^Per MPI rank memory", re.M)
 
 
 def cut_deck(run_dir: Path, steps: int) -> None:
     """Run ``steps`` steps of loading, then end as a finished crush does (the chunk loop skipped)."""
-    deck = run_dir / "in.crush"
-    text = deck.read_text()
-    new = re.sub(r"^run\s+\d+\s*$", f"run             {steps}\njump            SELF finished", text, count=1,
-                 flags=re.M)
-    if new == text:
-        raise RuntimeError(f"{deck}: no first run line to cut")
-    deck.write_text(new)
-    RunDir(run_dir).accept_inputs()  # an edit made on purpose: the deck that runs is this one
+    edit_deck(str(run_dir), [[r"^run\s+\d+\s*$", f"run             {steps}\njump            SELF finished"]])
 
 
 def copy_inputs(src: Path, dst: Path) -> Path:
     if dst.exists():
         shutil.rmtree(dst)
-    shutil.copytree(src, dst, ignore=lambda d, names: [n for n in names if n not in INPUTS and n != "crushgen.json"])
+    shutil.copytree(src, dst, ignore=lambda d, names: [n for n in names if n not in INPUTS and n != MANIFEST])
     return dst
 
 
@@ -101,8 +93,6 @@ def measure(spheres: int, out: Path, engine, work: float = WORK) -> dict:
 
 def crossover(rows: list[dict]) -> float | None:
     """Sphere count where pair / 2 ranks falls through 1 (log-linear between the measured counts)."""
-    import math
-
     for a, b in zip(rows, rows[1:]):
         ra, rb = a["pair_over_mpi2"], b["pair_over_mpi2"]
         if (ra - 1.0) * (rb - 1.0) <= 0 and ra != rb:

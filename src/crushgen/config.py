@@ -372,9 +372,8 @@ class CrushConfig(Strict):
             if tree[section].get(key) == default:
                 del tree[section][key]
         if tree["loading"].get("post_peak_speedup", 1.0) == 1.0:  # the rule's thresholds then change nothing
-            tree["loading"].pop("post_peak_drop", None)
-            tree["loading"].pop("post_peak_travel", None)
-            tree["loading"].pop("post_peak_broken", None)
+            for key in ("post_peak_drop", "post_peak_travel", "post_peak_broken"):
+                tree["loading"].pop(key, None)
         tree["generation"] = GENERATION
         return tree
 
