@@ -134,3 +134,28 @@ def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     assert record["provenance"]["confirm_spec"]["seed"] != json.loads((root / "baseline" / "sweep.json").read_text())["seed"]
     text = write_diagnosis(root).read_text()
     assert "held out" in text and "cohesion" in text
+
+
+def test_signatures_with_modes_measure_the_post_peak_drop_and_the_mode_shifts(bench, tmp_path):
+    """Read with their failure modes, the cached probes give signatures of the post-peak drop and of
+    the mode fractions too (every run's curve and fragments are read; nothing is crushed again)."""
+    from crushgen.diagnose.data import from_sweep
+    from crushgen.diagnose.effects import get_effects
+    from crushgen.diagnose.signatures import measure_signatures
+
+    root, _ = bench
+    shutil.copytree(root / "signatures" / "probes", tmp_path / "probes")
+    runs_before = sorted(p.name for p in (tmp_path / "probes").rglob("in.crush"))
+    table = measure_signatures(root / "baseline", get_effects(["cohesion"]), tmp_path, grains=8, probes="first",
+                               modes=True)
+    assert sorted(p.name for p in (tmp_path / "probes").rglob("in.crush")) == runs_before
+    rows = table.set_index(["statistic", "size_class"])
+    for stat in ("post_peak_drop", "mode_I", "mode_III"):
+        for size in SIZES:
+            delta, se = rows.loc[(stat, size), ["delta", "se"]]
+            assert -1.0 <= delta <= 1.0 and se >= 0.0, (stat, size, delta, se)
+    base = from_sweep(root / "baseline", modes=True).grains
+    assert base["mode"].isin(["I", "II", "III"]).all()
+    # a crushed grain loses part of its peak force just after it
+    assert base["post_peak_drop"].between(0.0, 1.0).all() and base["post_peak_drop"].max() > 0.1
+    assert json.loads((tmp_path / "signatures.json").read_text())["modes"] is True

@@ -16,6 +16,7 @@ from crushgen.diagnose.data import StrengthData, from_csv, from_study
 from crushgen.diagnose.effects import EFFECTS, Effect, get_effects, register
 from crushgen.diagnose.explain import NULL, UNEXPLAINED, explain
 from crushgen.diagnose.gap import gap_map, holm
+from crushgen.analysis.weibull import UnbiasedWeibull
 from crushgen.diagnose.stats import FIT_STATS, size_exponent
 
 SIZES = ["6-9", "12-15", "18-21"]
@@ -108,6 +109,27 @@ def test_lab_csv_with_travel_at_peak_and_its_refusals(tmp_path):
     few.write_text(head + "6-9,30,0.4,I\n6-9,35,0.5,I\n6-9,28,0.5,\n9-12,25,0.6,\n9-12,26,0.7,\n")
     with pytest.raises(ValueError, match="class 9-12 has 2 grain.*at least 3"):
         from_csv(few)
+
+
+def test_lab_csv_with_the_post_peak_drop_and_its_refusals(tmp_path):
+    """The optional post-peak drop is a share of the peak force: 0 to 1, empty = missing."""
+    head = "size_class,sigma_mpa,post_peak_drop,mode\n"
+    rows = "6-9,30,0.85,I\n6-9,35,,II\n6-9,28,0.3,III\n"
+    good = tmp_path / "lab.csv"
+    good.write_text(head + rows)
+    data = from_csv(good)
+    assert data.has_drops and data.post_peak_drop("6-9")[0] == pytest.approx(0.85)
+    assert np.isnan(data.post_peak_drop("6-9")[1])
+    plain = tmp_path / "plain.csv"
+    plain.write_text("size_class,sigma_mpa\n6-9,30\n6-9,31\n6-9,29\n")
+    assert not from_csv(plain).has_drops and from_csv(plain).post_peak_drop("6-9") is None
+    for row, message in (("6-9,31,1.5,I", "line 5: post_peak_drop '1.5'; valid: a share of the peak force from 0 to 1"),
+                         ("6-9,31,-0.1,I", "line 5: post_peak_drop '-0.1'"),
+                         ("6-9,31,big,I", "line 5: post_peak_drop 'big'")):
+        bad = tmp_path / "bad.csv"
+        bad.write_text(head + rows + row + "\n")
+        with pytest.raises(ValueError, match=re.escape(message)):
+            from_csv(bad)
 
 
 def test_every_effect_changes_the_configuration_and_its_digest():
@@ -437,7 +459,8 @@ def test_travel_at_the_peak_is_fitted_only_where_both_sides_record_it():
     assert "ln_travel" not in set(plain.table["statistic"])
     # both record it: the simulation's grains travel 1.3× less far before their peak
     g = gap_map(with_travel(sim, 0.5, 3), with_travel(real, 0.65, 4, missing=2), n_boot=300)
-    assert g.fit_statistics() == FIT_STATS + OPTIONAL_FIT_STATS
+    assert g.fit_statistics() == FIT_STATS + ("ln_travel",)
+    assert OPTIONAL_FIT_STATS[0] == "ln_travel"
     values, se, keys = g.fit_vector()
     assert len(keys) == 3 * len(SIZES) and ("ln_travel", "18-21") in keys
     row = g.table.set_index(["statistic", "size_class"]).loc[("ln_travel", "6-9")]
@@ -457,18 +480,123 @@ def test_travel_at_the_peak_is_fitted_only_where_both_sides_record_it():
     assert result.verdict == "rate" and result.chosen.theta[0] == pytest.approx(-np.log(1.3) / 0.2, rel=0.35)
 
 
+def with_mechanics(data: StrengthData, p_mode: dict, drop: float, seed: int) -> StrengthData:
+    """``data`` with a failure mode per grain drawn with probabilities ``p_mode`` and a post-peak drop
+    that follows the mode (brittle grains lose more of their peak), around ``drop``."""
+    rng = np.random.default_rng(seed)
+    grains = data.grains.copy()
+    modes = rng.choice(list(p_mode), size=len(grains), p=list(p_mode.values()))
+    grains["mode"] = modes
+    shift = pd.Series(modes).map({"I": 0.2, "II": 0.0, "III": -0.2}).to_numpy()
+    grains["post_peak_drop"] = np.clip(drop + shift + 0.05 * rng.standard_normal(len(grains)), 0, 1)
+    return StrengthData(data.name, data.source, grains=grains)
+
+
+def test_the_post_peak_drop_and_mode_fractions_are_fitted_where_both_sides_have_them():
+    """With modes and drops on both sides the attribution fits them too (a cell with no spread on either
+    side, such as a mode no grain of the class shows, is left out); an effect that only makes grains
+    more ductile explains a gap in modes and drop that ln σ0 and 1/m do not show."""
+    law = {s: 30e6 for s in SIZES}
+    sim = with_mechanics(weibull_grains(law, 3.0, 30, 1), {"I": 0.1, "II": 0.3, "III": 0.6}, 0.4, 5)
+    real = with_mechanics(weibull_grains(law, 3.0, 30, 2), {"I": 0.4, "II": 0.4, "III": 0.2}, 0.55, 6)
+    g = gap_map(sim, real, n_boot=400, modes=True)
+    assert g.fit_statistics() == FIT_STATS + ("post_peak_drop", "mode_I", "mode_III")
+    values, se, keys = g.fit_vector()
+    assert len(keys) == 5 * len(SIZES) and np.all(se > 0)
+    t = g.table.set_index(["statistic", "size_class"])
+    assert t.loc[("post_peak_drop", "6-9"), "gap"] < 0 and t.loc[("mode_III", "6-9"), "gap"] > 0
+    # no Mode I grain on either side in one class: that cell says nothing and is not fitted
+    grains = [d.grains.copy() for d in (sim, real)]
+    for frame in grains:
+        frame.loc[(frame["size_class"] == "6-9") & (frame["mode"] == "I"), "mode"] = "II"
+    g0 = gap_map(*(StrengthData(d.name, d.source, grains=f) for d, f in zip((sim, real), grains)), n_boot=400,
+                 modes=True)
+    keys0 = g0.fit_vector()[2]
+    assert ("mode_I", "6-9") not in keys0 and ("mode_I", "18-21") in keys0
+    # an effect that moves only the mechanical statistics (its signature made up here: per unit θ, more
+    # brittle grains); the gaps are about −0.29 (drop), −0.3 (mode I), +0.4 (mode III): θ ≈ 0.5
+    brittle = {"post_peak_drop": 0.6, "mode_I": 0.6, "mode_III": -0.8}
+    sigs = _with_signature(known_signatures(keys), "platen_friction", lambda s, c: brittle.get(s, 0.0), keys)
+    result = explain(g, sigs, effects=["cohesion", "platen_friction"], pairs=False)
+    assert result.verdict == "platen_friction"
+    assert 0.35 < result.chosen.theta[0] < 0.6
+
+
+def test_paired_signatures_carry_the_drop_and_the_mode_fractions():
+    from crushgen.diagnose.signatures import _paired
+
+    rng = np.random.default_rng(3)
+    n = 20
+    base = pd.DataFrame({"size_class": "9-12", "grain_index": range(n), "sigma": 30e6 * rng.weibull(3.0, n),
+                         "mode": ["III"] * 10 + ["II"] * 6 + ["I"] * 4, "post_peak_drop": np.linspace(0.2, 0.6, n)})
+    probe = base.assign(sigma=base["sigma"] * 1.1, mode=["III"] * 4 + ["II"] * 6 + ["I"] * 10,
+                        post_peak_drop=base["post_peak_drop"] + 0.1)
+    out = _paired(base, probe, "9-12", 500, np.random.default_rng(0))
+    assert out["ln_sigma0"][0] == pytest.approx(np.log(1.1))
+    assert out["post_peak_drop"][0] == pytest.approx(0.1) and out["post_peak_drop"][1] < 1e-9
+    assert out["mode_I"][0] == pytest.approx(0.3) and out["mode_III"][0] == pytest.approx(-0.3)
+    assert out["mode_I"][1] > 0
+    # a campaign read without its modes has none of them
+    assert set(_paired(base.drop(columns=["mode", "post_peak_drop"]), probe, "9-12", 100, rng)) == set(FIT_STATS)
+
+
 def test_the_inverse_modulus_stays_bounded_where_the_modulus_runs_off():
-    """At six grains a bootstrap resample can draw near-equal strengths: m runs off, 1/m does not."""
+    """At six grains a bootstrap resample can draw near-equal strengths and its m runs off; 1/m does not.
+    The gap map's Weibull replicates come from their sampling law instead, bounded either way."""
+    from crushgen.analysis.weibull import mle_rows
     from crushgen.diagnose.stats import class_statistics
 
     data = weibull_grains({"9-12": 30e6}, 3.0, 6, 7)
-    point, reps = class_statistics(data, "9-12", 2000, np.random.default_rng(0))
-    assert point["inv_m"] == pytest.approx(1 / point["m"])
-    m, inv = reps["m"][np.isfinite(reps["m"])], reps["inv_m"]
-    assert np.nanmax(inv) < 2.0 and np.nanmin(inv) >= 0.0
-    # the modulus's replicates have a tail many times its median; its inverse's spread is moderate
-    assert np.percentile(m, 99.5) > 4 * np.median(m)
-    assert np.nanstd(inv) < 0.6 * np.nanmedian(inv)
+    x = data.strengths("9-12")
+    m_boot, _ = mle_rows(x[np.random.default_rng(0).integers(0, 6, size=(2000, 6))])
+    m_boot = m_boot[np.isfinite(m_boot)]
+    assert np.percentile(m_boot, 99.5) > 4 * np.median(m_boot)
+    assert np.max(1 / m_boot) < 2.0 and np.std(1 / m_boot) < 0.6 * np.median(1 / m_boot)
+    one = class_statistics(data, "9-12", 2000, np.random.default_rng(0))
+    inv = one.replicates["inv_m"]
+    assert np.all(np.isfinite(inv)) and inv.min() > 0.0 and np.std(inv) < 0.6 * np.median(inv)
+    assert one.estimate["inv_m"] == pytest.approx(1 / one.estimate["m"])
+
+
+@pytest.mark.parametrize("n", [8, 20, 35])
+def test_weibull_statistics_are_unbiased_and_their_se_is_the_sampling_spread(n):
+    """ln σ0 and 1/m of n grains, over 4,000 independent samples (m = 3): the corrected values are
+    unbiased where the raw MLE's 1/m is not, and the replicates' variance is never short of the
+    estimates' own (the nonparametric bootstrap's is about 0.76× for 1/m at 8 grains): it is scaled by
+    the estimated (1/m)², a little above (1/m)² on average, so about 1.10× at 8 grains, 1.03× at 35."""
+    from crushgen.analysis.weibull import mle_rows
+
+    rng = np.random.default_rng(4000 + n)  # other draws than the pivots' own
+    m_hat, s0_hat = mle_rows(30e6 * rng.weibull(3.0, size=(4000, n)))
+    laws = [UnbiasedWeibull.from_estimate(m, s, n) for m, s in zip(m_hat, s0_hat)]
+    inv_m, ln_s0 = np.array([w.inv_m for w in laws]), np.array([w.ln_sigma0 for w in laws])
+    reps = [w.replicate(400, rng) for w in laws]
+    var_inv = np.array([np.var(r["inv_m"], ddof=1) for r in reps])
+    var_ln = np.array([np.var(r["ln_sigma0"], ddof=1) for r in reps])
+    se_mean = np.std(inv_m) / np.sqrt(len(inv_m))
+    assert abs(inv_m.mean() - 1 / 3) < 3 * se_mean
+    if n == 8:  # the raw MLE's 1/m is biased low by about 10 % at 8 grains
+        assert (1 / m_hat).mean() < 1 / 3 - 5 * se_mean
+    assert abs(ln_s0.mean() - np.log(30e6)) < 3 * np.std(ln_s0) / np.sqrt(len(ln_s0))
+    # to the Monte-Carlo error of 4,000 samples (a few %)
+    assert 0.97 < var_inv.mean() / np.var(inv_m) < 1.0 + 1.2 / n + 0.03
+    assert 0.97 < var_ln.mean() / np.var(ln_s0) < 1.0 + 1.2 / n + 0.03
+
+
+def test_the_gap_map_uses_the_corrected_weibull_statistics():
+    """A class's point values and replicates of ln σ0 and 1/m are those of its bias-corrected law."""
+    from crushgen.analysis.weibull import weibull_mle
+    from crushgen.diagnose.stats import class_statistics
+
+    data = weibull_grains({"9-12": 30e6}, 3.0, 12, 3)
+    one = class_statistics(data, "9-12", 4000, np.random.default_rng(1))
+    m, s0 = weibull_mle(data.strengths("9-12"))
+    law = UnbiasedWeibull.from_estimate(m, s0, 12)
+    assert one.estimate["m"] == pytest.approx(m) and one.point["m"] == pytest.approx(law.m) and law.m < m
+    assert one.point["inv_m"] == pytest.approx(law.inv_m) and law.inv_m > 1 / m
+    expected = law.replicate(200_000, np.random.default_rng(2))
+    for key in ("inv_m", "ln_sigma0"):
+        assert np.std(one.replicates[key]) == pytest.approx(np.std(expected[key]), rel=0.05)
 
 
 def test_a_theta_on_the_edge_of_its_probes_asks_for_a_further_probe_there():
@@ -546,9 +674,13 @@ def test_a_published_table_is_compared_with_the_estimator_it_was_made_with():
     assert g.estimator == "rank"
     t = g.table.set_index(["statistic", "size_class"])
     fit = linear_fit(sim.strengths("9-12"), "rank")
-    assert t.loc[("m", "9-12"), "sim"] == pytest.approx(fit.m)
-    assert t.loc[("ln_sigma0", "9-12"), "sim"] == pytest.approx(np.log(fit.sigma0))
-    assert t.loc[("m", "9-12"), "real"] == pytest.approx(2.93) and t.loc[("inv_m", "9-12"), "real"] == pytest.approx(1 / 2.93)
+    assert t.loc[("m", "9-12"), "sim_estimate"] == pytest.approx(fit.m)
+    assert t.loc[("ln_sigma0", "9-12"), "sim_estimate"] == pytest.approx(np.log(fit.sigma0))
+    assert t.loc[("m", "9-12"), "real_estimate"] == pytest.approx(2.93)
+    assert t.loc[("inv_m", "9-12"), "real_estimate"] == pytest.approx(1 / 2.93)
+    # the gap is of bias-corrected values, corrected for the least-squares estimator at each side's n
+    law = UnbiasedWeibull.from_estimate(2.93, 33.7e6, 35, "rank")
+    assert t.loc[("inv_m", "9-12"), "real"] == pytest.approx(law.inv_m) != pytest.approx(1 / 2.93, rel=1e-3)
     assert gap_map(sim, weibull_grains({s: 33e6 for s in sizes}, 2.9, 35, 6), n_boot=100).estimator == "mle"
 
 

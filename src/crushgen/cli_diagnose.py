@@ -70,7 +70,7 @@ def gap(
     sizes: Optional[str] = typer.Option(None, help="classes to compare (default: those both hold)"),
     boot: int = typer.Option(1000, min=100, max=100_000, help="bootstrap replicates per side"),
     seed: int = typer.Option(0, min=0, help="seed of the bootstrap"),
-    modes: bool = typer.Option(False, help="also compare failure-mode fractions (data need a mode column)"),
+    modes: bool = typer.Option(False, help="also compare failure-mode fractions and the post-peak drop (data need a mode or post_peak_drop column; reads every run's curve and fragments)"),
 ) -> None:
     """Gap map: simulated minus real per class and statistic, with Holm-corrected significance."""
     from .diagnose.stages import run_gap
@@ -98,6 +98,9 @@ def explain(
                                     "strength scale), so that effects are judged on the gap's shape across classes"),
     further_probes: int = typer.Option(1, min=0, max=5, help="rounds of further probes where a fitted θ ends on the "
                                        "edge of its measured range (0: none; then the edge is only reported)"),
+    modes: bool = typer.Option(False, help="also fit the post-peak drop and the fractions of modes I and III where "
+                               "the laboratory records them (columns post_peak_drop, mode); reads every run's curve "
+                               "and fragments"),
 ) -> None:
     """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
     from .diagnose.stages import run_explain
@@ -107,7 +110,7 @@ def explain(
         _fail(f"--probes {probes!r}; valid: all, first")
     result = run_explain(sim, real, out, _effects(effects), grains,
                     _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes,
-                    free_level=free_level, further_rounds=further_probes)
+                    free_level=free_level, further_rounds=further_probes, modes=modes)
     _show(result.table(), "attribution (best first)")
     from .diagnose.report import write_diagnosis
 

@@ -1,8 +1,10 @@
 """Per-grain laboratory data, as researchers keep it: one CSV row per crushed grain.
 
 Columns: ``size_class`` (a sieve class of the study) and the strength as ``sigma_mpa``, ``sigma``
-(Pa) or ``peak_force_n`` with ``d_mm`` (σ = F/d²); optionally ``mode`` (I, II, III) and the platen
-travel at the peak force, ``travel_at_peak_mm`` (or ``travel_at_peak`` in m).  A column the
+(Pa) or ``peak_force_n`` with ``d_mm`` (σ = F/d²); optionally ``mode`` (I, II, III), the platen
+travel at the peak force, ``travel_at_peak_mm`` (or ``travel_at_peak`` in m), and the post-peak
+drop ``post_peak_drop``: the share of the peak force lost within a travel of 10 % of the travel at
+the peak after it (0 to 1; what :func:`crushgen.analysis.modes.curve_features` measures on a curve).  A column the
 laboratory lacks is left out, never imputed; a bad value is refused naming its line.  Both the
 calibration and the diagnosis read laboratory files through :func:`read_grains_csv`.
 """
@@ -20,6 +22,8 @@ from ..errors import DataError
 MPA = 1e6
 MODES = ("I", "II", "III")
 GRAIN_STRENGTH_COLUMNS = ("sigma_mpa", "sigma", "peak_force_n + d_mm")
+#: the optional column of the post-peak drop (share of the peak force)
+DROP_COLUMN = "post_peak_drop"
 
 
 def grains_from_frame(df: pd.DataFrame, where: str) -> pd.DataFrame:
@@ -60,6 +64,13 @@ def grains_from_frame(df: pd.DataFrame, where: str) -> pd.DataFrame:
             raise DataError(f"{where}: {_row(bad)}: {column} {str(df[column][bad].iloc[0])!r}; "
                             f"valid: a finite number of {'mm' if column.endswith('_mm') else 'm'} > 0, or empty")
         out["travel_at_peak"] = travel * (1e-3 if column.endswith("_mm") else 1.0)
+    if DROP_COLUMN in df:
+        drop = pd.to_numeric(df[DROP_COLUMN], errors="coerce")
+        bad = df[DROP_COLUMN].notna() & ~((drop >= 0) & (drop <= 1))
+        if bad.any():
+            raise DataError(f"{where}: {_row(bad)}: {DROP_COLUMN} {str(df[DROP_COLUMN][bad].iloc[0])!r}; "
+                            "valid: a share of the peak force from 0 to 1, or empty")
+        out[DROP_COLUMN] = drop.astype(float)
     return out
 
 
@@ -81,8 +92,8 @@ def check_class_sizes(grains: pd.DataFrame, where: str) -> None:
 
 
 def read_grains_csv(path: str | Path) -> pd.DataFrame:
-    """A per-grain laboratory CSV as ``size_class, sigma`` (Pa) and, when given, ``mode`` and
-    ``travel_at_peak`` (m); classes of fewer than 3 grains are refused."""
+    """A per-grain laboratory CSV as ``size_class, sigma`` (Pa) and, when given, ``mode``,
+    ``travel_at_peak`` (m) and ``post_peak_drop``; classes of fewer than 3 grains are refused."""
     try:
         df = pd.read_csv(path, dtype={"size_class": str})
     except (OSError, ValueError) as exc:

@@ -329,21 +329,79 @@ def _bootstrap(x: np.ndarray, n_boot: int, ci: float, seed) -> tuple[tuple, tupl
 PIVOT_REPLICATES = 40_000
 
 
-@functools.lru_cache(maxsize=64)
-def weibull_pivots(n: int, replicates: int = PIVOT_REPLICATES) -> tuple[np.ndarray, np.ndarray]:
-    """Draws of the MLE's two pivots for samples of ``n`` Weibull strengths.
+#: estimators of (m, σ0) from rows of strengths: maximum likelihood, or the study's least squares
+ROW_ESTIMATORS = {"mle": mle_rows, "rank": rank_fit_rows}
 
-    ``m̂/m`` and ``m̂ ln(σ̂0/σ0)`` have distributions that depend on ``n`` only, not on the true
-    ``m`` and ``σ0`` (Thoman, Bain and Antle, 1969): drawn once from the standard law, they give
-    exact intervals and the bias of m̂ at any sample size.  Sorted; a fixed seed per ``n``.
+
+@functools.lru_cache(maxsize=64)
+def pivot_draws(n: int, estimator: str = "mle", replicates: int = PIVOT_REPLICATES) -> tuple[np.ndarray, np.ndarray]:
+    """Joint draws of the two pivots ``R = m̂/m`` and ``W = m̂ ln(σ̂0/σ0)`` for ``n`` strengths.
+
+    Both estimators (maximum likelihood and least squares on Ps = i/N) are equivariant under
+    σ → a σ^b, so these pivots have distributions that depend on ``n`` only, not on the true ``m`` and
+    ``σ0`` (Thoman, Bain and Antle, 1969): drawn once from the standard law, they give exact intervals,
+    the estimators' biases and their sampling laws at any sample size.  Row j of both arrays comes from
+    the same sample; a fixed seed per ``n``, the same samples for both estimators.
     """
     if n < 3:
         raise ValueError(f"the Weibull pivots need at least 3 strengths, got {n}")
+    if estimator not in ROW_ESTIMATORS:
+        raise ValueError(f"estimator {estimator!r}: valid: {', '.join(ROW_ESTIMATORS)}")
     rng = np.random.default_rng(np.random.SeedSequence([0x57E1B, n]))
     x = rng.weibull(1.0, size=(replicates, n))
-    m, s0 = mle_rows(x)
-    keep = np.isfinite(m)
-    return np.sort(m[keep]), np.sort(m[keep] * np.log(s0[keep]))
+    m, s0 = ROW_ESTIMATORS[estimator](x)
+    keep = np.isfinite(m) & (m > 0)
+    return m[keep], m[keep] * np.log(s0[keep])
+
+
+def weibull_pivots(n: int, replicates: int = PIVOT_REPLICATES) -> tuple[np.ndarray, np.ndarray]:
+    """The MLE's pivots ``m̂/m`` and ``m̂ ln(σ̂0/σ0)`` (:func:`pivot_draws`), each sorted."""
+    ratio, w = pivot_draws(n, "mle", replicates)
+    return np.sort(ratio), np.sort(w)
+
+
+@functools.lru_cache(maxsize=128)
+def bias_constants(n: int, estimator: str = "mle") -> tuple[float, float, float]:
+    """E[R], E[1/R] and E[W/R] of the pivots of :func:`pivot_draws` (R = m̂/m, W = m̂ ln(σ̂0/σ0)):
+    E[m̂] = m E[R], E[1/m̂] = E[1/R]/m and E[ln σ̂0] = ln σ0 + E[W/R]/m."""
+    ratio, w = pivot_draws(n, estimator)
+    return float(ratio.mean()), float(np.mean(1.0 / ratio)), float(np.mean(w / ratio))
+
+
+def unbiased_rows(m_hat, inv_m_hat, ln_sigma0_hat, n: int, estimator: str = "mle") -> tuple:
+    """Bias-corrected (m, 1/m, ln σ0) from estimates of ``n`` strengths (arrays or floats alike)."""
+    mean_r, mean_inv_r, mean_wr = bias_constants(n, estimator)
+    inv_m = np.asarray(inv_m_hat) / mean_inv_r
+    return np.asarray(m_hat) / mean_r, inv_m, np.asarray(ln_sigma0_hat) - mean_wr * inv_m
+
+
+@dataclass(frozen=True)
+class UnbiasedWeibull:
+    """Bias-corrected Weibull parameters of one sample, with their exact sampling law.
+
+    ``inv_m`` is unbiased for 1/m and ``ln_sigma0`` for ln σ0 (to the pivots' Monte-Carlo error),
+    ``m`` = m̂ / E[m̂/m]; ``replicate`` draws the corrected estimates as a sample of the same size
+    from the fitted law would give them (a parametric bootstrap, without re-fitting)."""
+
+    m: float
+    inv_m: float
+    ln_sigma0: float
+    n: int
+    estimator: str
+
+    @classmethod
+    def from_estimate(cls, m_hat: float, sigma0_hat: float, n: int, estimator: str = "mle") -> "UnbiasedWeibull":
+        m, inv_m, ln_s0 = unbiased_rows(m_hat, 1.0 / m_hat, math.log(sigma0_hat), n, estimator)
+        return cls(m=float(m), inv_m=float(inv_m), ln_sigma0=float(ln_s0), n=n, estimator=estimator)
+
+    def replicate(self, size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
+        """``size`` draws of the corrected (``ln_sigma0``, ``inv_m``, ``m``) under the fitted law."""
+        ratio, w = pivot_draws(self.n, self.estimator)
+        j = rng.integers(0, ratio.size, size=size)
+        inv_r, w_r = 1.0 / ratio, w / ratio
+        inv_m = self.inv_m * inv_r[j] / inv_r.mean()
+        return {"inv_m": inv_m, "m": self.m * ratio[j] / ratio.mean(),
+                "ln_sigma0": self.ln_sigma0 + self.inv_m * w_r[j] - w_r.mean() * inv_m}
 
 
 def m_bias_factor(n: int) -> float:

@@ -4,14 +4,16 @@ Researchers hold their data in one of two forms, and both are accepted:
 
 * per grain: a CSV with ``size_class`` and the strength as ``sigma_mpa``,
   ``sigma`` (Pa) or ``peak_force_n`` with ``d_mm`` (σ = F/d²); optionally
-  ``mode`` (I, II, III), ``d_mm`` and ``travel_at_peak_mm`` (the platen travel at the peak
-  force); at least 3 grains per class;
+  ``mode`` (I, II, III), ``d_mm``, ``travel_at_peak_mm`` (the platen travel at the peak
+  force) and ``post_peak_drop`` (share of the peak force lost just after it); at least 3 grains
+  per class;
 * per class, as published: ``size_class, sigma0_mpa, m, n``.
 
 A crushgen sweep directory and a shipped study's Table 3 (``qiu2023``) load
 into the same object.  Uncertainty comes from resampling: grains with
 replacement within each class, or, for summaries, a parametric bootstrap that
-draws ``n`` strengths from the published Weibull law.
+draws ``n`` strengths from the published Weibull law.  A crushgen sweep read with
+``modes=True`` classifies every run's failure mode and measures its post-peak drop from its curve.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..analysis.lab import MPA, grains_from_frame, read_grains_csv
+from ..analysis.lab import DROP_COLUMN, MPA, grains_from_frame, read_grains_csv
 from ..config import SIZE_CLASSES
 from ..errors import DataError, MissingData
 from ..store import RESULTS, Sweep, summary_version
@@ -58,6 +60,10 @@ class StrengthData:
     def has_modes(self) -> bool:
         return self.grains is not None and "mode" in self.grains and self.grains["mode"].notna().any()
 
+    @property
+    def has_drops(self) -> bool:
+        return self.grains is not None and DROP_COLUMN in self.grains and self.grains[DROP_COLUMN].notna().any()
+
     def n(self, size: str) -> int:
         if self.grains is not None:
             return int((self.grains["size_class"] == size).sum())
@@ -73,6 +79,12 @@ class StrengthData:
         if self.grains is None or "travel_at_peak" not in self.grains:
             return None
         return self.grains.loc[self.grains["size_class"] == size, "travel_at_peak"].to_numpy(float)
+
+    def post_peak_drop(self, size: str) -> np.ndarray | None:
+        """Post-peak drop (share of the peak force) of each grain of ``size`` (NaN where not recorded), or None."""
+        if self.grains is None or DROP_COLUMN not in self.grains:
+            return None
+        return self.grains.loc[self.grains["size_class"] == size, DROP_COLUMN].to_numpy(float)
 
     def modes(self, size: str) -> np.ndarray:
         return self.grains.loc[self.grains["size_class"] == size, "mode"].to_numpy(object)
@@ -114,7 +126,8 @@ def from_study(name: str, source: str = "experiment") -> StrengthData:
 
 
 def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
-    """A crushgen campaign: the results table of a sweep directory (failure modes classified when asked)."""
+    """A crushgen campaign: the results table of a sweep directory (failure modes classified and
+    post-peak drops measured when asked; that reads every run's curve and fragments)."""
     sweep = Sweep(root).require()
     root, path = sweep.root, sweep.results_path
     if not path.exists():
@@ -128,7 +141,9 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     if modes:
         from ..analysis.modes import classify_run
 
-        grains["mode"] = [classify_run(_run_path(sweep, d))[0] for d in table["run_dir"]]
+        classified = [classify_run(_run_path(sweep, d)) for d in table["run_dir"]]
+        grains["mode"] = [mode for mode, _ in classified]
+        grains[DROP_COLUMN] = [float(features["post_peak_drop"]) for _, features in classified]
     return StrengthData(root.name, f"crushgen sweep {root}", grains=grains,
                         summary_version=summary_version(table, str(path)))
 

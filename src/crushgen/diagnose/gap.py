@@ -1,8 +1,12 @@
 """The gap map: simulated minus real, per class and statistic, with its significance.
 
 Every cell is a difference of point estimates with a standard error from both
-sides' bootstrap replicates (grains resampled, or a parametric bootstrap for
-published summaries), a standardised gap z and a two-sided p-value.  The
+sides' replicates, a standardised gap z and a two-sided p-value.  The Weibull
+statistics (ln σ0, 1/m, m) are corrected for each side's small-sample bias and
+replicated from their exact sampling law; the columns ``sim_estimate`` and
+``real_estimate`` keep them as fitted or published (see :mod:`.stats`).  The
+other statistics are bootstrapped over grains (a parametric bootstrap for
+published summaries).  The
 cells are many tests at once, so significance is judged after Holm's
 step-down correction of the family-wise error rate; "no significant gap" is
 the answer when no cell survives it.
@@ -17,7 +21,7 @@ import pandas as pd
 from scipy import stats as sps
 
 from .data import StrengthData
-from .stats import FIT_STATS, OPTIONAL_FIT_STATS, statistics
+from .stats import FIT_STATS, OPTIONAL_FIT_STATS, ClassStatistics, statistics
 
 ALPHA = 0.05
 #: statistics on a log scale: their gap reads as a ratio
@@ -62,41 +66,41 @@ class GapMap:
         return f"significant gap in {len(sig)} of {len(self.table)} cells: {cells}"
 
     def fit_statistics(self, sizes: list[str] | None = None) -> tuple[str, ...]:
-        """The statistics the attribution fits: ln σ0 and 1/m, and each optional one (ln travel) that
-        both sides hold for every class of ``sizes``."""
+        """The statistics the attribution fits: ln σ0 and 1/m, and each optional one (ln travel, the
+        post-peak drop, the fractions of modes I and III) that both sides hold for every class of ``sizes``."""
         sizes = sizes or self.sizes
         present = set(zip(self.table["statistic"], self.table["size_class"]))
         return FIT_STATS + tuple(s for s in OPTIONAL_FIT_STATS if all((s, c) in present for c in sizes))
 
     def fit_vector(self, sizes: list[str] | None = None) -> tuple[np.ndarray, np.ndarray, list[tuple[str, str]]]:
-        """The gaps the attribution fits (see :meth:`fit_statistics`), their se and keys."""
+        """The gaps the attribution fits (see :meth:`fit_statistics`), their se and keys; cells whose se
+        is 0 are left out."""
         sizes = sizes or self.sizes
         t = self.table.set_index(["statistic", "size_class"])
         keys = [(s, c) for c in sizes for s in self.fit_statistics(sizes)]
+        # a cell without spread on either side (no grain of a mode in the class, on both sides) says nothing
+        keys = [k for k in keys if np.isfinite(t.loc[k, "se"]) and t.loc[k, "se"] > 0]
         return t.loc[keys, "gap"].to_numpy(float), t.loc[keys, "se"].to_numpy(float), keys
 
 
-def small_sample_factor(data: StrengthData, sizes: list[str]) -> dict[str, float]:
-    """n/(n-1) per class: the bootstrap variance of a mean-like statistic is short by (n-1)/n."""
-    factors = {s: data.n(s) / (data.n(s) - 1) for s in sizes}
-    factors["all"] = float(np.mean(list(factors.values())))
-    return factors
-
-
-def gap_table(sim_point, sim_reps, real_point, real_reps, sim_n: dict, real_n: dict) -> pd.DataFrame:
+def gap_table(sim: ClassStatistics, real: ClassStatistics) -> pd.DataFrame:
+    """One row per statistic and class both sides hold: the gap of the (bias-corrected) point values,
+    its se from both sides' replicates, z, p, and each side's uncorrected ``*_estimate``."""
+    sim_point, sim_reps, real_point, real_reps = sim.point, sim.replicates, real.point, real.replicates
     rows = []
     for key in sim_point:
         if key not in real_point:
             continue
         stat, size = key
         gap = sim_point[key] - real_point[key]
-        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) * sim_n.get(size, 1.0)
-                           + np.nanvar(real_reps[key], ddof=1) * real_n.get(size, 1.0)))
+        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) + np.nanvar(real_reps[key], ddof=1)))
         z = gap / se if se > 0 else (0.0 if gap == 0 else np.inf * np.sign(gap))
         rows.append({
             "statistic": stat, "size_class": size, "sim": sim_point[key], "real": real_point[key],
             "gap": gap, "se": se, "z": z, "p": float(2 * sps.norm.sf(abs(z))),
             "ratio": float(np.exp(gap)) if stat in LOG_STATS else np.nan,
+            "sim_estimate": sim.estimate.get(key, sim_point[key]),
+            "real_estimate": real.estimate.get(key, real_point[key]),
         })
     table = pd.DataFrame(rows)
     if not table.empty:
@@ -126,7 +130,6 @@ def gap_map(sim: StrengthData, real: StrengthData, sizes: list[str] | None = Non
         if short:
             raise ValueError(f"{data.name}: class {short[0]} has {data.n(short[0])} grains; at least 3 are needed")
     estimator = comparison_estimator(real, sim)
-    sp, sr = statistics(sim, sizes, n_boot, seed, modes, estimator)
-    rp, rr = statistics(real, sizes, n_boot, seed + 1, modes, estimator)
-    table = gap_table(sp, sr, rp, rr, small_sample_factor(sim, sizes), small_sample_factor(real, sizes))
+    table = gap_table(statistics(sim, sizes, n_boot, seed, modes, estimator),
+                      statistics(real, sizes, n_boot, seed + 1, modes, estimator))
     return GapMap(table, sim.source, real.source, n_boot, seed, list(sizes), estimator)

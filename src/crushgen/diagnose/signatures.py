@@ -20,7 +20,9 @@ from ..errors import DataError
 from ..runs.sweep import SweepSpec, run_sweep
 from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
-from .stats import FIT_STATS, OPTIONAL_FIT_STATS, row_statistics
+from ..analysis.lab import DROP_COLUMN
+from .data import from_sweep
+from .stats import FIT_STATS, OPTIONAL_FIT_STATS, row_statistics, unbiased
 
 SIGNATURES = "signatures.parquet"
 
@@ -50,8 +52,8 @@ def effect_spec(spec: SweepSpec, effect: Effect, theta: float, grains: int | Non
 def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng) -> dict[str, tuple[float, float]]:
     """Paired difference (probe - base) of each fit statistic in ``size`` and its bootstrap se.
 
-    ln travel (the mean ln of the platen travel at the peak) is among them when both campaigns record
-    the travel of every common grain.
+    ln travel (the mean ln of the platen travel at the peak), the post-peak drop and the fractions of
+    modes I and III are among them when both campaigns record them for every common grain.
     """
     b = base[base["size_class"] == size].set_index("grain_index")
     p = probe[probe["size_class"] == size].set_index("grain_index")
@@ -60,28 +62,55 @@ def _paired(base: pd.DataFrame, probe: pd.DataFrame, size: str, n_boot: int, rng
         raise RuntimeError(f"class {size}: only {len(common)} grains crushed in both baseline and probe")
     xb, xp = b.loc[common, "sigma"].to_numpy(float), p.loc[common, "sigma"].to_numpy(float)
     idx = rng.integers(0, len(common), size=(n_boot, len(common)))
-    point_b, point_p = row_statistics(xb[None, :]), row_statistics(xp[None, :])
-    reps_b, reps_p = row_statistics(xb[idx]), row_statistics(xp[idx])
-    if "travel_at_peak" in b and "travel_at_peak" in p:
-        tb = np.log(b.loc[common, "travel_at_peak"].to_numpy(float))
-        tp = np.log(p.loc[common, "travel_at_peak"].to_numpy(float))
-        if np.isfinite(tb).all() and np.isfinite(tp).all():
-            point_b["ln_travel"], point_p["ln_travel"] = tb.mean()[None], tp.mean()[None]
-            reps_b["ln_travel"], reps_p["ln_travel"] = tb[idx].mean(axis=1), tp[idx].mean(axis=1)
-    inflate = np.sqrt(len(common) / (len(common) - 1))  # the bootstrap's small-sample shortfall, as in the gap map
+    # in the gap map's units: Weibull statistics bias-corrected at this n (it scales the shifts of 1/m)
+    n = len(common)
+    point_b, point_p = unbiased(row_statistics(xb[None, :]), n), unbiased(row_statistics(xp[None, :]), n)
+    reps_b, reps_p = unbiased(row_statistics(xb[idx]), n), unbiased(row_statistics(xp[idx]), n)
+    for key, (vb, vp) in _per_grain(b.loc[common], p.loc[common]).items():
+        if np.isfinite(vb).all() and np.isfinite(vp).all():
+            point_b[key], point_p[key] = vb.mean()[None], vp.mean()[None]
+            reps_b[key], reps_p[key] = vb[idx].mean(axis=1), vp[idx].mean(axis=1)
+    inflate = np.sqrt(n / (n - 1))  # the bootstrap's small-sample shortfall, as in the gap map
     # a resample that drew one grain over and over has no Weibull modulus (m → ∞): leave it out
     return {s: (float(point_p[s][0] - point_b[s][0]), float(np.nanstd(reps_p[s] - reps_b[s], ddof=1)) * inflate)
             for s in (*FIT_STATS, *OPTIONAL_FIT_STATS) if s in point_b}
 
 
+def _per_grain(b: pd.DataFrame, p: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """The per-grain values behind the optional statistics both tables hold (baseline, probe)."""
+    out = {}
+    if "travel_at_peak" in b and "travel_at_peak" in p:
+        out["ln_travel"] = (np.log(b["travel_at_peak"].to_numpy(float)), np.log(p["travel_at_peak"].to_numpy(float)))
+    if DROP_COLUMN in b and DROP_COLUMN in p:
+        out[DROP_COLUMN] = (b[DROP_COLUMN].to_numpy(float), p[DROP_COLUMN].to_numpy(float))
+    if "mode" in b and "mode" in p and b["mode"].notna().all() and p["mode"].notna().all():
+        for key in ("mode_I", "mode_III"):
+            mode = key.split("_")[1]
+            out[key] = ((b["mode"] == mode).to_numpy(float), (p["mode"] == mode).to_numpy(float))
+    return out
+
+
+def _grain_table(sweep_dir: str | Path, modes: bool) -> tuple[pd.DataFrame, int]:
+    """A campaign's per-grain table and its summary version: its results, or with ``modes`` also
+    each run's failure mode and post-peak drop (read from its curve and fragments)."""
+    if not modes:
+        results = Sweep(sweep_dir).require().results()
+        return results, summary_version(results)
+    data = from_sweep(sweep_dir, modes=True)
+    return data.grains, data.summary_version
+
+
 def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: str | Path, grains: int = 20,
                        workers: int = 2, n_boot: int = 500, seed: int = 0, probes: str = "all",
-                       further: dict[str, list[float]] | None = None, **sweep_kw) -> pd.DataFrame:
+                       further: dict[str, list[float]] | None = None, modes: bool = False,
+                       **sweep_kw) -> pd.DataFrame:
     """Run (or resume) the probes of ``effects`` on the baseline's first ``grains`` grains.
 
     ``probes="first"`` measures only each effect's first probe (half the cost for
     two-sided effects; the other side is then a linear extrapolation).  ``further``
-    adds probes per effect name (a fit that ended on the edge of the measured range).
+    adds probes per effect name (a fit that ended on the edge of the measured range).  ``modes``
+    also measures the shifts of the post-peak drop and of the fractions of modes I and III (every
+    run's curve and fragments are read; the laboratory must record modes for them to be fitted).
 
     Returns one row per effect, probe θ, class and statistic: ``delta`` (probe
     minus baseline) and its ``se``; the table is also written to
@@ -90,7 +119,7 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     root = Path(root)
     spec = load_spec(baseline_dir)
     grains = min(grains, spec.grains)
-    baseline = Sweep(baseline_dir).require().results()
+    baseline, version = _grain_table(baseline_dir, modes)
     baseline = baseline[baseline["grain_index"] < grains]
     rng = np.random.default_rng(seed)
     # at a fixed sphere count every class is the same grain scaled: an effect with no length scale of
@@ -102,9 +131,9 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
         thetas = sorted({*effect.measured_probes(probes), *(further or {}).get(effect.name, [])}, key=abs)
         for theta in thetas:
             sweep_dir = root / "probes" / f"{effect.name}@{theta:g}"
-            probe = run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
-            check_same_measure(summary_version(baseline), summary_version(probe), f"baseline {baseline_dir}",
-                               f"probe {sweep_dir}")
+            run_sweep(sweep_dir, effect_spec(spec, effect, theta, grains), workers=workers, **sweep_kw)
+            probe, probe_version = _grain_table(sweep_dir, modes)
+            check_same_measure(version, probe_version, f"baseline {baseline_dir}", f"probe {sweep_dir}")
             for size in spec.sizes:
                 for stat, (delta, se) in _paired(baseline, probe, size, n_boot, rng).items():
                     rows.append({"effect": effect.name, "theta": theta, "size_class": size, "statistic": stat,

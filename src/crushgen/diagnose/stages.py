@@ -41,7 +41,9 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
                seed: int = 0, modes: bool = False) -> tuple:
     """The gap map written into ``out``; returns it with its provenance (reused by the later stages)."""
     out.mkdir(parents=True, exist_ok=True)
-    gap = gap_map(from_sweep(sim_dir, modes=modes and real.has_modes), real, sizes, n_boot, seed, modes)
+    # reading every run's curve and fragments pays only when the laboratory has something to compare
+    classify = modes and (real.has_modes or real.has_drops)
+    gap = gap_map(from_sweep(sim_dir, modes=classify), real, sizes, n_boot, seed, modes)
     write_csv(out / "gap.csv", gap.table)
     gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
     origin = provenance(sim_dir, real, real_spec=real_spec)
@@ -53,19 +55,24 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
 
 def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: list[str] | None = None,
                 grains: int = 20, fit_sizes: list[str] | None = None, workers: int = 2, n_boot: int = 1000,
-                probes: str = "all", free_level: bool = False, further_rounds: int = 1, **sweep_kw):
+                probes: str = "all", free_level: bool = False, further_rounds: int = 1, modes: bool = False,
+                **sweep_kw):
     """The attribution stage.  When a named effect's θ ends on the edge of the range its probes
     measured, a further probe is measured there (resumable, like every probe) and the fit repeated,
-    up to ``further_rounds`` times, rather than trusting the straight line past the last probe."""
+    up to ``further_rounds`` times, rather than trusting the straight line past the last probe.
+    ``modes`` also fits the post-peak drop and the fractions of modes I and III where the laboratory
+    records them."""
     out = Path(out)
-    gap, origin = _gap_stage(sim_dir, load_data(real_spec), real_spec, out, n_boot=n_boot)
+    real = load_data(real_spec)
+    gap, origin = _gap_stage(sim_dir, real, real_spec, out, n_boot=n_boot, modes=modes)
+    modes = modes and (real.has_modes or real.has_drops)
     chosen = get_effects(effects)
     # the classes left out of the fit check it: a candidate must leave their gap within noise too
     holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else []
     further: dict[str, list[float]] = {}
     for round_ in range(further_rounds + 1):
         signatures = measure_signatures(sim_dir, chosen, out / "signatures", grains=grains, workers=workers,
-                                        probes=probes, further=further, **sweep_kw)
+                                        probes=probes, further=further, modes=modes, **sweep_kw)
         result = explain(gap, signatures, [e.name for e in chosen], sizes=fit_sizes, free_level=free_level,
                          holdout=holdout)
         more = result.further_probes()

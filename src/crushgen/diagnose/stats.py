@@ -2,23 +2,33 @@
 
 Per class: ``ln_sigma0``, ``m`` and ``inv_m`` = 1/m (Weibull maximum likelihood), ``mean`` (MPa)
 and ``cv`` of the strengths, ``loc`` = mean(ln σ), ``ln_travel`` = mean ln(platen travel at the
-peak force, m) when the data record it, and the fractions of failure modes I-III when the data carry
-modes.  Across classes: ``alpha``, the size-effect exponent of σ0 ∝ d^-α over the class midpoints.
+peak force, m) and ``post_peak_drop`` = the mean share of the peak force lost just after it, when
+the data record them, and the fractions of failure modes I-III when the data carry modes.  Across classes: ``alpha``, the size-effect exponent of σ0 ∝ d^-α over the class midpoints.
 
-The attribution fits ln σ0 and 1/m of every class, and ln travel where both sides have it.  1/m in
+The attribution fits ln σ0 and 1/m of every class, and ln travel, the post-peak drop and the
+fractions of modes I and III where both sides have them.  1/m in
 place of m: a bootstrap resample of a few grains can draw near-equal strengths, whose m runs off
 towards infinity (bootstrap se of m up to thousands at 6-20 grains); 1/m stays bounded near 0 and its
 replicates are close to normal.
+
+Weibull statistics (ln σ0, 1/m, m) are bias-corrected and their replicates drawn from their exact
+sampling law under the fitted Weibull law (the pivots of :func:`~crushgen.analysis.weibull.pivot_draws`,
+for the estimator in use and each side's own n).  The nonparametric bootstrap understates their
+spread at small n (se of 1/m 0.87×, of ln σ0 0.91× at 8 grains), and the MLE of m is biased upwards
+(+23 % at 8 grains, +4 % at 35): a gap between 20 simulated and 35 real grains would read that
+difference in bias as a gap.  The other statistics are bootstrapped over grains, their spread
+widened by √(n/(n-1)) (a resampled mean's variance is short by (n-1)/n).
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 
 from ..config import SIZE_CLASSES
-from ..analysis.weibull import ls_slopes, mle_rows, rank_fit_rows
+from ..analysis.weibull import ROW_ESTIMATORS as ESTIMATORS, UnbiasedWeibull, ls_slopes, unbiased_rows
 from ..analysis.lab import MODES, MPA
 from .data import StrengthData
 
@@ -26,10 +36,11 @@ MODE_STATS = tuple(f"mode_{m}" for m in MODES)
 #: what the attribution always fits: the Weibull σ0 and 1/m of every class (the sample sd of ln σ
 #: was tried and dropped: heavy tails, z variance 2.5 at 8-17 grains)
 FIT_STATS = ("ln_sigma0", "inv_m")
-#: fitted as well where both sides record it for the classes compared
-OPTIONAL_FIT_STATS = ("ln_travel",)
-#: fewest grains with a recorded travel for a class's ln travel
-MIN_TRAVELS = 3
+#: fitted as well where both sides record them for the classes compared (mode fractions: two of the
+#: three, the third is their complement)
+OPTIONAL_FIT_STATS = ("ln_travel", "post_peak_drop", "mode_I", "mode_III")
+#: fewest grains with a recorded value for a class's ln travel or post-peak drop
+MIN_RECORDED = 3
 EULER = 0.5772156649015329
 
 
@@ -38,8 +49,8 @@ def midpoint(size: str) -> float:
     return 0.5 * (lo + hi) * 1e-3
 
 
-#: how σ0 and m are estimated: maximum likelihood, or the study's least squares on Ps = i/N
-ESTIMATORS = {"mle": mle_rows, "rank": rank_fit_rows}
+#: the statistics of a Weibull law's parameters: corrected for bias, replicated from their exact law
+WEIBULL_STATS = ("ln_sigma0", "inv_m", "m")
 
 
 def row_statistics(x: np.ndarray, estimator: str = "mle") -> dict[str, np.ndarray]:
@@ -53,6 +64,12 @@ def row_statistics(x: np.ndarray, estimator: str = "mle") -> dict[str, np.ndarra
     }
 
 
+def unbiased(values: dict[str, np.ndarray], n: int, estimator: str = "mle") -> dict[str, np.ndarray]:
+    """``values`` of :func:`row_statistics` for samples of ``n`` grains, the Weibull ones bias-corrected."""
+    m, inv_m, ln_s0 = unbiased_rows(values["m"], values["inv_m"], values["ln_sigma0"], n, estimator)
+    return {**values, "m": m, "inv_m": inv_m, "ln_sigma0": ln_s0}
+
+
 def _summary_point(sigma0: float, m: float) -> dict[str, float]:
     """The statistics implied by a Weibull law (for data given as σ0, m, n)."""
     g1, g2 = math.gamma(1 + 1 / m), math.gamma(1 + 2 / m)
@@ -63,31 +80,57 @@ def _summary_point(sigma0: float, m: float) -> dict[str, float]:
     }
 
 
+class ClassStatistics(NamedTuple):
+    """One class's statistics: ``point`` values (Weibull ones bias-corrected), their ``replicates``,
+    and the Weibull statistics' uncorrected ``estimate`` (as fitted, or as published)."""
+
+    point: dict[str, float]
+    replicates: dict[str, np.ndarray]
+    estimate: dict[str, float]
+
+
+def widen(reps: np.ndarray, n: int) -> np.ndarray:
+    """Bootstrap replicates of a mean-like statistic of ``n`` grains, their spread widened by
+    √(n/(n-1)) so that their variance is the unbiased one."""
+    centre = np.nanmean(reps)
+    return centre + (reps - centre) * math.sqrt(n / (n - 1))
+
+
 def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.Generator,
-                     modes: bool = False, estimator: str = "mle") -> tuple[dict[str, float], dict[str, np.ndarray]]:
-    """Point values and ``n_boot`` bootstrap replicates of every statistic of one class.
+                     modes: bool = False, estimator: str = "mle") -> ClassStatistics:
+    """Point values and ``n_boot`` replicates of every statistic of one class.
 
     A published summary's point values are its own σ0 and m, so ``estimator`` should be the one the
-    publication used (``StrengthData.estimator``); its replicates re-estimate them the same way."""
+    publication used (``StrengthData.estimator``).  ln σ0, 1/m and m are bias-corrected for the
+    estimator at the class's n, and replicated from their sampling law (see the module docstring)."""
     boot, idx = data.resample(size, n_boot, rng)
     reps = row_statistics(boot, estimator)
+    n = data.n(size)
     if data.grains is not None:
         point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :], estimator).items()}
+        reps = {k: widen(v, n) for k, v in reps.items()}
+        sigma0, m = math.exp(point["ln_sigma0"]), point["m"]
     else:
         row = data.summary.loc[data.summary["size_class"] == size].iloc[0]
-        point = _summary_point(float(row.sigma0), float(row.m))
-    travel = data.travel(size)
-    if travel is not None and np.isfinite(travel).sum() >= MIN_TRAVELS:
-        ln_t = np.log(travel)  # a grain without a recorded travel is NaN: left out, not imputed
-        point["ln_travel"] = float(np.nanmean(ln_t))
-        reps["ln_travel"] = np.nanmean(ln_t[idx], axis=1)
+        sigma0, m = float(row.sigma0), float(row.m)
+        point = _summary_point(sigma0, m)
+    law = UnbiasedWeibull.from_estimate(m, sigma0, n, estimator)
+    estimate = {k: point[k] for k in WEIBULL_STATS}
+    point.update({k: getattr(law, k) for k in WEIBULL_STATS})
+    reps.update(law.replicate(n_boot, rng))
+    # a grain without a recorded value is NaN: left out, not imputed
+    travel, drop = data.travel(size), data.post_peak_drop(size)
+    for key, values in (("ln_travel", None if travel is None else np.log(travel)), ("post_peak_drop", drop)):
+        if values is not None and np.isfinite(values).sum() >= MIN_RECORDED:
+            point[key] = float(np.nanmean(values))
+            reps[key] = widen(np.nanmean(values[idx], axis=1), int(np.isfinite(values).sum()))
     if modes and data.has_modes:
         labels = data.modes(size)
         for mode, key in zip(MODES, MODE_STATS):
             hit = (labels == mode).astype(float)
             point[key] = float(hit.mean())
-            reps[key] = hit[idx].mean(axis=1)
-    return point, reps
+            reps[key] = widen(hit[idx].mean(axis=1), n)
+    return ClassStatistics(point, reps, estimate)
 
 
 def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | float:
@@ -100,15 +143,16 @@ def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | floa
 
 
 def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: int = 0, modes: bool = False,
-               estimator: str = "mle") -> tuple[dict[tuple[str, str], float], dict[tuple[str, str], np.ndarray]]:
-    """Point values and replicates keyed by (statistic, class); ``alpha`` has class "all"."""
+               estimator: str = "mle") -> ClassStatistics:
+    """Point values, replicates and estimates keyed by (statistic, class); ``alpha`` has class "all"."""
     rng = np.random.default_rng(seed)
-    point, reps = {}, {}
+    point, reps, estimate = {}, {}, {}
     for size in sizes:
-        p, r = class_statistics(data, size, n_boot, rng, modes, estimator)
-        point.update({(k, size): v for k, v in p.items()})
-        reps.update({(k, size): v for k, v in r.items()})
+        one = class_statistics(data, size, n_boot, rng, modes, estimator)
+        point.update({(k, size): v for k, v in one.point.items()})
+        reps.update({(k, size): v for k, v in one.replicates.items()})
+        estimate.update({(k, size): v for k, v in one.estimate.items()})
     if len(sizes) >= 2:
         point[("alpha", "all")] = float(size_exponent({s: point[("ln_sigma0", s)] for s in sizes}))
         reps[("alpha", "all")] = size_exponent({s: reps[("ln_sigma0", s)] for s in sizes})
-    return point, reps
+    return ClassStatistics(point, reps, estimate)
