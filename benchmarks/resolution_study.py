@@ -32,6 +32,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 
 from crushgen.analysis.sweep_stats import class_statistics, fit_size_effects, load_sweep, study_values
 from crushgen.config import SIZE_CLASSES, CrushConfig
@@ -85,6 +86,34 @@ def analyse(root: Path, n_boot: int, seed: int) -> dict:
             "crushes": len(res)}
 
 
+def paired_flaws(plain: Path, flawed: Path) -> dict:
+    """The same grains with and without flaws (common random numbers): per class the mean of
+    ln(σ flawed / σ plain) with its se, and the change of the size exponent it implies, Δα = minus
+    the weighted slope of that mean on ln d, with its se (much tighter than the difference of the two
+    campaigns' α, since each grain's own strength cancels)."""
+    a, b = load_sweep(plain).results, load_sweep(flawed).results
+    both = a.merge(b, on=["size_class", "grain_index"], suffixes=("_plain", "_flawed"))
+    classes, ld, mean, se = {}, [], [], []
+    for size, grp in both.groupby("size_class"):
+        lr = np.log(grp["sigma_flawed"].to_numpy(float) / grp["sigma_plain"].to_numpy(float))
+        if lr.size < 3:
+            continue
+        classes[size] = {"n": int(lr.size), "ratio": float(np.exp(lr.mean())), "ln_ratio": float(lr.mean()),
+                         "se": float(lr.std(ddof=1) / np.sqrt(lr.size))}
+        lo, hi = SIZE_CLASSES[size]
+        ld.append(np.log(0.5 * (lo + hi)))
+        mean.append(lr.mean())
+        se.append(classes[size]["se"])
+    out = {"classes": classes, "delta_alpha": None, "delta_alpha_se": None}
+    if len(ld) >= 2:
+        w = 1.0 / np.square(se)
+        x, y = np.asarray(ld), np.asarray(mean)
+        xm = np.sum(w * x) / w.sum()
+        slope = float(np.sum(w * (x - xm) * y) / np.sum(w * (x - xm) ** 2))
+        out["delta_alpha"], out["delta_alpha_se"] = -slope, float(1.0 / np.sqrt(np.sum(w * (x - xm) ** 2)))
+    return out
+
+
 def markdown(study: dict) -> str:
     lines = ["# Resolution study: a fixed sphere radius in every class", "",
              f"Command: `{study['command']}` (crushgen commit {study['commit']}, campaign seed {study['seed']}, "
@@ -102,6 +131,18 @@ def markdown(study: dict) -> str:
             lines.append(f"| {r} | {f} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
                          f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
                          f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {(c['lammps_s'] or 0) / 3600:.2f} |")
+    if study.get("paired"):
+        lines += ["", "## The same grains with and without flaws", "",
+                  "Per class the geometric mean of σ with flaws / σ without (same seeds, shapes, packings and bond "
+                  "draws) and the change of α it implies (Δα = −slope of the mean log ratio on ln d, weighted; "
+                  "± one se).", "",
+                  "| R (mm) | flaws | class | grains | σ ratio (± se of its log) | Δα |", "|---|---|---|---|---|---|"]
+        for pair in study["paired"]:
+            da = pair["delta_alpha"]
+            for i, (size, c) in enumerate(pair["classes"].items()):
+                text = "—" if da is None or i else f"{da:+.3f} ± {pair['delta_alpha_se']:.3f}"
+                lines.append(f"| {pair['radius_mm']:g} | {pair['flaws']:g} | {size} | {c['n']} | "
+                             f"{c['ratio']:.3f} (± {c['se']:.3f}) | {text} |")
     if study.get("estimate"):
         lines += ["", "## Estimated cost (no grain built)", "",
                   "| R (mm) | class | spheres | d/R | one crush (s) | class on the workers (h) |", "|---|---|---|---|---|---|"]
@@ -150,6 +191,9 @@ def main() -> None:
                        if (m := CAMPAIGN.match(d.name)) and (d / RESULTS).exists())
         for (r, f), d in sorted(found, key=lambda x: (-x[0][0], x[0][1])):
             study["runs"][d.name] = {"radius_mm": r, "flaws": f, **analyse(d, args.n_boot, args.seed)}
+        plain = {r: d for (r, f), d in found if f == 0}
+        study["paired"] = [{"radius_mm": r, "flaws": f, **paired_flaws(plain[r], d)}
+                           for (r, f), d in sorted(found) if f and r in plain]
     write_json(args.out / "resolution.json", study)
     write_text(args.out / "resolution.md", markdown(study))
     print(markdown(study))

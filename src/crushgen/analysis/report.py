@@ -158,7 +158,8 @@ def class_blocks(stats: pd.DataFrame, ref: pd.DataFrame, study: str) -> list[dic
     return [
         heading("Weibull statistics per class"),
         para("LSQ: least squares on the Weibull plot (Eq. 17) with the study's Ps = i/N (the weakest grain, "
-             "Ps = 1, is left out of the fit). MLE: maximum likelihood, with 95 % bootstrap percentile intervals. "
+             "Ps = 1, is left out of the fit). MLE: maximum likelihood, with exact 95 % intervals from its pivots "
+             "(Thoman, Bain and Antle; a percentile bootstrap misstates m's at these sample sizes). "
              f"Fits need at least {MIN_STRENGTHS} grains; σ in MPa, m dimensionless."),
         table("Our classes (column `sigma` of results.parquet)", header, rows),
         table(f"σ0 (MPa): ours against {study} Table 3", cmp_header, s0_rows),

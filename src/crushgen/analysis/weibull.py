@@ -713,7 +713,7 @@ def eq23_fit(sigma, x) -> Eq23Fit:
 
 _FIT_COLUMNS = [
     "m_lin", "sigma0_lin_mpa", "r2_lin",
-    "m_mle", "m_mle_lo", "m_mle_hi", "sigma0_mle_mpa", "sigma0_mle_lo_mpa", "sigma0_mle_hi_mpa",
+    "m_mle", "m_mle_lo", "m_mle_hi", "sigma0_mle_mpa", "sigma0_mle_lo_mpa", "sigma0_mle_hi_mpa", "m_mle_unbiased",
 ]
 
 
@@ -726,11 +726,12 @@ def _class_order(labels) -> list:
 
 def _fit_columns(x: np.ndarray, n_boot: int, seed) -> dict:
     lin = linear_fit(x, "rank")
-    mle = mle_fit(x, n_boot=n_boot, seed=seed)
+    # exact intervals: percentile bootstraps misstate m's at the laboratory's sample sizes
+    mle = mle_fit(x, n_boot=n_boot, seed=seed, interval="pivotal" if n_boot > 0 else "percentile")
     (m_lo, m_hi), (s_lo, s_hi) = mle.m_ci or (np.nan, np.nan), mle.sigma0_ci or (np.nan, np.nan)
     return dict(zip(_FIT_COLUMNS, [
         lin.m, lin.sigma0 / MPA, lin.r2,
-        mle.m, m_lo, m_hi, mle.sigma0 / MPA, s_lo / MPA, s_hi / MPA,
+        mle.m, m_lo, m_hi, mle.sigma0 / MPA, s_lo / MPA, s_hi / MPA, mle.m_unbiased,
     ]))
 
 
@@ -767,10 +768,10 @@ def class_table(
     by : str
         Column of the class labels.
     n_boot : int
-        Bootstrap resamples of each class's MLE intervals.
+        0 for no intervals; else the MLE's intervals are the exact pivotal ones
+        (:func:`pivotal_intervals`; ``n_boot`` itself is then unused).
     seed : int
-        Base seed; each class's resampling seed is derived from it and the
-        class label, so a class's intervals do not depend on the other classes.
+        Base seed of each class (derived from it and the class label).
 
     Returns
     -------
@@ -778,8 +779,8 @@ def class_table(
         One row per class, sieve classes in size order: ``n`` (valid
         strengths), ``n_invalid``, ``mean_mpa``, ``sd_mpa``, the linear fit
         (``"rank"`` estimator) ``m_lin``, ``sigma0_lin_mpa``, ``r2_lin``, the
-        MLE ``m_mle``, ``sigma0_mle_mpa`` with bootstrap 95 % limits
-        (``*_lo``, ``*_hi``), and a ``note`` saying why a fit is missing or
+        MLE ``m_mle``, ``sigma0_mle_mpa`` with exact pivotal 95 % limits
+        (``*_lo``, ``*_hi``), ``m_mle_unbiased`` = m̂ / E[m̂/m], and a ``note`` saying why a fit is missing or
         which values were left out (empty otherwise).
     """
     missing = [c for c in (strength, by) if c not in results.columns]
