@@ -655,6 +655,12 @@ def test_outside_cases_come_in_two_kinds_and_labs_may_record_travel():
     with_travel = _lab_table(results, plane, travel=True)
     assert list(with_travel.columns) == [*LAB_COLUMNS, TRAVEL_COLUMN]
     assert sorted(with_travel[TRAVEL_COLUMN]) == pytest.approx([0.4, 0.5, 0.6, 0.7])
+    # a laboratory that also classified its grains: mode and post-peak drop travel with each grain's row
+    classified = results.assign(mode=["I", "II", "III", "II"], post_peak_drop=[0.9, 0.5, 0.2, 0.6])
+    with_modes = _lab_table(classified, plane, modes=True)
+    assert list(with_modes.columns) == [*LAB_COLUMNS, "mode", "post_peak_drop"]
+    by_sigma = with_modes.set_index("sigma_mpa")
+    assert by_sigma.loc[30.0, "mode"] == "I" and by_sigma.loc[32.0, "post_peak_drop"] == pytest.approx(0.2)
     many = pd.DataFrame({"size_class": ["6-9"] * 40, "sigma": [30e6] * 40, "travel_at_peak": [5e-4] * 40})
     mixed = _lab_table(many, {**plane, "kind": "mixture", "seed": 1})["sigma_mpa"]
     weak = np.isclose(mixed, 30.0 * 0.45)

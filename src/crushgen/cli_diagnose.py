@@ -165,6 +165,8 @@ def benchmark(
                                 "from: mixture (a share of weaker rock), weak_plane (a bedding plane of weak bonds)"),
     lab_travel: bool = typer.Option(False, "--lab-travel", help="the laboratory files also record the platen "
                                     "travel at the peak (then a fitted statistic)"),
+    lab_modes: bool = typer.Option(False, "--lab-modes", help="the laboratory files also record each grain's failure "
+                                   "mode and post-peak drop (then fitted; every run's curve and fragments are read)"),
     null_share: float = typer.Option(0.2, min=0.0, max=1.0, help="chance that a case is null (no effect)"),
     outside_share: float = typer.Option(0.15, min=0.0, max=1.0, help="chance that a case's cause is outside the "
                                         "library"),
@@ -176,7 +178,7 @@ def benchmark(
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
                          independent=independent, outside_kinds=_list(outside, list(OUTSIDE_KINDS), "outside kind"),
-                         lab_travel=lab_travel, p_null=null_share, p_outside=outside_share)
+                         lab_travel=lab_travel, lab_modes=lab_modes, p_null=null_share, p_outside=outside_share)
     scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
+from ..analysis.lab import DROP_COLUMN
 from ..runs.sweep import SweepSpec, read_results, run_sweep
 from ..store import read_json, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
@@ -69,6 +70,9 @@ class BenchmarkPlan:
     outside_kinds: list[str] = field(default_factory=lambda: list(OUTSIDE_KINDS))
     #: the laboratory files also record the platen travel at the peak (a fitted statistic then)
     lab_travel: bool = False
+    #: the laboratory files also record each grain's failure mode and post-peak drop (fitted then; the
+    #: signatures and every baseline are read with their modes)
+    lab_modes: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p_null + self.p_outside <= 1.0:
@@ -123,12 +127,17 @@ def outside_kind(case: dict) -> str | None:
     return case.get("kind", "mixture") if case["truth"] == OUTSIDE else None
 
 
-def _lab_table(results: pd.DataFrame, case: dict, travel: bool = False) -> pd.DataFrame:
+def _lab_table(results: pd.DataFrame, case: dict, travel: bool = False, modes: bool = False) -> pd.DataFrame:
+    """The laboratory file of a case's campaign: strengths, and as asked the travel at the peak and
+    (``results`` then read with :func:`from_sweep` ``modes=True``) each grain's mode and post-peak drop."""
     lab = pd.DataFrame({"size_class": results["size_class"], "sigma_mpa": results["sigma"] / 1e6})
     columns = [*LAB_COLUMNS]
     if travel:
         lab[TRAVEL_COLUMN] = results["travel_at_peak"].to_numpy(float) * 1e3
         columns.append(TRAVEL_COLUMN)
+    if modes:
+        lab["mode"], lab[DROP_COLUMN] = results["mode"].to_numpy(object), results[DROP_COLUMN].to_numpy(float)
+        columns += ["mode", DROP_COLUMN]
     if outside_kind(case) == "mixture":
         rng = np.random.default_rng(case["seed"])
         weak = rng.random(len(lab)) < MIXTURE_SHARE
@@ -138,7 +147,7 @@ def _lab_table(results: pd.DataFrame, case: dict, travel: bool = False) -> pd.Da
 
 
 def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel: bool = False,
-              **sweep_kw) -> Path:
+              modes: bool = False, **sweep_kw) -> Path:
     """Crush the case's campaign (under truth/) and write the laboratory CSV the diagnosis sees."""
     sims = root / "truth" / "sims" / case["case"]
     if case["effect"]:
@@ -147,16 +156,21 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
         extra = WEAK_PLANE if outside_kind(case) == "weak_plane" else []
         case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"], "overrides": [*spec.overrides, *extra]})
     results = run_sweep(sims, case_spec, workers=workers, **sweep_kw)
+    if modes:  # every run classified, as a laboratory classifies what it crushed
+        results = from_sweep(sims, modes=True).grains
     lab = root / "cases" / case["case"] / "lab.csv"
     lab.parent.mkdir(parents=True, exist_ok=True)
-    write_csv(lab, _lab_table(results, case, travel))
+    write_csv(lab, _lab_table(results, case, travel, modes))
     return lab
 
 
-def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path) -> dict:
-    """The diagnosis of one laboratory file: what a user would run, from the CSV alone."""
+def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path,
+                  modes: bool = False) -> dict:
+    """The diagnosis of one laboratory file: what a user would run, from the CSV alone (``modes``: as
+    ``crushgen diagnose explain --modes``)."""
     real = from_csv(lab_csv)
-    gap = gap_map(from_sweep(baseline_dir), real)
+    modes = modes and (real.has_modes or real.has_drops)
+    gap = gap_map(from_sweep(baseline_dir, modes=modes), real, modes=modes)
     result = explain(gap, read_parquet(signatures))
     ranking = result.ranking
     if result.verdict == NULL:
@@ -183,7 +197,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     baseline = root / "baseline"
     run_sweep(baseline, spec, workers=workers, **sweep_kw)
     measure_signatures(baseline, get_effects(plan.effects), root / "signatures", grains=plan.grains,
-                       workers=workers, probes=plan.probes, **sweep_kw)
+                       workers=workers, probes=plan.probes, modes=plan.lab_modes, **sweep_kw)
     cases = plan_cases(plan)
     truth = root / "truth"
     truth.mkdir(exist_ok=True)
@@ -191,11 +205,12 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     write_json(root / "plan.json", asdict(plan))
     calls = {}
     for case in cases:
-        lab = make_case(root, load_spec(baseline), case, workers=workers, travel=plan.lab_travel, **sweep_kw)
+        lab = make_case(root, load_spec(baseline), case, workers=workers, travel=plan.lab_travel,
+                        modes=plan.lab_modes, **sweep_kw)
         own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
-        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES)
+        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES, plan.lab_modes)
     write_json(root / "diagnoses.json", calls)
     scored = score(root)
     crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
