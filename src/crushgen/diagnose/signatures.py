@@ -144,7 +144,7 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     write_parquet(root / SIGNATURES, table)
     write_json(root / "signatures.json",
                {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
-                "further_probes": further or {},
+                "further_probes": further or {}, "modes": modes,
                 "baseline_spec": asdict(spec)})
     return table
 
