@@ -169,7 +169,7 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
     """The diagnosis of one laboratory file: what a user would run, from the CSV alone (``modes``: as
     ``crushgen diagnose explain --modes``)."""
     real = from_csv(lab_csv)
-    modes = modes and (real.has_modes or real.has_drops)
+    modes = modes and real.has_failure_records
     gap = gap_map(from_sweep(baseline_dir, modes=modes), real, modes=modes)
     result = explain(gap, read_parquet(signatures))
     ranking = result.ranking

@@ -64,6 +64,11 @@ class StrengthData:
     def has_drops(self) -> bool:
         return self.grains is not None and DROP_COLUMN in self.grains and self.grains[DROP_COLUMN].notna().any()
 
+    @property
+    def has_failure_records(self) -> bool:
+        """Modes or post-peak drops recorded: what a simulation read with its modes is compared on."""
+        return self.has_modes or self.has_drops
+
     def n(self, size: str) -> int:
         if self.grains is not None:
             return int((self.grains["size_class"] == size).sum())

@@ -20,9 +20,9 @@ from ..errors import DataError
 from ..runs.sweep import SweepSpec, run_sweep
 from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
-from ..analysis.lab import DROP_COLUMN
+from ..analysis.lab import DROP_COLUMN, MODES
 from .data import from_sweep
-from .stats import FIT_STATS, OPTIONAL_FIT_STATS, row_statistics, unbiased
+from .stats import FIT_STATS, MODE_STATS, OPTIONAL_FIT_STATS, row_statistics, unbiased
 
 SIGNATURES = "signatures.parquet"
 
@@ -84,9 +84,9 @@ def _per_grain(b: pd.DataFrame, p: pd.DataFrame) -> dict[str, tuple[np.ndarray, 
     if DROP_COLUMN in b and DROP_COLUMN in p:
         out[DROP_COLUMN] = (b[DROP_COLUMN].to_numpy(float), p[DROP_COLUMN].to_numpy(float))
     if "mode" in b and "mode" in p and b["mode"].notna().all() and p["mode"].notna().all():
-        for key in ("mode_I", "mode_III"):
-            mode = key.split("_")[1]
-            out[key] = ((b["mode"] == mode).to_numpy(float), (p["mode"] == mode).to_numpy(float))
+        for mode, key in zip(MODES, MODE_STATS):
+            if key in OPTIONAL_FIT_STATS:
+                out[key] = ((b["mode"] == mode).to_numpy(float), (p["mode"] == mode).to_numpy(float))
     return out
 
 

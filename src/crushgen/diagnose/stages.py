@@ -42,7 +42,7 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
     """The gap map written into ``out``; returns it with its provenance (reused by the later stages)."""
     out.mkdir(parents=True, exist_ok=True)
     # reading every run's curve and fragments pays only when the laboratory has something to compare
-    classify = modes and (real.has_modes or real.has_drops)
+    classify = modes and real.has_failure_records
     gap = gap_map(from_sweep(sim_dir, modes=classify), real, sizes, n_boot, seed, modes)
     write_csv(out / "gap.csv", gap.table)
     gap_figure(gap.table, out / "gap.png", f"{Path(sim_dir).name} vs {real.name}")
@@ -65,7 +65,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
     out = Path(out)
     real = load_data(real_spec)
     gap, origin = _gap_stage(sim_dir, real, real_spec, out, n_boot=n_boot, modes=modes)
-    modes = modes and (real.has_modes or real.has_drops)
+    modes = modes and real.has_failure_records
     chosen = get_effects(effects)
     # the classes left out of the fit check it: a candidate must leave their gap within noise too
     holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else []

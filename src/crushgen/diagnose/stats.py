@@ -53,15 +53,16 @@ def midpoint(size: str) -> float:
 WEIBULL_STATS = ("ln_sigma0", "inv_m", "m")
 
 
+def sample_moments(x: np.ndarray) -> dict[str, np.ndarray]:
+    """The statistics of each row of ``x`` (replicates × grains) that need no Weibull fit."""
+    mean = x.mean(axis=1)
+    return {"mean": mean / MPA, "cv": x.std(axis=1, ddof=1) / mean, "loc": np.log(x).mean(axis=1)}
+
+
 def row_statistics(x: np.ndarray, estimator: str = "mle") -> dict[str, np.ndarray]:
     """Every class statistic of each row of ``x`` (replicates × grains); σ0 and m by ``estimator``."""
     m, s0 = ESTIMATORS[estimator](x)
-    ln = np.log(x)
-    mean = x.mean(axis=1)
-    return {
-        "ln_sigma0": np.log(s0), "m": m, "inv_m": 1.0 / m, "mean": mean / MPA,
-        "cv": x.std(axis=1, ddof=1) / mean, "loc": ln.mean(axis=1),
-    }
+    return {"ln_sigma0": np.log(s0), "m": m, "inv_m": 1.0 / m, **sample_moments(x)}
 
 
 def unbiased(values: dict[str, np.ndarray], n: int, estimator: str = "mle") -> dict[str, np.ndarray]:
@@ -104,7 +105,8 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     publication used (``StrengthData.estimator``).  ln σ0, 1/m and m are bias-corrected for the
     estimator at the class's n, and replicated from their sampling law (see the module docstring)."""
     boot, idx = data.resample(size, n_boot, rng)
-    reps = row_statistics(boot, estimator)
+    # the Weibull statistics' replicates come from their sampling law below: no fit of each resample
+    reps = sample_moments(boot)
     n = data.n(size)
     if data.grains is not None:
         point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :], estimator).items()}
