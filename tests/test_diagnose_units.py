@@ -703,3 +703,37 @@ def test_the_signature_summary_says_which_statistics_each_effect_moves():
     # the mean's se is the classes' combined: 0.01 / √3
     assert up["se"] == pytest.approx(0.01 / np.sqrt(3))
     assert summary.loc[("correlation", "inv_m"), "moves"] == "yes"
+
+
+def test_the_exact_null_law_of_z_is_near_normal_at_35_grains_and_refuses_other_statistics():
+    from crushgen.diagnose.null import null_p, null_z
+
+    for stat in ("ln_sigma0", "inv_m"):
+        z = null_z(stat, 35, 35)
+        assert abs(z.mean()) < 0.03 and 0.9 < z.var() < 1.15, (stat, z.mean(), z.var())
+    assert null_p(0.0, "inv_m", 8, 35) > 0.9
+    assert null_p(50.0, "ln_sigma0", 8, 35) == pytest.approx(2 / (null_z("ln_sigma0", 8, 35).size + 1))
+    # m and 1/m are one test on the log scale, with opposite signs
+    assert null_p(2.0, "m", 8, 35) == pytest.approx(null_p(-2.0, "inv_m", 8, 35), rel=0.02)
+    with pytest.raises(ValueError, match="valid: ln_sigma0, inv_m, m"):
+        null_z("mean", 8, 35)
+
+
+def test_null_gaps_between_8_and_35_grains_are_called_significant_at_the_nominal_rate():
+    """At 8 against 35 grains a normal reference called about 8 % (ln σ0) and 12 % (1/m, linear
+    scale) of null gaps significant at 5 %; the exact null law brings both to the nominal rate."""
+    from crushgen.diagnose.gap import gap_table
+    from crushgen.diagnose.stats import statistics
+
+    rng = np.random.default_rng(11)
+    p = {"ln_sigma0": [], "inv_m": []}
+    for i in range(400):
+        a, b = (StrengthData("s", "Weibull", grains=pd.DataFrame({"size_class": "9-12", "sigma": 30e6 * rng.weibull(3.0, n)}))
+                for n in (8, 35))
+        t = gap_table(statistics(a, ["9-12"], 200, 2 * i), statistics(b, ["9-12"], 200, 2 * i + 1)).set_index("statistic")
+        for stat in p:
+            p[stat].append(t.loc[stat, "p"])
+    for stat, values in p.items():
+        rate = np.mean(np.asarray(values) < 0.05)
+        # binomial sd at 400 pairs: 0.011
+        assert 0.025 < rate < 0.075, (stat, rate)

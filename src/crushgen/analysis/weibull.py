@@ -368,6 +368,23 @@ def bias_constants(n: int, estimator: str = "mle") -> tuple[float, float, float]
     return float(ratio.mean()), float(np.mean(1.0 / ratio)), float(np.mean(w / ratio))
 
 
+@functools.lru_cache(maxsize=128)
+def variance_dof(n: int, estimator: str = "mle") -> tuple[float, float]:
+    """Satterthwaite degrees of freedom of the estimated variance of the Weibull statistics at ``n``
+    strengths: (of ln σ0 and 1/m, of m).
+
+    Their replicates' spread is proportional to the fitted 1/m (to m for m), so the estimated variance
+    is itself random, as a sample variance is; matching its first two moments to a scaled χ²
+    (ν = 2 E[v]² / Var[v], from the pivots) gives the ν of a Student-t reference for the gap's z:
+    about 0.8 n for the MLE (5 at 8 grains, 27 at 35), fewer for least squares."""
+    ratio, _ = pivot_draws(n, estimator)
+
+    def dof(v: np.ndarray) -> float:
+        return float(2.0 * v.mean() ** 2 / v.var())
+
+    return dof(ratio**-2.0), dof(ratio**2.0)
+
+
 def unbiased_rows(m_hat, inv_m_hat, ln_sigma0_hat, n: int, estimator: str = "mle") -> tuple:
     """Bias-corrected (m, 1/m, ln σ0) from estimates of ``n`` strengths (arrays or floats alike)."""
     mean_r, mean_inv_r, mean_wr = bias_constants(n, estimator)
@@ -393,6 +410,12 @@ class UnbiasedWeibull:
     def from_estimate(cls, m_hat: float, sigma0_hat: float, n: int, estimator: str = "mle") -> "UnbiasedWeibull":
         m, inv_m, ln_s0 = unbiased_rows(m_hat, 1.0 / m_hat, math.log(sigma0_hat), n, estimator)
         return cls(m=float(m), inv_m=float(inv_m), ln_sigma0=float(ln_s0), n=n, estimator=estimator)
+
+    @property
+    def dof(self) -> dict[str, float]:
+        """Degrees of freedom of the replicates' variance, per statistic (:func:`variance_dof`)."""
+        inv, m = variance_dof(self.n, self.estimator)
+        return {"ln_sigma0": inv, "inv_m": inv, "m": m}
 
     def replicate(self, size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """``size`` draws of the corrected (``ln_sigma0``, ``inv_m``, ``m``) under the fitted law."""

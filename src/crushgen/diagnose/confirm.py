@@ -74,9 +74,9 @@ def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ..
     check_same_measure(before.summary_version, after.summary_version, f"baseline {baseline_dir}",
                        f"confirmation campaign {sweep_dir}")
     estimator = comparison_estimator(real)
-    bp, br, _ = statistics(before, sizes, n_boot, 1, estimator=estimator)
-    ap, ar, _ = statistics(after, sizes, n_boot, 2, estimator=estimator)
-    rp, rr, _ = statistics(real, sizes, n_boot, 3, estimator=estimator)
+    bp, br, *_ = statistics(before, sizes, n_boot, 1, estimator=estimator)
+    ap, ar, *_ = statistics(after, sizes, n_boot, 2, estimator=estimator)
+    rp, rr, *_ = statistics(real, sizes, n_boot, 3, estimator=estimator)
     levels = None
     if free_level:
         (bp, lb), (ap, la) = relevel(bp, rp, fit_sizes), relevel(ap, rp, fit_sizes)

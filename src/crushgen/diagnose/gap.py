@@ -1,7 +1,13 @@
 """The gap map: simulated minus real, per class and statistic, with its significance.
 
 Every cell is a difference of point estimates with a standard error from both
-sides' replicates, a standardised gap z and a two-sided p-value.  The Weibull
+sides' replicates, a standardised gap z and a two-sided p-value.  For ln σ0, 1/m and m the p-value
+is read off z's exact law when both sides follow one Weibull law (:mod:`.null`): a normal reference
+called 7-8 % of null gaps between 8 and 35 grains significant at 5 %.  Their z is that of
+:func:`.null.cell_z`, with the pivots' exact spread (1/m and m on the log scale, where it does not
+depend on the fitted value; on the linear scale z was skewed, mean −0.3 to −0.5 on null gaps between
+8 and 35 grains); the gap and its se from the replicates stay on the linear scale for the fit.  The other
+statistics' p-values use a Student-t law with Welch-Satterthwaite degrees of freedom (n − 1 a side).  The Weibull
 statistics (ln σ0, 1/m, m) are corrected for each side's small-sample bias and
 replicated from their exact sampling law; the columns ``sim_estimate`` and
 ``real_estimate`` keep them as fitted or published (see :mod:`.stats`).  The
@@ -21,7 +27,8 @@ import pandas as pd
 from scipy import stats as sps
 
 from .data import StrengthData
-from .stats import FIT_STATS, OPTIONAL_FIT_STATS, ClassStatistics, statistics
+from .null import NULL_LAW_STATS, cell_z, null_p
+from .stats import FIT_STATS, OPTIONAL_FIT_STATS, ClassStatistics, satterthwaite, statistics
 
 ALPHA = 0.05
 #: statistics on a log scale: their gap reads as a ratio
@@ -85,7 +92,8 @@ class GapMap:
 
 def gap_table(sim: ClassStatistics, real: ClassStatistics) -> pd.DataFrame:
     """One row per statistic and class both sides hold: the gap of the (bias-corrected) point values,
-    its se from both sides' replicates, z, p, and each side's uncorrected ``*_estimate``."""
+    its se from both sides' replicates, z, p, and each side's uncorrected ``*_estimate``.  p is read off the exact null law of z for the Weibull
+    statistics (:mod:`.null`), else off a Student-t law with the Welch-Satterthwaite ``dof``."""
     sim_point, sim_reps, real_point, real_reps = sim.point, sim.replicates, real.point, real.replicates
     rows = []
     for key in sim_point:
@@ -93,11 +101,20 @@ def gap_table(sim: ClassStatistics, real: ClassStatistics) -> pd.DataFrame:
             continue
         stat, size = key
         gap = sim_point[key] - real_point[key]
-        se = float(np.sqrt(np.nanvar(sim_reps[key], ddof=1) + np.nanvar(real_reps[key], ddof=1)))
+        variances = np.array([np.nanvar(sim_reps[key], ddof=1), np.nanvar(real_reps[key], ddof=1)])
+        se = float(np.sqrt(variances.sum()))
         z = gap / se if se > 0 else (0.0 if gap == 0 else np.inf * np.sign(gap))
+        dof = satterthwaite(variances, np.array([sim.dof.get(key, np.inf), real.dof.get(key, np.inf)]))
+        if stat in NULL_LAW_STATS and se > 0:
+            n_sim, n_real = sim.grains[key], real.grains[key]
+            z = float(cell_z(stat, {k: sim_point[(k, size)] for k in NULL_LAW_STATS},
+                             {k: real_point[(k, size)] for k in NULL_LAW_STATS}, n_sim, n_real, sim.estimator))
+            p, dof = null_p(z, stat, n_sim, n_real, sim.estimator), np.nan
+        else:
+            p = float(2 * sps.t.sf(abs(z), dof))
         rows.append({
             "statistic": stat, "size_class": size, "sim": sim_point[key], "real": real_point[key],
-            "gap": gap, "se": se, "z": z, "p": float(2 * sps.norm.sf(abs(z))),
+            "gap": gap, "se": se, "z": z, "dof": dof, "p": p,
             "ratio": float(np.exp(gap)) if stat in LOG_STATS else np.nan,
             "sim_estimate": sim.estimate.get(key, sim_point[key]),
             "real_estimate": real.estimate.get(key, real_point[key]),

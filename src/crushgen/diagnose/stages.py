@@ -49,7 +49,9 @@ def _gap_stage(sim_dir, real: StrengthData, real_spec: str, out: Path, sizes=Non
     origin = provenance(sim_dir, real, real_spec=real_spec)
     write_json(out / "gap.json", {"verdict": gap.verdict, "sizes": gap.sizes, "n_boot": n_boot, "seed": seed,
                                    "estimator": gap.estimator,
-                                   "correction": "Holm, family-wise alpha 0.05", "provenance": origin})
+                                   "correction": "Holm, family-wise alpha 0.05; p of ln σ0, 1/m and m on "
+                                                 "their exact null law, of the others on Student-t",
+                                   "provenance": origin})
     return gap, origin
 
 

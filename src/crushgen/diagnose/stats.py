@@ -83,11 +83,18 @@ def _summary_point(sigma0: float, m: float) -> dict[str, float]:
 
 class ClassStatistics(NamedTuple):
     """One class's statistics: ``point`` values (Weibull ones bias-corrected), their ``replicates``,
-    and the Weibull statistics' uncorrected ``estimate`` (as fitted, or as published)."""
+    the Weibull statistics' uncorrected ``estimate`` (as fitted, or as published), and the degrees of
+    freedom ``dof`` of each replicate variance (n − 1 for a mean over grains; see
+    :func:`~crushgen.analysis.weibull.variance_dof` for the Weibull ones)."""
 
     point: dict[str, float]
     replicates: dict[str, np.ndarray]
     estimate: dict[str, float]
+    dof: dict[str, float]
+    #: the grains each statistic was computed from
+    grains: dict[str, int]
+    #: how σ0 and m were estimated
+    estimator: str = "mle"
 
 
 def widen(reps: np.ndarray, n: int) -> np.ndarray:
@@ -108,6 +115,7 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     # the Weibull statistics' replicates come from their sampling law below: no fit of each resample
     reps = sample_moments(boot)
     n = data.n(size)
+    dof = dict.fromkeys(reps, n - 1.0)
     if data.grains is not None:
         point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :], estimator).items()}
         reps = {k: widen(v, n) for k, v in reps.items()}
@@ -120,19 +128,25 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     estimate = {k: point[k] for k in WEIBULL_STATS}
     point.update({k: getattr(law, k) for k in WEIBULL_STATS})
     reps.update(law.replicate(n_boot, rng))
+    dof.update(law.dof)
     # a grain without a recorded value is NaN: left out, not imputed
     travel, drop = data.travel(size), data.post_peak_drop(size)
     for key, values in (("ln_travel", None if travel is None else np.log(travel)), ("post_peak_drop", drop)):
         if values is not None and np.isfinite(values).sum() >= MIN_RECORDED:
+            recorded = int(np.isfinite(values).sum())
             point[key] = float(np.nanmean(values))
-            reps[key] = widen(np.nanmean(values[idx], axis=1), int(np.isfinite(values).sum()))
+            reps[key] = widen(np.nanmean(values[idx], axis=1), recorded)
+            dof[key] = recorded - 1.0
     if modes and data.has_modes:
         labels = data.modes(size)
         for mode, key in zip(MODES, MODE_STATS):
             hit = (labels == mode).astype(float)
             point[key] = float(hit.mean())
             reps[key] = widen(hit[idx].mean(axis=1), n)
-    return ClassStatistics(point, reps, estimate)
+            dof[key] = n - 1.0
+    # ln travel and the drop count the grains that record them
+    grains = {key: int(dof[key]) + 1 if key in ("ln_travel", "post_peak_drop") else n for key in point}
+    return ClassStatistics(point, reps, estimate, dof, grains, estimator)
 
 
 def size_exponent(ln_sigma0: dict[str, np.ndarray | float]) -> np.ndarray | float:
@@ -148,13 +162,25 @@ def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: i
                estimator: str = "mle") -> ClassStatistics:
     """Point values, replicates and estimates keyed by (statistic, class); ``alpha`` has class "all"."""
     rng = np.random.default_rng(seed)
-    point, reps, estimate = {}, {}, {}
+    point, reps, estimate, dof, grains = {}, {}, {}, {}, {}
     for size in sizes:
         one = class_statistics(data, size, n_boot, rng, modes, estimator)
-        point.update({(k, size): v for k, v in one.point.items()})
-        reps.update({(k, size): v for k, v in one.replicates.items()})
-        estimate.update({(k, size): v for k, v in one.estimate.items()})
+        for merged, part in zip((point, reps, estimate, dof, grains), one):
+            merged.update({(k, size): v for k, v in part.items()})
     if len(sizes) >= 2:
+        ln_s0 = {s: reps[("ln_sigma0", s)] for s in sizes}
         point[("alpha", "all")] = float(size_exponent({s: point[("ln_sigma0", s)] for s in sizes}))
-        reps[("alpha", "all")] = size_exponent({s: reps[("ln_sigma0", s)] for s in sizes})
-    return ClassStatistics(point, reps, estimate)
+        reps[("alpha", "all")] = size_exponent(ln_s0)
+        # α is a weighted sum of the classes' ln σ0: each class's share of its variance, with its dof
+        ld = np.log([midpoint(s) for s in sizes])
+        share = (ld - ld.mean()) ** 2 * np.array([np.nanvar(ln_s0[s], ddof=1) for s in sizes])
+        dof[("alpha", "all")] = satterthwaite(share, np.array([dof[("ln_sigma0", s)] for s in sizes]))
+        grains[("alpha", "all")] = sum(grains[("ln_sigma0", s)] for s in sizes)
+    return ClassStatistics(point, reps, estimate, dof, grains, estimator)
+
+
+def satterthwaite(variances: np.ndarray, dofs: np.ndarray) -> float:
+    """Welch-Satterthwaite degrees of freedom of a sum of independently estimated ``variances``."""
+    variances, dofs = np.asarray(variances, float), np.asarray(dofs, float)
+    denominator = float(np.sum(variances**2 / dofs))
+    return float(np.sum(variances) ** 2 / denominator) if denominator > 0 else math.inf
