@@ -8,6 +8,7 @@ touches a SLURM the machine may already run.  Where that is impossible it skips 
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -157,8 +158,10 @@ def test_a_sweep_on_slurm_survives_a_killed_job_and_resumes_losing_nothing(slurm
     assert list((out / "slurm-logs").glob("*.out")) and set(Path.cwd().glob("slurm-*.out")) == strays
 
 
-def test_a_sweep_runs_on_a_scheduler_and_worker_started_separately(tmp_path):
-    """`--scheduler` against `dask scheduler` and `dask worker` processes of their own, on 127.0.0.1."""
+@contextlib.contextmanager
+def separate_dask_cluster():
+    """The address of a `dask scheduler` and one single-threaded `dask worker`, each a process of its
+    own on 127.0.0.1, stopped on exit."""
     dask = shutil.which("dask", path=str(Path(sys.executable).parent)) or shutil.which("dask")
     if dask is None:
         pytest.skip("the dask command line is not installed")
@@ -171,6 +174,21 @@ def test_a_sweep_runs_on_a_scheduler_and_worker_started_separately(tmp_path):
         procs.append(subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
                                        "--host", "127.0.0.1", "--dashboard-address", "127.0.0.1:0"],
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True))
+        yield address
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in procs:
+            try:
+                p.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+def test_a_sweep_runs_on_a_scheduler_and_worker_started_separately(tmp_path):
+    """`--scheduler` against `dask scheduler` and `dask worker` processes of their own, on 127.0.0.1."""
+    with separate_dask_cluster() as address:
         out = tmp_path / "sweep"
         done = subprocess.run([*CRUSHGEN, "sweep", "--scheduler", address, *TINY, "--out", str(out)],
                               capture_output=True, text=True, timeout=600)
@@ -182,12 +200,23 @@ def test_a_sweep_runs_on_a_scheduler_and_worker_started_separately(tmp_path):
         again = subprocess.run([*CRUSHGEN, "sweep", "--scheduler", address, *TINY, "--out", str(out)],
                                capture_output=True, text=True, timeout=300)
         assert again.returncode == 0 and len(before) == 4 and _result_times(out) == before
-    finally:
-        for p in procs:
-            if p.poll() is None:
-                os.killpg(p.pid, signal.SIGTERM)
-        for p in procs:
-            try:
-                p.wait(timeout=30)
-            except subprocess.TimeoutExpired:
-                os.killpg(p.pid, signal.SIGKILL)
+
+
+def test_a_calibration_runs_its_candidates_on_a_separate_scheduler(tmp_path):
+    """`crushgen calibrate --scheduler`: every candidate campaign goes to that cluster; one that does
+    not answer is an engine error before anything is crushed."""
+    cal = [*CRUSHGEN, "calibrate", "--classes", "9-12", "--grains", "3", "--max-evals", "2", "--no-predict",
+           "--profile", "qiu2023-basalt-quick", "--set", "packing.spheres=50"]
+    lost = tmp_path / "lost"
+    refused = subprocess.run([*cal, "--scheduler", f"tcp://127.0.0.1:{free_port()}", "--out", str(lost),
+                              "--save", str(lost / "p.toml")], capture_output=True, text=True, timeout=300)
+    assert refused.returncode == 3 and "scheduler" in refused.stderr + refused.stdout, refused.stderr[-2000:]
+    assert not list(lost.glob("campaigns/*/runs/*/result.json"))
+    with separate_dask_cluster() as address:
+        out = tmp_path / "cal"
+        done = subprocess.run([*cal, "--scheduler", address, "--out", str(out), "--save", str(out / "p.toml")],
+                              capture_output=True, text=True, timeout=900)
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+        tables = [_rows(d) for d in (out / "campaigns").iterdir()]
+        assert tables and all(len(t) == 3 and t["complete"].all() for t in tables)
+        assert "strength_scale" in (out / "p.toml").read_text()

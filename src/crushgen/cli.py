@@ -28,6 +28,26 @@ PROFILE_HELP = (f"calibrated parameter profile: a shipped name ({', '.join(shipp
                 f"or a TOML path; default {DEFAULT_PROFILE} (the study's basalt calibrated at the default "
                 "resolution); 'none' for Table 2 as published (uncalibrated); --config and --set apply on top")
 LMP_HELP = "LAMMPS binary to use (default: $CRUSHGEN_LMP, else the PyPI wheel's, else lmp on PATH)"
+# where crushes run: shared by every command that runs campaigns
+SCHEDULER_OPTION = typer.Option(None, help="address of an existing Dask scheduler, e.g. tcp://10.0.0.1:8786")
+SLURM_OPTION = typer.Option(False, help="run on a SLURM cluster through dask-jobqueue")
+QUEUE_OPTION = typer.Option(None, help="SLURM partition (with --slurm)")
+ACCOUNT_OPTION = typer.Option(None, help="SLURM account (with --slurm)")
+WALLTIME_OPTION = typer.Option("04:00:00", help="SLURM job wall time (with --slurm)")
+JOBS_OPTION = typer.Option(4, min=1, help="SLURM jobs to start (with --slurm)")
+CORES_OPTION = typer.Option(1, min=1, help="cores per SLURM job (with --slurm)")
+MEMORY_OPTION = typer.Option("2GB", help="memory per SLURM job (with --slurm)")
+
+
+def _slurm_options(slurm: bool, queue: str | None, account: str | None, walltime: str, jobs: int, cores: int,
+                   memory: str) -> dict | None:
+    """dask-jobqueue's SLURMCluster arguments, one serial crush per job process; None without --slurm."""
+    if not slurm:
+        return None
+    return {"queue": queue, "account": account, "walltime": walltime, "cores": cores, "memory": memory,
+            "processes": 1, "jobs": jobs}
+
+
 PACKER_HELP = "sphere packing engine: crushgen (default) or liggghts (LIGGGHTS DEM, apt-get install liggghts); same as --set packing.packer=NAME"
 
 
@@ -196,14 +216,14 @@ def sweep(
                                "profile calibrated at that resolution (minutes)"),
     profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
     workers: int = typer.Option(2, min=1, help="concurrent crushes on the local Dask cluster"),
-    scheduler: Optional[str] = typer.Option(None, help="address of an existing Dask scheduler, e.g. tcp://10.0.0.1:8786"),
-    slurm: bool = typer.Option(False, help="run on a SLURM cluster through dask-jobqueue"),
-    queue: Optional[str] = typer.Option(None, help="SLURM partition (with --slurm)"),
-    account: Optional[str] = typer.Option(None, help="SLURM account (with --slurm)"),
-    walltime: str = typer.Option("04:00:00", help="SLURM job wall time (with --slurm)"),
-    jobs: int = typer.Option(4, min=1, help="SLURM jobs to start (with --slurm)"),
-    cores: int = typer.Option(1, min=1, help="cores per SLURM job (with --slurm)"),
-    memory: str = typer.Option("2GB", help="memory per SLURM job (with --slurm)"),
+    scheduler: Optional[str] = SCHEDULER_OPTION,
+    slurm: bool = SLURM_OPTION,
+    queue: Optional[str] = QUEUE_OPTION,
+    account: Optional[str] = ACCOUNT_OPTION,
+    walltime: str = WALLTIME_OPTION,
+    jobs: int = JOBS_OPTION,
+    cores: int = CORES_OPTION,
+    memory: str = MEMORY_OPTION,
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
     estimate: bool = typer.Option(False, help="print the sphere count per class and the estimated LAMMPS time, "
                                   "and run nothing"),
@@ -240,10 +260,7 @@ def sweep(
                       "cost of a sphere-step; a guide, not a promise)")
         return
     _engine(None)  # a missing engine is reported before any cluster starts
-    slurm_opts = None
-    if slurm:
-        slurm_opts = {"queue": queue, "account": account, "walltime": walltime, "cores": cores,
-                      "memory": memory, "processes": 1, "jobs": jobs}
+    slurm_opts = _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)
     bar = Progress(
         TextColumn("[bold]crushes"), BarColumn(), MofNCompleteColumn(),
         TextColumn("failed {task.fields[failed]} · in progress or queued {task.fields[running]}"),
@@ -387,9 +404,17 @@ def calibrate(
     save: Path = typer.Option(Path("profiles/calibrated.toml"), help="where to write the calibrated profile"),
     max_evals: int = typer.Option(10, min=2, help="campaigns at most during the fit"),
     predict: bool = typer.Option(True, help="crush the held-out classes with the fitted parameters"),
-    workers: int = typer.Option(2, min=1, help="concurrent crushes"),
+    workers: int = typer.Option(2, min=1, help="concurrent crushes on the local Dask cluster"),
     start: list[str] = typer.Option([], "--start", help="starting value of a fitted parameter, e.g. "
                                     "--start strength_scale=14.542 (default: the configuration's value)"),
+    scheduler: Optional[str] = SCHEDULER_OPTION,
+    slurm: bool = SLURM_OPTION,
+    queue: Optional[str] = QUEUE_OPTION,
+    account: Optional[str] = ACCOUNT_OPTION,
+    walltime: str = WALLTIME_OPTION,
+    jobs: int = JOBS_OPTION,
+    cores: int = CORES_OPTION,
+    memory: str = MEMORY_OPTION,
 ) -> None:
     """Fit micro-parameters to a target's σ0 (and m, travel at peak) on some classes; predict the others."""
     from .calibrate import Calibration, load_target
@@ -403,7 +428,9 @@ def calibrate(
     fit_target = full.restrict(fit_classes)
     cal = Calibration(fit_target, out, names, grains=grains,
                       seed=seed, base_overrides=list(set_), config_file=str(config) if config else None,
-                      profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False))
+                      profile=profile, workers=workers, on_event=lambda m: console.print(m, highlight=False),
+                      cluster={"scheduler": scheduler,
+                               "slurm": _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)})
     engine = _engine(None)
     result = cal.fit(max_evals=max_evals, initial=initial)
     held_out = [c for c in full.classes if c not in fit_classes] if predict else []

@@ -142,6 +142,7 @@ class Calibration:
         log_step: float = 0.3,
         fit_m: bool | None = None,
         on_event: Callable[[str], None] | None = None,
+        cluster: dict | None = None,
     ) -> None:
         check_parameters(params)
         self.target = target
@@ -153,6 +154,8 @@ class Calibration:
         self.config_file = config_file
         self.profile = profile
         self.workers = workers
+        # where the candidates' campaigns run: run_sweep's ``scheduler`` and ``slurm`` (default: local)
+        self.cluster = {k: v for k, v in (cluster or {}).items() if v is not None}
         self.h = log_step
         # m is matched only when a parameter that controls it is fitted: the scale factors do not,
         # and an m estimated from a handful of grains would only add noise to their fit
@@ -178,7 +181,7 @@ class Calibration:
         spec = SweepSpec.with_profile(self.profile, sizes=sizes, grains=self.grains, seed=self.seed,
                                       overrides=overrides, config_file=self.config_file)
         sweep_dir = self.root / "campaigns" / tag
-        table = run_sweep(sweep_dir, spec, workers=self.workers)
+        table = run_sweep(sweep_dir, spec, workers=self.workers, **self.cluster)
         table.attrs["sweep_dir"] = str(sweep_dir)
         return table
 
