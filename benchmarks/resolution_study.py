@@ -79,11 +79,19 @@ def analyse(root: Path, n_boot: int, seed: int) -> dict:
                                                                       float(row["sigma0_mle_hi_mpa"])],
             "m": float(row["m_mle"]), "m_ci": [float(row["m_mle_lo"]), float(row["m_mle_hi"])],
             "lammps_s": float(sub["wall_time"].sum()) if "wall_time" in sub else None,
+            # what changes with d/R besides the strength: the packing near the faces is looser, and how
+            # much of the grain has broken at the peak
+            "porosity": _mean(sub, "porosity"), "p_peak": _mean(sub, "p_peak"),
+            "travel_share": float((sub["travel_at_peak"] / sub["d_gap"]).mean()) if len(sub) else None,
         }
     ours = summary.ours
     return {"classes": classes, "alpha": None if ours is None else float(ours.alpha),
             "alpha_ci": list(summary.alpha_interval()), "engines": sorted(set(res.get("engine_version", []))),
             "crushes": len(res)}
+
+
+def _mean(table, column: str) -> float | None:
+    return float(table[column].mean()) if column in table and len(table) else None
 
 
 def paired_flaws(plain: Path, flawed: Path) -> dict:
@@ -114,15 +122,21 @@ def paired_flaws(plain: Path, flawed: Path) -> dict:
     return out
 
 
+def _fmt(value: float | None) -> str:
+    return "—" if value is None or not np.isfinite(value) else f"{value:.3f}"
+
+
 def markdown(study: dict) -> str:
     lines = ["# Resolution study: a fixed sphere radius in every class", "",
              f"Command: `{study['command']}` (crushgen commit {study['commit']}, campaign seed {study['seed']}, "
              f"profile {study['profile']}, {study['grains']} grains per class); the experiment's α is 0.47.", "",
              "Flaws: θ of `flaws_by_porosity`, penny cracks (radius 2 mm) per cm³ per 1 % of the class's Table 1 "
              "porosity (0 = none).", "",
+             "Porosity: after the contact-free radius shrink; p at the peak: the share of bonds broken at the "
+             "peak force; travel: platen travel at the peak / platen gap (class means).", "",
              "| R (mm) | flaws | class | grains | spheres (mean) | σ0 (MPa, 95 % CI) | m (95 % CI) | α (95 % CI) | "
-             "LAMMPS time (h) |",
-             "|---|---|---|---|---|---|---|---|---|"]
+             "porosity | p at the peak | travel at the peak | LAMMPS time (h) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for run in study["runs"].values():
         r, f = f"{run['radius_mm']:g}", f"{run['flaws']:g}"
         a = run["alpha"]
@@ -130,7 +144,8 @@ def markdown(study: dict) -> str:
         for i, (size, c) in enumerate(run["classes"].items()):
             lines.append(f"| {r} | {f} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
                          f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
-                         f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {(c['lammps_s'] or 0) / 3600:.2f} |")
+                         f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {_fmt(c.get('porosity'))} | "
+                         f"{_fmt(c.get('p_peak'))} | {_fmt(c.get('travel_share'))} | {(c['lammps_s'] or 0) / 3600:.2f} |")
     if study.get("paired"):
         lines += ["", "## The same grains with and without flaws", "",
                   "Per class the geometric mean of σ with flaws / σ without (same seeds, shapes, packings and bond "
