@@ -21,10 +21,9 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
-
-from crushgen.diagnose.data import StrengthData
 from scipy import stats as sps
 
+from crushgen.diagnose.data import StrengthData
 from crushgen.diagnose.gap import gap_table
 from crushgen.diagnose.stats import row_statistics, statistics, widen
 from crushgen.store import write_json, write_text

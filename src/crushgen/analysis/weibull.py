@@ -369,20 +369,15 @@ def bias_constants(n: int, estimator: str = "mle") -> tuple[float, float, float]
 
 
 @functools.lru_cache(maxsize=128)
-def variance_dof(n: int, estimator: str = "mle") -> tuple[float, float]:
-    """Satterthwaite degrees of freedom of the estimated variance of the Weibull statistics at ``n``
-    strengths: (of ln σ0 and 1/m, of m).
+def variance_dof(n: int, estimator: str = "mle") -> float:
+    """Satterthwaite degrees of freedom of the estimated variance of ln σ0 and 1/m at ``n`` strengths.
 
-    Their replicates' spread is proportional to the fitted 1/m (to m for m), so the estimated variance
+    Their replicates' spread is proportional to the fitted 1/m, so the estimated variance
     is itself random, as a sample variance is; matching its first two moments to a scaled χ²
     (ν = 2 E[v]² / Var[v], from the pivots) gives the ν of a Student-t reference for the gap's z:
     about 0.8 n for the MLE (5 at 8 grains, 27 at 35), fewer for least squares."""
-    ratio, _ = pivot_draws(n, estimator)
-
-    def dof(v: np.ndarray) -> float:
-        return float(2.0 * v.mean() ** 2 / v.var())
-
-    return dof(ratio**-2.0), dof(ratio**2.0)
+    v = pivot_draws(n, estimator)[0] ** -2.0
+    return float(2.0 * v.mean() ** 2 / v.var())
 
 
 def unbiased_rows(m_hat, inv_m_hat, ln_sigma0_hat, n: int, estimator: str = "mle") -> tuple:
@@ -413,9 +408,10 @@ class UnbiasedWeibull:
 
     @property
     def dof(self) -> dict[str, float]:
-        """Degrees of freedom of the replicates' variance, per statistic (:func:`variance_dof`)."""
-        inv, m = variance_dof(self.n, self.estimator)
-        return {"ln_sigma0": inv, "inv_m": inv, "m": m}
+        """Degrees of freedom of the variance of the ``ln_sigma0`` and ``inv_m`` replicates
+        (:func:`variance_dof`)."""
+        dof = variance_dof(self.n, self.estimator)
+        return {"ln_sigma0": dof, "inv_m": dof}
 
     def replicate(self, size: int, rng: np.random.Generator) -> dict[str, np.ndarray]:
         """``size`` draws of the corrected (``ln_sigma0``, ``inv_m``, ``m``) under the fitted law."""

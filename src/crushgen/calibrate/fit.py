@@ -155,7 +155,7 @@ class Calibration:
         self.profile = profile
         self.workers = workers
         # where the candidates' campaigns run: run_sweep's ``scheduler`` and ``slurm`` (default: local)
-        self.cluster = {k: v for k, v in (cluster or {}).items() if v is not None}
+        self.cluster = dict(cluster or {})
         self.h = log_step
         # m is matched only when a parameter that controls it is fitted: the scale factors do not,
         # and an m estimated from a handful of grains would only add noise to their fit

@@ -92,8 +92,9 @@ class GapMap:
 
 def gap_table(sim: ClassStatistics, real: ClassStatistics) -> pd.DataFrame:
     """One row per statistic and class both sides hold: the gap of the (bias-corrected) point values,
-    its se from both sides' replicates, z, p, and each side's uncorrected ``*_estimate``.  p is read off the exact null law of z for the Weibull
-    statistics (:mod:`.null`), else off a Student-t law with the Welch-Satterthwaite ``dof``."""
+    its se from both sides' replicates, z, p, and each side's uncorrected ``*_estimate``.  p is read
+    off the exact null law of z for the Weibull statistics (:mod:`.null`), else off a Student-t law
+    with the Welch-Satterthwaite ``dof``."""
     sim_point, sim_reps, real_point, real_reps = sim.point, sim.replicates, real.point, real.replicates
     rows = []
     for key in sim_point:
@@ -104,13 +105,13 @@ def gap_table(sim: ClassStatistics, real: ClassStatistics) -> pd.DataFrame:
         variances = np.array([np.nanvar(sim_reps[key], ddof=1), np.nanvar(real_reps[key], ddof=1)])
         se = float(np.sqrt(variances.sum()))
         z = gap / se if se > 0 else (0.0 if gap == 0 else np.inf * np.sign(gap))
-        dof = satterthwaite(variances, np.array([sim.dof.get(key, np.inf), real.dof.get(key, np.inf)]))
         if stat in NULL_LAW_STATS and se > 0:
             n_sim, n_real = sim.grains[key], real.grains[key]
             z = float(cell_z(stat, {k: sim_point[(k, size)] for k in NULL_LAW_STATS},
                              {k: real_point[(k, size)] for k in NULL_LAW_STATS}, n_sim, n_real, sim.estimator))
             p, dof = null_p(z, stat, n_sim, n_real, sim.estimator), np.nan
         else:
+            dof = satterthwaite(variances, np.array([sim.dof.get(key, np.inf), real.dof.get(key, np.inf)]))
             p = float(2 * sps.t.sf(abs(z), dof))
         rows.append({
             "statistic": stat, "size_class": size, "sim": sim_point[key], "real": real_point[key],

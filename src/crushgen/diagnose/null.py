@@ -21,7 +21,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..analysis.weibull import bias_constants, pivot_draws
+from ..analysis.weibull import bias_constants, pivot_draws, unbiased_rows
 
 #: the statistics whose null law is drawn here
 NULL_LAW_STATS = ("ln_sigma0", "inv_m", "m")
@@ -50,12 +50,12 @@ def pivot_constants(n: int, estimator: str = "mle") -> PivotConstants:
 def cell_z(stat: str, sim: dict, real: dict, n_sim: int, n_real: int, estimator: str = "mle"):
     """z of one Weibull cell from each side's corrected ``ln_sigma0``, ``inv_m`` and ``m`` (floats, or
     arrays of draws alike), the side's sample size and the estimator."""
+    if stat not in NULL_LAW_STATS:
+        raise ValueError(f"no exact null law for {stat!r}; valid: {', '.join(NULL_LAW_STATS)}")
     a, b = pivot_constants(n_sim, estimator), pivot_constants(n_real, estimator)
     if stat == "ln_sigma0":
         se = np.sqrt(sim["inv_m"] ** 2 * a.k_ln_sigma0 + real["inv_m"] ** 2 * b.k_ln_sigma0)
         return (sim["ln_sigma0"] - real["ln_sigma0"]) / se
-    if stat not in ("m", "inv_m"):
-        raise ValueError(f"no exact null law for {stat!r}; valid: {', '.join(NULL_LAW_STATS)}")
 
     # ln m̂ − E[ln(m̂/m)] estimates ln m without bias; the corrected m is m̂ / E[m̂/m]
     def log_m(side: dict, c: PivotConstants):
@@ -66,18 +66,16 @@ def cell_z(stat: str, sim: dict, real: dict, n_sim: int, n_real: int, estimator:
 
 
 def _standard_side(n: int, estimator: str, shift: int = 0) -> dict[str, np.ndarray]:
-    """The corrected statistics of samples of the standard law (m = σ0 = 1), one per pivot draw."""
+    """The corrected statistics of samples of the standard law (m = σ0 = 1), one per pivot draw: there
+    m̂ = R and ln σ̂0 = W/R."""
     ratio, w = (np.roll(v, shift) for v in pivot_draws(n, estimator))
-    mean_r, mean_inv_r, mean_wr = bias_constants(n, estimator)
-    inv_m = (1.0 / ratio) / mean_inv_r
-    return {"inv_m": inv_m, "m": ratio / mean_r, "ln_sigma0": w / ratio - mean_wr * inv_m}
+    m, inv_m, ln_sigma0 = unbiased_rows(ratio, 1.0 / ratio, w / ratio, n, estimator)
+    return {"inv_m": inv_m, "m": m, "ln_sigma0": ln_sigma0}
 
 
 @functools.lru_cache(maxsize=64)
 def null_z(stat: str, n_sim: int, n_real: int, estimator: str = "mle") -> np.ndarray:
     """Sorted draws of the gap map's z for ``stat`` when both sides are samples of one Weibull law."""
-    if stat not in NULL_LAW_STATS:
-        raise ValueError(f"no exact null law for {stat!r}; valid: {', '.join(NULL_LAW_STATS)}")
     sim = _standard_side(n_sim, estimator)
     # equal sizes share one set of pivot draws (a fixed seed per n): pair each row with another
     real = _standard_side(n_real, estimator, shift=sim["m"].size // 2 if n_sim == n_real else 0)

@@ -115,7 +115,7 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     # the Weibull statistics' replicates come from their sampling law below: no fit of each resample
     reps = sample_moments(boot)
     n = data.n(size)
-    dof = dict.fromkeys(reps, n - 1.0)
+    grains = dict.fromkeys(reps, n)
     if data.grains is not None:
         point = {k: float(v[0]) for k, v in row_statistics(data.strengths(size)[None, :], estimator).items()}
         reps = {k: widen(v, n) for k, v in reps.items()}
@@ -128,7 +128,7 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
     estimate = {k: point[k] for k in WEIBULL_STATS}
     point.update({k: getattr(law, k) for k in WEIBULL_STATS})
     reps.update(law.replicate(n_boot, rng))
-    dof.update(law.dof)
+    grains.update(dict.fromkeys(WEIBULL_STATS, n))
     # a grain without a recorded value is NaN: left out, not imputed
     travel, drop = data.travel(size), data.post_peak_drop(size)
     for key, values in (("ln_travel", None if travel is None else np.log(travel)), ("post_peak_drop", drop)):
@@ -136,16 +136,17 @@ def class_statistics(data: StrengthData, size: str, n_boot: int, rng: np.random.
             recorded = int(np.isfinite(values).sum())
             point[key] = float(np.nanmean(values))
             reps[key] = widen(np.nanmean(values[idx], axis=1), recorded)
-            dof[key] = recorded - 1.0
+            grains[key] = recorded
     if modes and data.has_modes:
         labels = data.modes(size)
         for mode, key in zip(MODES, MODE_STATS):
             hit = (labels == mode).astype(float)
             point[key] = float(hit.mean())
             reps[key] = widen(hit[idx].mean(axis=1), n)
-            dof[key] = n - 1.0
-    # ln travel and the drop count the grains that record them
-    grains = {key: int(dof[key]) + 1 if key in ("ln_travel", "post_peak_drop") else n for key in point}
+            grains[key] = n
+    # a mean over grains has n − 1, ln σ0 and 1/m the pivots' (m is only ever read on its exact null law)
+    dof = {key: count - 1.0 for key, count in grains.items() if key not in WEIBULL_STATS}
+    dof.update(law.dof)
     return ClassStatistics(point, reps, estimate, dof, grains, estimator)
 
 
@@ -175,7 +176,6 @@ def statistics(data: StrengthData, sizes: list[str], n_boot: int = 1000, seed: i
         ld = np.log([midpoint(s) for s in sizes])
         share = (ld - ld.mean()) ** 2 * np.array([np.nanvar(ln_s0[s], ddof=1) for s in sizes])
         dof[("alpha", "all")] = satterthwaite(share, np.array([dof[("ln_sigma0", s)] for s in sizes]))
-        grains[("alpha", "all")] = sum(grains[("ln_sigma0", s)] for s in sizes)
     return ClassStatistics(point, reps, estimate, dof, grains, estimator)
 
 
