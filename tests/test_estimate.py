@@ -9,7 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from crushgen.cli import app
-from crushgen.runs.estimate import SPHERE_STEP_S, TRAVEL_TO_STOP, campaign_estimate, travel_at_loading_speed
+from crushgen.runs.estimate import (COST_GROWTH, PROBE_SPHERES, SPHERE_STEP_S, STORED_COST, TRAVEL_TO_STOP, CrushCost,
+                                    campaign_estimate, measure_cost, travel_at_loading_speed)
 from crushgen.runs.sweep import SweepSpec
 
 
@@ -22,7 +23,8 @@ def test_a_fixed_radius_campaign_grows_as_d_cubed_and_its_steps_as_d():
     # one sphere radius, one time step: the steps grow with the platen gap, about as d
     assert large["steps"] / small["steps"] == pytest.approx(large["d_over_R"] / small["d_over_R"], rel=0.3)
     for row in (small, large):
-        assert row["lammps_s"] == pytest.approx(SPHERE_STEP_S * row["spheres"] * row["steps"], rel=0.05)
+        cost = STORED_COST.sphere_step(row["spheres"])
+        assert row["lammps_s"] == pytest.approx(cost * row["spheres"] * row["steps"], rel=0.05)
         assert row["crush_s"] > row["lammps_s"]  # and the grain's building, rendering and summary
 
 
@@ -57,6 +59,8 @@ def test_sweep_estimate_prints_counts_and_runs_nothing(tmp_path):
     assert result.exit_code == 0, result.output
     assert "spheres" in result.output and "h in all" in result.output.replace("\n", " ")
     assert "steps" in result.output
+    # the cost of a sphere-step was measured here, by a probe that left nothing behind
+    assert "measured now" in result.output.replace("\n", " ")
     assert not out.exists()
 
 
@@ -80,3 +84,34 @@ def test_a_post_peak_speedup_costs_fewer_steps_and_never_none():
     assert steps[0] > steps[1] > steps[2] > 0
     assert steps[1] / steps[0] == pytest.approx(travel_at_loading_speed(2) / TRAVEL_TO_STOP, rel=0.02)
     assert 0.5 < travel_at_loading_speed(2) / TRAVEL_TO_STOP < 1.0
+
+
+def test_the_cost_of_a_sphere_step_grows_mildly_with_the_grain_and_scales_the_estimate():
+    """A grain ten times larger costs 10^COST_GROWTH more a sphere-step; a machine twice as slow doubles
+    the LAMMPS time of every class and the overhead as measured, not the steps."""
+    assert STORED_COST.sphere_step(10 * PROBE_SPHERES) / STORED_COST.sphere_step(PROBE_SPHERES) == pytest.approx(10 ** COST_GROWTH)
+    assert STORED_COST.sphere_step(PROBE_SPHERES) == SPHERE_STEP_S
+    slow = CrushCost(2 * SPHERE_STEP_S, PROBE_SPHERES, 3.0, "a slower machine")
+    spec = SweepSpec(sizes=["6-9", "18-21"], grains=3, seed=1)
+    here, there = campaign_estimate(spec), campaign_estimate(spec, cost=slow)
+    assert (there["steps"] == here["steps"]).all()
+    assert (there["lammps_s"] / here["lammps_s"]).to_numpy() == pytest.approx(2.0, rel=0.01)
+    overhead_here, overhead_there = here["crush_s"] - here["lammps_s"], there["crush_s"] - there["lammps_s"]
+    assert (overhead_there / overhead_here).to_numpy() == pytest.approx(3.0, rel=0.05)
+
+
+@pytest.mark.lammps
+def test_the_probe_measures_this_machine_on_a_short_crush_and_keeps_nothing(tmp_path, monkeypatch):
+    """The probe runs about a thousand steps of the campaign's first grain at PROBE_SPHERES spheres in a
+    temporary directory; its cost of a sphere-step is LAMMPS's loop time per sphere and step, which on
+    any machine lies between 0.05 and 50 µs, and the probe's directory is gone afterwards."""
+    import tempfile
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    spec = SweepSpec(sizes=["9-12"], grains=2, seed=3, overrides=["bonds.strength_scale=20"])
+    cost = measure_cost(spec)
+    assert abs(cost.spheres - PROBE_SPHERES) <= 2  # the packing's count, off by a rattler at most
+    assert cost.steps >= 500 and "measured now" in cost.source
+    assert 5e-8 < cost.sphere_step_s < 5e-5
+    assert cost.overhead_scale > 0
+    assert list(tmp_path.iterdir()) == []

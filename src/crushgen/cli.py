@@ -11,6 +11,7 @@ import typer
 from rich.table import Table
 
 from .cli_common import Typer, console, echo_table, err, fail
+from .errors import EngineError
 from .config import (DEFAULT_PROFILE, SIZE_CLASSES, CrushConfig, command_profile, load_config,
                      profile_resolution_warning, shipped_profiles)
 from .store import MANIFEST_KEYS, RESULTS, RunDir, write_text
@@ -225,8 +226,9 @@ def sweep(
     cores: int = CORES_OPTION,
     memory: str = MEMORY_OPTION,
     packer: Optional[str] = typer.Option(None, help=PACKER_HELP),
-    estimate: bool = typer.Option(False, help="print the sphere count per class and the estimated LAMMPS time, "
-                                  "and run nothing"),
+    estimate: bool = typer.Option(False, help="print the sphere count per class and the estimated time, and run no "
+                                  "campaign (a probe crush of a few seconds, kept nowhere, measures this machine's "
+                                  "speed; the stored medians without LAMMPS or with a cluster)"),
 ) -> None:
     """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
@@ -250,16 +252,23 @@ def sweep(
     )
     spec.validate()
     _warn_resolution(spec.base_config(), profile)
-    if estimate:
-        from .runs.estimate import campaign_estimate
+    from .runs.estimate import CLUSTER_START_S, campaign_estimate
 
-        table = campaign_estimate(spec, workers=workers)
+    if estimate:
+        try:
+            engine = None if (scheduler or slurm) else _engine(None)
+        except EngineError:
+            engine = None  # without LAMMPS here, the stored cost
+        cost = _crush_cost(spec, engine)
+        table = campaign_estimate(spec, workers=workers, cost=cost)
         console.print(table.rename(columns={"crush_s": "s per crush", "class_h": f"h per class ({workers} workers)"})
                       .to_string(index=False))
-        console.print(f"about {table['class_h'].sum():.2f} h in all (spheres x steps to the stop rule x the measured "
-                      "cost of a sphere-step; a guide, not a promise)")
+        console.print(f"about {table['class_h'].sum():.2f} h in all (spheres x steps to the stop rule x the cost of a "
+                      f"sphere-step, {cost.sphere_step_s * 1e6:.2f} µs at {cost.spheres} spheres, {cost.source}; "
+                      "a guide, not a promise)")
         return
-    _engine(None)  # a missing engine is reported before any cluster starts
+    engine = _engine(None)  # a missing engine is reported before any cluster starts
+    cost = _crush_cost(spec, None if (scheduler or slurm) else engine)
     slurm_opts = _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)
     bar = Progress(
         TextColumn("[bold]crushes"), BarColumn(), MofNCompleteColumn(),
@@ -267,9 +276,7 @@ def sweep(
         TimeElapsedColumn(), TimeRemainingColumn(), console=console,
     )
     task = bar.add_task("sweep", total=None, failed=0, running=0)
-    from .runs.estimate import CLUSTER_START_S, campaign_estimate
-
-    expected = campaign_estimate(spec, workers=workers)["class_h"].sum()  # the whole campaign, on these workers
+    expected = campaign_estimate(spec, workers=workers, cost=cost)["class_h"].sum()  # the whole campaign, on these workers
     started = {}
 
     def show(p) -> None:
@@ -278,7 +285,8 @@ def sweep(
                            hours=expected * (p.total - p.skipped) / p.total + CLUSTER_START_S / 3600)
             if started["todo"]:
                 console.print(f"expected: about {_duration(started['hours'])} for {started['todo']} crushes on "
-                              f"{workers} worker(s) (crushgen.runs.estimate)")
+                              f"{workers} worker(s) at {cost.sphere_step_s * 1e6:.2f} µs a sphere-step "
+                              f"({cost.source}; crushgen.runs.estimate)", highlight=False)
         bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running)
 
     with bar:
@@ -291,6 +299,18 @@ def sweep(
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
         console.print(summary.rename(columns={"mean": "mean σ (MPa)", "std": "sd σ (MPa)"}).to_string())
+
+
+def _crush_cost(spec, engine):
+    """The cost of a crush for the campaign's estimate: measured by a short probe crush on ``engine``
+    (the workers are this machine's), else (None: a cluster's machines, or no LAMMPS here) the stored
+    medians."""
+    from .runs.estimate import STORED_COST, measure_cost
+
+    if engine is None:
+        return STORED_COST
+    with console.status("measuring this machine's cost of a crush (a few seconds)"):
+        return measure_cost(spec, engine)
 
 
 def _duration(hours: float) -> str:

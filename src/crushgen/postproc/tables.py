@@ -7,6 +7,7 @@ they find and warn about what they dropped, never a silently wrong number.
 from __future__ import annotations
 
 import io
+import re
 import warnings
 from pathlib import Path
 
@@ -122,3 +123,10 @@ def log_value(text: str, prefix: str) -> str | None:
         if line.startswith(prefix):
             found = line[len(prefix) :].strip()
     return found
+
+
+def loop_time(text: str) -> tuple[float, int]:
+    """(seconds, steps) of all of a log's time-step loops: the sums over its "Loop time" lines, which
+    leave out reading the data, setting up and writing the final output."""
+    loops = re.findall(r"^Loop time of (\S+) on \d+ procs for (\d+) steps", text, flags=re.MULTILINE)
+    return sum(float(t) for t, _ in loops), sum(int(n) for _, n in loops)

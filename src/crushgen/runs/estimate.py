@@ -10,11 +10,21 @@ The time of a crush is the work of its time steps, spheres × steps × the cost 
 * with ``loading.post_peak_speedup`` = k the platen speeds up at ``SPEEDUP_AT`` of that travel and stops
   at ``STOP_AFTER_SPEEDUP`` of it (its rules then watch the support), the part after the speed-up
   costing 1/k of its steps;
-* the cost of a sphere-step, ``SPHERE_STEP_S``, and the travel shares are medians measured on this
-  kind of machine (one serial LAMMPS per core), so the estimate is a guide, not a promise.
+* the cost of a sphere-step is measured on the machine at hand when asked (:func:`measure_cost`:
+  a short crush of a small grain, whose LAMMPS loop time is read from its log), else the median
+  ``SPHERE_STEP_S`` of stored campaigns; it grows mildly with the sphere count (``COST_GROWTH``).
+  The same machine has run the same deck at 0.7 and at 1.7 µs a sphere-step on different days
+  (a shared host), so a cost stored once mispredicts by that factor: measure it where the
+  campaign runs, just before it starts.
+
+The travel shares are medians of stored campaigns, so the estimate is a guide, not a promise.
 """
 
 from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -23,11 +33,21 @@ from ..config import load_config
 from ..generator.geometry import make_polyhedron
 from ..generator.grain import streams
 from ..generator.micro import critical_timestep
+from ..generator.deck import render
 from ..generator.packing import sphere_count_and_radius
+from ..postproc.tables import loop_time
+from ..store import RunDir
+from .launch import run_lammps
 
 #: LAMMPS seconds per sphere per step of one serial crush, the median of 183 crushes of 134-2,500
-#: spheres (1.17-1.58 µs by campaign, one crush per core; a busier machine is slower)
+#: spheres, most of 400 (1.17-1.58 µs by campaign, one crush per core; a busier machine is slower)
 SPHERE_STEP_S = 1.25e-6
+#: the cost of a sphere-step grows as (spheres)^COST_GROWTH (memory traffic of larger grains: 0.67 µs
+#: at 500 spheres and 0.85 µs at 5,000 in one run of benchmarks/performance.py)
+COST_GROWTH = 0.1
+#: the probe: a grain of PROBE_SPHERES spheres crushed over PROBE_TRAVEL of its gap (about 1,500
+#: steps of the elastic loading), long enough that LAMMPS's start-up is not in its loop time
+PROBE_SPHERES, PROBE_TRAVEL = 400, 0.005
 #: platen travel to the default stop rule, as a share of the platen gap: the median of the same
 #: crushes (0.14-0.22 by class and resolution)
 TRAVEL_TO_STOP = 0.17
@@ -44,15 +64,80 @@ OVERHEAD_S, OVERHEAD_PER_SPHERE_S = 4.0, 2.0e-3
 CLUSTER_START_S = 10.0
 
 
-def crush_seconds(cfg, spheres: float, radius: float, height: float) -> tuple[float, float]:
+@dataclass(frozen=True)
+class CrushCost:
+    """What one crush costs on a machine: LAMMPS seconds per sphere per time step, measured on a grain
+    of ``spheres`` spheres, and the factor on the stored overhead of building, rendering, starting
+    LAMMPS and summarising (1 on the machine that overhead was measured on).
+
+    ``source`` says where the figures come from (a probe on this machine, or stored medians), and
+    ``steps`` how many time steps the probe ran (0: no probe).
+    """
+
+    sphere_step_s: float
+    spheres: int
+    overhead_scale: float
+    source: str
+    steps: int = 0
+
+    def sphere_step(self, spheres: float) -> float:
+        """The cost of a sphere-step in a grain of ``spheres`` spheres."""
+        return self.sphere_step_s * (spheres / self.spheres) ** COST_GROWTH
+
+    def overhead(self, spheres: float) -> float:
+        """Seconds a crush of ``spheres`` spheres costs besides LAMMPS's time steps."""
+        return self.overhead_scale * (OVERHEAD_S + OVERHEAD_PER_SPHERE_S * spheres)
+
+
+#: the medians of stored campaigns, for estimates made without a probe
+STORED_COST = CrushCost(SPHERE_STEP_S, PROBE_SPHERES, 1.0, "medians of stored campaigns")
+
+
+def measure_cost(spec, engine=None) -> CrushCost:
+    """This machine's cost of a crush now, from a short crush of one of the campaign's grains.
+
+    The grain is the first of ``spec``'s first class, with the campaign's configuration but
+    ``PROBE_SPHERES`` spheres and a travel of ``PROBE_TRAVEL`` of the gap; it is rendered and run
+    in a temporary directory (nothing is kept) by the same supervised LAMMPS as a crush.  Its loop
+    time gives the cost of a sphere-step; the rest of its wall time (building the grain, rendering,
+    starting LAMMPS, summarising) the factor on the stored overhead.  It takes a few seconds.
+
+    Raises
+    ------
+    EngineError
+        When LAMMPS is missing or fails (with the log's last lines).
+    """
+    size = spec.sizes[0]
+    cfg = load_config(None, [f'grain.size_class="{size}"', f"seed={spec.grain_seed(size, 0)}", *spec.overrides,
+                             'packing.resolution="count"', f"packing.spheres={PROBE_SPHERES}",
+                             f"loading.max_travel={PROBE_TRAVEL}", "run.mpi_ranks=1"], base=spec.base_tree())
+    start = time.monotonic()
+    with tempfile.TemporaryDirectory(prefix="crushgen-probe-") as tmp:
+        run_dir = render(cfg, tmp)
+        result = run_lammps(run_dir, engine)
+        seconds, steps = loop_time(RunDir(run_dir).log_text())
+    wall = time.monotonic() - start
+    spheres = int(result["spheres"])
+    return CrushCost(
+        sphere_step_s=seconds / (steps * spheres),
+        spheres=spheres,
+        overhead_scale=(wall - seconds) / (OVERHEAD_S + OVERHEAD_PER_SPHERE_S * spheres),
+        source=f"measured now: {steps} steps of a {spheres}-sphere grain in {seconds:.2f} s, {wall:.1f} s in all",
+        steps=steps,
+    )
+
+
+def crush_seconds(cfg, spheres: float, radius: float, height: float,
+                  cost: CrushCost = STORED_COST) -> tuple[float, float]:
     """(steps, LAMMPS seconds) of one crush of ``spheres`` spheres of mean radius ``radius`` in a grain
-    ``height`` high (the platen gap), at the configuration's speed and time step."""
+    ``height`` high (the platen gap), at the configuration's speed and time step and ``cost`` of a
+    sphere-step."""
     ld = cfg.loading
     rho = cfg.material.density * ld.density_scale
     r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
     dt = ld.timestep_factor * critical_timestep(cfg.material, r_min, rho)
     steps = travel_at_loading_speed(ld.post_peak_speedup) * height / (cfg.platen_speed() * dt)
-    return steps, SPHERE_STEP_S * spheres * steps
+    return steps, cost.sphere_step(spheres) * spheres * steps
 
 
 def travel_at_loading_speed(speedup: float) -> float:
@@ -63,10 +148,10 @@ def travel_at_loading_speed(speedup: float) -> float:
     return TRAVEL_TO_STOP * (SPEEDUP_AT + (STOP_AFTER_SPEEDUP - SPEEDUP_AT) / speedup)
 
 
-def campaign_estimate(spec, sample: int = 6, workers: int = 2) -> pd.DataFrame:
+def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost = STORED_COST) -> pd.DataFrame:
     """Per class of ``spec`` (a :class:`~crushgen.runs.sweep.SweepSpec`): mean sphere count, d/R, the
     estimated steps, LAMMPS seconds and whole seconds (with the overhead) per crush, and hours for the
-    class on ``workers`` workers."""
+    class on ``workers`` workers, at ``cost`` of a sphere-step (see :func:`measure_cost`)."""
     base = spec.base_tree()
     rows = []
     for size in spec.sizes:
@@ -78,13 +163,13 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2) -> pd.DataFrame:
             n, r = sphere_count_and_radius(cfg.packing, poly.volume)
             # the grain rests on a face: its height is about the smallest extent of the polyhedron
             height = float(np.ptp(poly.vertices, axis=0).min())
-            k, s = crush_seconds(cfg, n, r, height)
+            k, s = crush_seconds(cfg, n, r, height, cost)
             counts.append(n)
             d_over_r.append(poly.sieve_size / r)
             steps.append(k)
             seconds.append(s)
         lammps = float(np.mean(seconds))
-        per_crush = lammps + OVERHEAD_S + OVERHEAD_PER_SPHERE_S * float(np.mean(counts))
+        per_crush = lammps + cost.overhead(float(np.mean(counts)))
         rows.append({"size_class": size, "spheres": round(float(np.mean(counts))),
                      "d_over_R": round(float(np.mean(d_over_r)), 1), "steps": round(float(np.mean(steps)), -2),
                      "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
