@@ -8,7 +8,7 @@ import pytest
 
 from crushgen.calibrate import Calibration, load_target
 from crushgen.calibrate.targets import ClassStats, from_results
-from crushgen.config import ConfigError, load_config
+from crushgen.config import ConfigError, CrushConfig, load_config
 from crushgen.runs.sweep import SweepSpec, run_sweep
 
 pytestmark = pytest.mark.lammps
@@ -77,6 +77,33 @@ def test_profile_round_trip(tmp_path):
     assert cfg.bonds.strength_scale == 23.5 and cfg.packing.spheres == 400 and cfg.seed == 3
     with pytest.raises(ConfigError, match="no such profile"):
         load_config(profile="nonexistent")
+
+
+def test_strength_and_stiffness_scaled_together_keep_table_2s_failure_strain(tmp_path):
+    """strength_stiffness_scale sets both scales to its value in every candidate and in the written
+    profile, so the bonds' failure strain strength_scale × Φ / (stiffness_scale × E*) stays Table 2's
+    Φ/E*; fitting it beside a parameter that sets one of the same keys is refused, naming both."""
+    from crushgen.calibrate.fit import CalibrationResult
+    from crushgen.calibrate.profile import write_profile
+
+    target = load_target("qiu2023").restrict(["9-12"])
+    cal = Calibration(target, tmp_path / "cal", ["strength_stiffness_scale"], base_overrides=["packing.spheres=400"])
+    cfg = load_config(None, cal._overrides({"strength_stiffness_scale": 16.1}))
+    assert cfg.bonds.strength_scale == cfg.material.stiffness_scale == 16.1
+    strain = cfg.bonds.weibull_scale * cfg.bonds.strength_scale / (cfg.material.effective_modulus * cfg.material.stiffness_scale)
+    table2 = CrushConfig()
+    assert strain == pytest.approx(table2.bonds.weibull_scale / table2.material.effective_modulus)
+    for clash in (["strength_stiffness_scale", "strength_scale"], ["stiffness_scale", "strength_stiffness_scale"]):
+        with pytest.raises(ConfigError, match="strength_stiffness_scale.*(bonds.strength_scale|material.stiffness_scale)"):
+            Calibration(target, tmp_path / "x", clash)
+    result = CalibrationResult(
+        target="qiu2023", fit_classes=["9-12"], chi2=0.0, dof=0, grains=20, seed=1,
+        params={"strength_stiffness_scale": {"value": 16.1, "sd_log": 0.05, "ci95": [14.0, 18.0],
+                                             "key": "bonds.strength_scale", "tied_keys": ["material.stiffness_scale"]}},
+        base_overrides=["packing.spheres=400"],
+    )
+    written = load_config(profile=write_profile(result, {"version": "test"}, tmp_path / "p.toml", "p"))
+    assert written.bonds.strength_scale == written.material.stiffness_scale == 16.1
 
 
 def _strings(tree):

@@ -413,7 +413,8 @@ def calibrate(
     target: str = typer.Option("qiu2023", help="qiu2023 (experiment), qiu2023:simulation, or a per-grain CSV (size_class, sigma_mpa)"),
     classes: str = typer.Option("9-12", help="comma-separated classes to fit; the target's other classes are predicted"),
     params: str = typer.Option("strength_scale", help="comma-separated parameters: strength_scale, stiffness_scale, "
-                               "cohesion_ratio, radius_multiplier, weibull_shape"),
+                               "cohesion_ratio, radius_multiplier, weibull_shape, strength_stiffness_scale (strength "
+                               "and stiffness × one value: the bonds fail at Table 2's strain Φ/E*)"),
     grains: int = typer.Option(8, min=3, help="grains per class in every candidate's campaign (the same grains each time)"),
     seed: int = typer.Option(1, help="campaign seed (common random numbers)"),
     out: Path = typer.Option(Path("calibration"), help="work folder: one cached campaign per candidate (resumes)"),

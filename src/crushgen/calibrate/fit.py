@@ -51,7 +51,17 @@ PARAMETERS: dict[str, tuple[str, float, float]] = {
     "cohesion_ratio": ("bonds.cohesion_ratio", 0.05, 10.0),
     "radius_multiplier": ("bonds.radius_multiplier", 0.05, 1.0),
     "weibull_shape": ("bonds.weibull_shape", 0.3, 50.0),
+    # strength and stiffness scaled together, so the bonds fail at Table 2's strain Φ/E* whatever the
+    # strength (the strength alone, at Table 2's E*, makes them fail at strength_scale × that strain)
+    "strength_stiffness_scale": ("bonds.strength_scale", 1e-3, 1e4),
 }
+#: further configuration keys a parameter sets to its value
+TIED: dict[str, tuple[str, ...]] = {"strength_stiffness_scale": ("material.stiffness_scale",)}
+
+
+def parameter_keys(name: str) -> tuple[str, ...]:
+    """Every configuration key the calibrated parameter ``name`` sets."""
+    return (PARAMETERS[name][0], *TIED.get(name, ()))
 
 
 def check_parameters(names: list[str]) -> None:
@@ -60,6 +70,11 @@ def check_parameters(names: list[str]) -> None:
         raise ConfigError(
             f"--params: unknown parameter(s) {', '.join(bad) or '(none given)'}; valid: {', '.join(PARAMETERS)}"
         )
+    keys = [k for n in names for k in parameter_keys(n)]
+    twice = sorted({k for k in keys if keys.count(k) > 1})
+    if twice:
+        users = [n for n in names if set(parameter_keys(n)) & set(twice)]
+        raise ConfigError(f"--params: {', '.join(users)} all set {', '.join(twice)}; fit one of them")
 
 
 def start_values(items: list[str], params: list[str]) -> dict[str, float]:
@@ -173,7 +188,7 @@ class Calibration:
 
     # -- one candidate = one cached campaign ----------------------------------------
     def _overrides(self, values: dict[str, float]) -> list[str]:
-        return [*self.base, *(f"{PARAMETERS[p][0]}={values[p]:.5g}" for p in self.params)]
+        return [*self.base, *(f"{key}={values[p]:.5g}" for p in self.params for key in parameter_keys(p))]
 
     def campaign(self, sizes: list[str], values: dict[str, float]) -> pd.DataFrame:
         overrides = self._overrides(values)
@@ -304,6 +319,7 @@ class Calibration:
                 "sd_log": float(sd[j]),
                 "ci95": [float(math.exp(x[j] - 1.96 * sd[j])), float(math.exp(x[j] + 1.96 * sd[j]))],
                 "key": PARAMETERS[p][0],
+                "tied_keys": list(TIED.get(p, ())),
             }
             for j, p in enumerate(self.params)
         }

@@ -21,7 +21,8 @@ from .fit import CalibrationResult
 
 
 def profile_document(result: CalibrationResult, engine: dict[str, str], name: str) -> dict[str, Any]:
-    tree = overrides_tree([*result.base_overrides, *(f"{p['key']}={p['value']!r}" for p in result.params.values())])
+    tree = overrides_tree([*result.base_overrides, *(f"{key}={p['value']!r}" for p in result.params.values()
+                                                     for key in (p["key"], *p.get("tied_keys", ())))])
     provenance: dict[str, Any] = {
         "name": name,
         "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
