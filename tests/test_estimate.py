@@ -9,7 +9,8 @@ import pytest
 from typer.testing import CliRunner
 
 from crushgen.cli import app
-from crushgen.runs.estimate import (COST_GROWTH, PROBE_SPHERES, SPHERE_STEP_S, STORED_COST, TRAVEL_TO_STOP, CrushCost,
+from crushgen.runs.estimate import (COST_GROWTH, PROBE_SPHERES, SPHERE_STEP_S, STORED_COST, TRAVEL_STRAIN_EXPONENT,
+                                    TRAVEL_TO_STOP, CrushCost,
                                     campaign_estimate, measure_cost, travel_at_loading_speed)
 from crushgen.runs.sweep import SweepSpec
 
@@ -28,12 +29,18 @@ def test_a_fixed_radius_campaign_grows_as_d_cubed_and_its_steps_as_d():
         assert row["crush_s"] > row["lammps_s"]  # and the grain's building, rendering and summary
 
 
-def test_weaker_bonds_mean_a_slower_platen_and_proportionally_more_steps():
-    """The quasi-static platen speed follows the bond strength: Table 2 as published needs about
-    19.6× the steps of the calibrated default profile, which a count-based estimate cannot see."""
+def test_weaker_bonds_mean_a_slower_platen_and_more_steps_but_a_shorter_travel():
+    """The quasi-static platen speed follows the bonds' failure strain, the travel to the stop only
+    its 0.22th power: Table 2 as published (failure strain 19.63× smaller than the default profile's)
+    needs 19.63^0.78 ≈ 10.2× the steps, which a count-based estimate cannot see (one 400-sphere grain
+    measured 8.7× at a strain ratio of 16.1, where this rule gives 8.7×)."""
     calibrated = campaign_estimate(SweepSpec.with_profile("qiu2023-basalt", sizes=["9-12"], grains=4, seed=1))
     bare = campaign_estimate(SweepSpec(sizes=["9-12"], grains=4, seed=1))
-    assert bare["steps"].iloc[0] / calibrated["steps"].iloc[0] == pytest.approx(19.63, rel=0.02)
+    assert bare["steps"].iloc[0] / calibrated["steps"].iloc[0] == pytest.approx(19.63 ** (1 - TRAVEL_STRAIN_EXPONENT), rel=0.02)
+    # strength and stiffness scaled together keep the failure strain, the platen's speed × time step and the steps
+    pinned = campaign_estimate(SweepSpec(sizes=["9-12"], grains=4, seed=1,
+                                         overrides=["bonds.strength_scale=16", "material.stiffness_scale=16"]))
+    assert pinned["steps"].iloc[0] == pytest.approx(bare["steps"].iloc[0], rel=0.01)
 
 
 @pytest.mark.lammps

@@ -6,7 +6,9 @@ The time of a crush is the work of its time steps, spheres × steps × the cost 
 
 * steps = the platen travel to the stop rule / (platen speed × time step), with the speed and the
   time step the deck would use (``CrushConfig.platen_speed``, ``timestep_factor`` × the critical
-  step of the smallest sphere) and the travel ``TRAVEL_TO_STOP`` of the platen gap;
+  step of the smallest sphere) and the travel ``TRAVEL_TO_STOP`` of the platen gap, which grows
+  slowly with the bonds' failure strain (``TRAVEL_STRAIN_EXPONENT``) while the platen speed is
+  proportional to it;
 * with ``loading.post_peak_speedup`` = k the platen speeds up at ``SPEEDUP_AT`` of that travel and stops
   at ``STOP_AFTER_SPEEDUP`` of it (its rules then watch the support), the part after the speed-up
   costing 1/k of its steps;
@@ -49,8 +51,14 @@ COST_GROWTH = 0.1
 #: steps of the elastic loading), long enough that LAMMPS's start-up is not in its loop time
 PROBE_SPHERES, PROBE_TRAVEL = 400, 0.005
 #: platen travel to the default stop rule, as a share of the platen gap: the median of the same
-#: crushes (0.14-0.22 by class and resolution)
-TRAVEL_TO_STOP = 0.17
+#: crushes (0.14-0.22 by class and resolution), whose bonds failed at a strain of about REFERENCE_STRAIN
+TRAVEL_TO_STOP, REFERENCE_STRAIN = 0.17, 0.034
+#: the travel grows as (bond failure strain)^TRAVEL_STRAIN_EXPONENT, far more slowly than the strain
+#: (the seating of the platens on a few spheres takes a travel the strain does not set): the same
+#: 400-sphere 9-12 mm grain travelled 0.077 of the gap to its stop at a failure strain of 0.21 %
+#: (Table 2 as published) and 0.142 at 3.4 % (strength × 16.1), 0.22 on the log scale; 8 grains peaked
+#: at 0.054 and 0.094 of the gap at 0.21 % and 3.1 % (0.21)
+TRAVEL_STRAIN_EXPONENT = 0.22
 #: with the post-peak speed-up: the travel at which the platen speeds up and the travel to its stop, as
 #: shares of the travel to the stop at constant speed (medians 0.101 and 0.143 of the gap against 0.157,
 #: 400-sphere crushes of the same grains at speed-up 2 and at constant speed)
@@ -136,8 +144,16 @@ def crush_seconds(cfg, spheres: float, radius: float, height: float,
     rho = cfg.material.density * ld.density_scale
     r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
     dt = ld.timestep_factor * critical_timestep(cfg.material, r_min, rho)
-    steps = travel_at_loading_speed(ld.post_peak_speedup) * height / (cfg.platen_speed() * dt)
+    share = travel_at_loading_speed(ld.post_peak_speedup) * (failure_strain(cfg) / REFERENCE_STRAIN) ** TRAVEL_STRAIN_EXPONENT
+    steps = min(share, ld.max_travel) * height / (cfg.platen_speed() * dt)
     return steps, cost.sphere_step(spheres) * spheres * steps
+
+
+def failure_strain(cfg) -> float:
+    """The strain at which a bond of the reference strength fails: strength_scale × Φ over the
+    stiffened modulus stiffness_scale × E* (the quasi-static platen speed follows the same ratio)."""
+    return (cfg.bonds.weibull_scale * cfg.bonds.strength_scale
+            / (cfg.material.effective_modulus * cfg.material.stiffness_scale))
 
 
 def travel_at_loading_speed(speedup: float) -> float:
