@@ -122,3 +122,19 @@ def test_the_probe_measures_this_machine_on_a_short_crush_and_keeps_nothing(tmp_
     assert 5e-8 < cost.sphere_step_s < 5e-5
     assert cost.overhead_scale > 0
     assert list(tmp_path.iterdir()) == []
+
+
+def test_time_left_weighs_each_class_by_its_cost():
+    """A campaign of one 18-21 class costing 10× a 6-9 one: with the big grains done first and on time,
+    the time left is the small class's work, not half the campaign as a count would say; a machine
+    running at half the estimated speed doubles it; before the workers' first crushes are in, it is
+    the estimate less the time elapsed."""
+    from crushgen.runs.estimate import remaining_seconds
+
+    crush_s = {"18-21": 100.0, "6-9": 10.0}
+    queued = {"18-21": 4, "6-9": 4}
+    on_time = remaining_seconds(crush_s, queued, {"18-21": 4}, elapsed=200.0, workers=2)
+    assert on_time == pytest.approx(20.0)
+    assert remaining_seconds(crush_s, queued, {"18-21": 4}, elapsed=400.0, workers=2) == pytest.approx(40.0)
+    assert remaining_seconds(crush_s, queued, {"18-21": 1}, elapsed=30.0, workers=2) == pytest.approx(220.0 - 30.0)
+    assert remaining_seconds(crush_s, queued, {"18-21": 4, "6-9": 4}, elapsed=300.0, workers=2) == 0.0

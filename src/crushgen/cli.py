@@ -231,7 +231,7 @@ def sweep(
                                   "speed; the stored medians without LAMMPS or with a cluster)"),
 ) -> None:
     """Crush every grain of every class (default 5 classes × 35 grains); interrupted sweeps resume."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
     from .runs.sweep import QUICK, SweepSpec, run_sweep
 
@@ -252,7 +252,7 @@ def sweep(
     )
     spec.validate()
     _warn_resolution(spec.base_config(), profile)
-    from .runs.estimate import CLUSTER_START_S, campaign_estimate
+    from .runs.estimate import CLUSTER_START_S, campaign_estimate, remaining_seconds
 
     if estimate:
         try:
@@ -268,26 +268,32 @@ def sweep(
                       "a guide, not a promise)")
         return
     engine = _engine(None)  # a missing engine is reported before any cluster starts
-    cost = _crush_cost(spec, None if (scheduler or slurm) else engine)
     slurm_opts = _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)
     bar = Progress(
         TextColumn("[bold]crushes"), BarColumn(), MofNCompleteColumn(),
         TextColumn("failed {task.fields[failed]} · in progress or queued {task.fields[running]}"),
-        TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+        TimeElapsedColumn(), TextColumn("left ≈ {task.fields[left]}"), console=console,
     )
-    task = bar.add_task("sweep", total=None, failed=0, running=0)
-    expected = campaign_estimate(spec, workers=workers, cost=cost)["class_h"].sum()  # the whole campaign, on these workers
+    task = bar.add_task("sweep", total=None, failed=0, running=0, left="?")
     started = {}
 
     def show(p) -> None:
+        # the first call comes once the sweep has read and checked its tables, before any cluster
+        # starts: the probe crush runs only for a campaign that will run
         if not started and p.total:
-            started.update(t=time.monotonic(), todo=p.total - p.skipped,
-                           hours=expected * (p.total - p.skipped) / p.total + CLUSTER_START_S / 3600)
-            if started["todo"]:
-                console.print(f"expected: about {_duration(started['hours'])} for {started['todo']} crushes on "
+            todo = sum(p.queued.values())
+            cost = _crush_cost(spec, None if (scheduler or slurm) else engine) if todo else None
+            crush_s = campaign_estimate(spec, workers=workers, cost=cost).set_index("size_class")["crush_s"] if todo else {}
+            hours = (sum(crush_s[c] * n for c, n in p.queued.items()) / workers + CLUSTER_START_S) / 3600
+            started.update(t=time.monotonic(), todo=todo, hours=hours, crush_s=dict(crush_s))
+            if todo:
+                console.print(f"expected: about {_duration(hours)} for {todo} crushes on "
                               f"{workers} worker(s) at {cost.sphere_step_s * 1e6:.2f} µs a sphere-step "
                               f"({cost.source}; crushgen.runs.estimate)", highlight=False)
-        bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running)
+        left = (remaining_seconds(started["crush_s"], p.queued, p.finished, time.monotonic() - started["t"], workers)
+                if started else None)
+        bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running,
+                   left="?" if left is None else _duration(left / 3600))
 
     with bar:
         table = run_sweep(out, spec, workers=workers, scheduler=scheduler, slurm=slurm_opts, on_progress=show)
@@ -309,8 +315,9 @@ def _crush_cost(spec, engine):
 
     if engine is None:
         return STORED_COST
-    with console.status("measuring this machine's cost of a crush (a few seconds)"):
-        return measure_cost(spec, engine)
+    # a plain line, not a status spinner: a sweep's progress bar may be live already
+    console.print("measuring this machine's cost of a crush (a probe crush of a few seconds)", highlight=False)
+    return measure_cost(spec, engine)
 
 
 def _duration(hours: float) -> str:

@@ -191,3 +191,21 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
                      "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
                      "class_h": round(per_crush * spec.grains / workers / 3600.0, 3)})
     return pd.DataFrame(rows)
+
+
+def remaining_seconds(crush_s: dict[str, float], queued: dict[str, int], finished: dict[str, int],
+                      elapsed: float, workers: int) -> float:
+    """Wall seconds a running sweep still needs, from the estimated seconds of one crush per class
+    (``crush_s``), the crushes queued and finished per class, the seconds elapsed and the workers.
+
+    Before ``workers`` crushes have finished it is the estimate less the time elapsed; after, the
+    estimated work left is scaled by how the work done so far compares with its estimate, so a class
+    of large grains counts for what it costs, not as one crush among others (a count-based ETA is
+    wrong by the classes' cost ratio, 17× in the spheres of a fixed-radius campaign).
+    """
+    planned = sum(crush_s[c] * n for c, n in queued.items()) / workers
+    done = sum(crush_s[c] * n for c, n in finished.items()) / workers
+    left = max(planned - done, 0.0)
+    if sum(finished.values()) < workers or done <= 0:
+        return max(planned - elapsed, 0.0)
+    return left * elapsed / done

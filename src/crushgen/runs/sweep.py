@@ -238,11 +238,17 @@ def make_client(workers: int, scheduler: str | None = None, slurm: dict | None =
 
 @dataclass
 class Progress:
+    """A sweep's progress: counts over all its crushes, and by size class the crushes this run has to
+    do (``queued``) and has finished, done or failed (``finished``), for an estimate of the time left
+    that weighs each class by its cost (:func:`~crushgen.runs.estimate.remaining_seconds`)."""
+
     total: int
     done: int = 0
     failed: int = 0
     skipped: int = 0
     running: int = 0
+    queued: Counter = field(default_factory=Counter)
+    finished: Counter = field(default_factory=Counter)
 
 
 def _check_same_definition(sweep: Sweep, old: SweepSpec, new: SweepSpec) -> None:
@@ -310,6 +316,7 @@ def run_sweep(
         if (progress.skipped or resummarised) and rows:
             sweep.write_results(rows)
         progress.done = progress.skipped
+        progress.queued.update(size for size, _, _ in todo)
         if on_progress:
             on_progress(progress)
         if todo:
@@ -343,6 +350,7 @@ def run_sweep(
                         )
                         sweep.write_failures(failures)
                         progress.failed += 1
+                        progress.finished[size] += 1
                     else:
                         rows.append({**row, "grain_index": index})
                         sweep.write_results(rows)
@@ -350,6 +358,7 @@ def run_sweep(
                             failures = [f for f in failures if f["digest"] != row["digest"]]
                             sweep.write_failures(failures)
                         progress.done += 1
+                        progress.finished[size] += 1
                     progress.running = len(futures)
                     if on_progress:
                         on_progress(progress)
