@@ -102,7 +102,8 @@ def paired_flaws(plain: Path, flawed: Path) -> dict:
     a, b = load_sweep(plain).results, load_sweep(flawed).results
     both = a.merge(b, on=["size_class", "grain_index"], suffixes=("_plain", "_flawed"))
     classes, ld, mean, se = {}, [], [], []
-    for size, grp in both.groupby("size_class"):
+    for size in [c for c in SIZE_CLASSES if c in set(both["size_class"])]:  # in size order
+        grp = both[both["size_class"] == size]
         lr = np.log(grp["sigma_flawed"].to_numpy(float) / grp["sigma_plain"].to_numpy(float))
         if lr.size < 3:
             continue
