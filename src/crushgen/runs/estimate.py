@@ -50,6 +50,9 @@ COST_GROWTH = 0.1
 #: the probe: a grain of PROBE_SPHERES spheres crushed over PROBE_TRAVEL of its gap (about 1,500
 #: steps of the elastic loading), long enough that LAMMPS's start-up is not in its loop time
 PROBE_SPHERES, PROBE_TRAVEL = 400, 0.005
+#: the probe's first steps, all bonds intact, cost more than a whole crush's average step: 1.15× (the
+#: median over the 22 crushes of a quick campaign, of the cost of their first 1,176 steps over the whole)
+PROBE_TO_CRUSH = 1.15
 #: platen travel to the default stop rule, as a share of the platen gap: the median of the same
 #: crushes (0.14-0.22 by class and resolution), whose bonds failed at a strain of about REFERENCE_STRAIN
 TRAVEL_TO_STOP, REFERENCE_STRAIN = 0.17, 0.034
@@ -107,7 +110,8 @@ def measure_cost(spec, engine=None) -> CrushCost:
     The grain is the first of ``spec``'s first class, with the campaign's configuration but
     ``PROBE_SPHERES`` spheres and a travel of ``PROBE_TRAVEL`` of the gap; it is rendered and run
     in a temporary directory (nothing is kept) by the same supervised LAMMPS as a crush.  Its loop
-    time gives the cost of a sphere-step; the rest of its wall time (building the grain, rendering,
+    time gives the cost of a sphere-step (over ``PROBE_TO_CRUSH``, for a whole crush's steps); the
+    rest of its wall time (building the grain, rendering,
     starting LAMMPS, summarising) the factor on the stored overhead.  It takes a few seconds.
 
     Raises
@@ -127,7 +131,7 @@ def measure_cost(spec, engine=None) -> CrushCost:
     wall = time.monotonic() - start
     spheres = int(result["spheres"])
     return CrushCost(
-        sphere_step_s=seconds / (steps * spheres),
+        sphere_step_s=seconds / (steps * spheres) / PROBE_TO_CRUSH,
         spheres=spheres,
         overhead_scale=(wall - seconds) / (OVERHEAD_S + OVERHEAD_PER_SPHERE_S * spheres),
         source=f"measured now: {steps} steps of a {spheres}-sphere grain in {seconds:.2f} s, {wall:.1f} s in all",
