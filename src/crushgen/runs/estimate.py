@@ -47,7 +47,7 @@ SPHERE_STEP_S = 1.25e-6
 #: the cost of a sphere-step grows as (spheres)^COST_GROWTH (memory traffic of larger grains: 0.67 µs
 #: at 500 spheres and 0.85 µs at 5,000 in one run of benchmarks/performance.py)
 COST_GROWTH = 0.1
-#: the probe: a grain of PROBE_SPHERES spheres crushed over PROBE_TRAVEL of its gap (about 1,500
+#: the probe: a grain of PROBE_SPHERES spheres crushed over PROBE_TRAVEL of its gap (about 1,000-1,200
 #: steps of the elastic loading), long enough that LAMMPS's start-up is not in its loop time
 PROBE_SPHERES, PROBE_TRAVEL = 400, 0.005
 #: the probe's first steps, all bonds intact, cost more than a whole crush's average step: 1.15× (the
@@ -111,8 +111,9 @@ def measure_cost(spec, engine=None) -> CrushCost:
     ``PROBE_SPHERES`` spheres and a travel of ``PROBE_TRAVEL`` of the gap; it is rendered and run
     in a temporary directory (nothing is kept) by the same supervised LAMMPS as a crush.  Its loop
     time gives the cost of a sphere-step (over ``PROBE_TO_CRUSH``, for a whole crush's steps); the
-    rest of its wall time (building the grain, rendering,
-    starting LAMMPS, summarising) the factor on the stored overhead.  It takes a few seconds.
+    rest of its wall time (building the grain, rendering, starting LAMMPS, summarising) the factor
+    on the stored overhead.  It takes a few seconds, and measures the machine as it is at that
+    moment: other work running beside it makes every estimate after it too long.
 
     Raises
     ------
