@@ -60,3 +60,21 @@ def test_campaigns_summarised_on_different_platens_are_not_compared():
         compare(top, support)
     assert len(compare(support, pd.read_parquet(root / "campaign-400x35-gen3" / "results.parquet"))) == 5
 
+
+
+def test_the_eta_check_reads_what_a_sweep_prints(tmp_path):
+    """benchmarks/eta_check.py reads the expected and the taken time off a real sweep's output: the
+    sweep prints both, with the measured cost of a sphere-step, and the two agree in crushes."""
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+    from eta_check import parse
+
+    result = CliRunner().invoke(app, ["sweep", "--sizes", "6-9", "--grains", "2", "--profile", "none",
+                                      "--set", "packing.spheres=150", "--set", "bonds.strength_scale=20",
+                                      "--out", str(tmp_path / "sweep")], env={"COLUMNS": "200"})
+    assert result.exit_code == 0, result.output
+    row = parse(result.output)
+    assert row["crushes"] == 2 and row["workers"] == 2
+    assert row["expected_min"] > 0 and row["took_min"] > 0 and row["sphere_step_us"] > 0
+    assert row["cost_source"].startswith("measured now")
