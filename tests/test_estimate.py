@@ -59,7 +59,8 @@ def test_the_estimate_predicts_a_measured_crush_s_steps(small_crush):
     assert row["steps"] == pytest.approx(result["steps"], rel=0.4)
 
 
-def test_sweep_estimate_prints_counts_and_runs_nothing(tmp_path):
+@pytest.mark.lammps  # its probe crush measures this machine's cost of a sphere-step
+def test_sweep_estimate_prints_counts_and_runs_no_campaign(tmp_path):
     out = tmp_path / "sweep"
     result = CliRunner().invoke(app, ["sweep", "--estimate", "--sizes", "6-9,18-21", "--grains", "4", "--out", str(out),
                                       "--set", "packing.resolution=radius", "--set", 'packing.sphere_radius="0.6 mm"'])
