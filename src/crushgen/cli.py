@@ -254,9 +254,10 @@ def sweep(
     _warn_resolution(spec.base_config(), profile)
     from .runs.estimate import CLUSTER_START_S, campaign_estimate, remaining_seconds
 
+    local = not (scheduler or slurm)  # the workers are this machine's: their cost can be measured here
     if estimate:
         try:
-            engine = None if (scheduler or slurm) else _engine(None)
+            engine = _engine(None) if local else None
         except EngineError:
             engine = None  # without LAMMPS here, the stored cost
         cost = _crush_cost(spec, engine)
@@ -281,15 +282,15 @@ def sweep(
         # the first call comes once the sweep has read and checked its tables, before any cluster
         # starts: the probe crush runs only for a campaign that will run
         if not started and p.total:
-            todo = sum(p.queued.values())
-            cost = _crush_cost(spec, None if (scheduler or slurm) else engine) if todo else None
-            crush_s = campaign_estimate(spec, workers=workers, cost=cost).set_index("size_class")["crush_s"] if todo else {}
-            hours = (sum(crush_s[c] * n for c, n in p.queued.items()) / workers + CLUSTER_START_S) / 3600
-            started.update(t=time.monotonic(), todo=todo, hours=hours, crush_s=dict(crush_s))
+            todo, crush_s, hours = sum(p.queued.values()), {}, 0.0
             if todo:
+                cost = _crush_cost(spec, engine if local else None)
+                crush_s = campaign_estimate(spec, workers=workers, cost=cost).set_index("size_class")["crush_s"].to_dict()
+                hours = (sum(crush_s[c] * n for c, n in p.queued.items()) / workers + CLUSTER_START_S) / 3600
                 console.print(f"expected: about {_duration(hours)} for {todo} crushes on "
                               f"{workers} worker(s) at {cost.sphere_step_s * 1e6:.2f} µs a sphere-step "
                               f"({cost.source}; crushgen.runs.estimate)", highlight=False)
+            started.update(t=time.monotonic(), todo=todo, hours=hours, crush_s=crush_s)
         left = (remaining_seconds(started["crush_s"], p.queued, p.finished, time.monotonic() - started["t"], workers)
                 if started else None)
         bar.update(task, total=p.total, completed=p.done + p.failed, failed=p.failed, running=p.running,

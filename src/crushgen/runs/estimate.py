@@ -134,7 +134,7 @@ def measure_cost(spec, engine=None) -> CrushCost:
     return CrushCost(
         sphere_step_s=seconds / (steps * spheres) / PROBE_TO_CRUSH,
         spheres=spheres,
-        overhead_scale=(wall - seconds) / (OVERHEAD_S + OVERHEAD_PER_SPHERE_S * spheres),
+        overhead_scale=(wall - seconds) / STORED_COST.overhead(spheres),
         source=f"measured now: {steps} steps of a {spheres}-sphere grain in {seconds:.2f} s, {wall:.1f} s in all",
         steps=steps,
     )
@@ -210,7 +210,6 @@ def remaining_seconds(crush_s: dict[str, float], queued: dict[str, int], finishe
     """
     planned = sum(crush_s[c] * n for c, n in queued.items()) / workers
     done = sum(crush_s[c] * n for c, n in finished.items()) / workers
-    left = max(planned - done, 0.0)
     if sum(finished.values()) < workers or done <= 0:
         return max(planned - elapsed, 0.0)
-    return left * elapsed / done
+    return max(planned - done, 0.0) * elapsed / done
