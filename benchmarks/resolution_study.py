@@ -69,12 +69,17 @@ def analyse(root: Path, n_boot: int, seed: int) -> dict:
     stats = class_statistics(data, n_boot, seed)
     summary = fit_size_effects(stats, study_values("qiu2023"), n_boot, seed)
     res = data.results
+    # grains the generator refused (too few spheres at this radius) are the class's smallest: the rest
+    # is a biased sample, so α is also given over the classes that lost none
+    refused = data.failures["size_class"].value_counts() if len(data.failures) else {}
+    complete = [size for size in data.classes if not refused.get(size, 0)]
     classes = {}
     for size in data.classes:
         sub = res[res["size_class"] == size]
         row = stats.loc[size]
         classes[size] = {
-            "n": int(row["n"]), "spheres_mean": float(sub["spheres"].mean()) if len(sub) else None,
+            "n": int(row["n"]), "refused": int(refused.get(size, 0)),
+            "spheres_mean": float(sub["spheres"].mean()) if len(sub) else None,
             "sigma0_mpa": float(row["sigma0_mle_mpa"]), "sigma0_ci": [float(row["sigma0_mle_lo_mpa"]),
                                                                       float(row["sigma0_mle_hi_mpa"])],
             "m": float(row["m_mle"]), "m_ci": [float(row["m_mle_lo"]), float(row["m_mle_hi"])],
@@ -85,9 +90,15 @@ def analyse(root: Path, n_boot: int, seed: int) -> dict:
             "travel_share": float((sub["travel_at_peak"] / sub["d_gap"]).mean()) if len(sub) else None,
         }
     ours = summary.ours
-    return {"classes": classes, "alpha": None if ours is None else float(ours.alpha),
-            "alpha_ci": list(summary.alpha_interval()), "engines": sorted(set(res.get("engine_version", []))),
-            "crushes": len(res)}
+    out = {"classes": classes, "alpha": None if ours is None else float(ours.alpha),
+           "alpha_ci": list(summary.alpha_interval()), "engines": sorted(set(res.get("engine_version", []))),
+           "crushes": len(res)}
+    if len(complete) < len(data.classes):
+        whole = fit_size_effects(stats.loc[complete], study_values("qiu2023"), n_boot, seed)
+        out["complete_classes"] = complete
+        out["alpha_complete"] = None if whole.ours is None else float(whole.ours.alpha)
+        out["alpha_complete_ci"] = list(whole.alpha_interval()) if whole.ours is not None else None
+    return out
 
 
 def _mean(table, column: str) -> float | None:
@@ -143,10 +154,20 @@ def markdown(study: dict) -> str:
         a = run["alpha"]
         alpha = "—" if a is None else f"{a:.2f} ({run['alpha_ci'][0]:.2f} – {run['alpha_ci'][1]:.2f})"
         for i, (size, c) in enumerate(run["classes"].items()):
-            lines.append(f"| {r} | {f} | {size} | {c['n']} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
+            grains = f"{c['n']}" + (f" ({c['refused']} refused)" if c.get("refused") else "")
+            lines.append(f"| {r} | {f} | {size} | {grains} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
                          f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
                          f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {_fmt(c.get('porosity'))} | "
                          f"{_fmt(c.get('p_peak'))} | {_fmt(c.get('travel_share'))} | {(c['lammps_s'] or 0) / 3600:.2f} |")
+    partial = [(name, run) for name, run in study["runs"].items() if run.get("complete_classes")]
+    if partial:
+        lines += ["", "Refused: grains the generator refused at this radius (fewer than 50 spheres); they are the "
+                  "class's smallest, so its σ0 and m describe the larger grains only. α over the classes that "
+                  "lost no grain:", ""]
+        for name, run in partial:
+            a, ci = run["alpha_complete"], run["alpha_complete_ci"]
+            text = "—" if a is None else f"{a:.2f} ({ci[0]:.2f} – {ci[1]:.2f})"
+            lines.append(f"- {name}: α = {text} over {', '.join(run['complete_classes'])}")
     if study.get("paired"):
         lines += ["", "## The same grains with and without flaws", "",
                   "Per class the geometric mean of σ with flaws / σ without (same seeds, shapes, packings and bond "
