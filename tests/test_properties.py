@@ -464,10 +464,10 @@ def _sensible(leaf: Leaf) -> st.SearchStrategy:
 def valid_trees(draw) -> dict:
     tree: dict = {}
     for leaf in LEAVES:
-        value = draw(_sensible(leaf), label=leaf.path)
+        value = draw(_sensible(leaf))
         if value is None:
             continue
-        if leaf.dimension and isinstance(value, float) and draw(st.booleans(), label=f"{leaf.path} with unit"):
+        if leaf.dimension and isinstance(value, float) and draw(st.booleans()):
             suffix, factor = draw(st.sampled_from(sorted(UNITS[leaf.dimension].items())))
             text = f"{value / factor!r} {suffix}"
             if leaf.in_range(to_si(text, leaf.dimension)):
@@ -478,7 +478,7 @@ def valid_trees(draw) -> dict:
             node = node.setdefault(s, {})
         node[key] = value
     klass = tree["grain"]["size_class"]
-    if draw(st.booleans(), label="fixed size"):
+    if draw(st.booleans()):
         lo, hi = (float(x) * 1e-3 for x in klass.split("-"))
         tree["grain"]["size"] = draw(st.floats(lo, hi))
     assume(lammps_can_run(tree))
