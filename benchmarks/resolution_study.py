@@ -69,16 +69,16 @@ def analyse(root: Path, n_boot: int, seed: int) -> dict:
     stats = class_statistics(data, n_boot, seed)
     summary = fit_size_effects(stats, study_values("qiu2023"), n_boot, seed)
     res = data.results
-    # grains the generator refused (too few spheres at this radius) are the class's smallest: the rest
-    # is a biased sample, so α is also given over the classes that lost none
-    refused = data.failures["size_class"].value_counts() if len(data.failures) else {}
-    complete = [size for size in data.classes if not refused.get(size, 0)]
+    # a class that lost grains may be a biased sample (a packing refused for too few spheres is one of
+    # the class's smallest grains), so α is also given over the classes that lost none
+    failed = data.failures["size_class"].value_counts() if len(data.failures) else {}
+    complete = [size for size in data.classes if not failed.get(size, 0)]
     classes = {}
     for size in data.classes:
         sub = res[res["size_class"] == size]
         row = stats.loc[size]
         classes[size] = {
-            "n": int(row["n"]), "refused": int(refused.get(size, 0)),
+            "n": int(row["n"]), "failed": int(failed.get(size, 0)),
             "spheres_mean": float(sub["spheres"].mean()) if len(sub) else None,
             "sigma0_mpa": float(row["sigma0_mle_mpa"]), "sigma0_ci": [float(row["sigma0_mle_lo_mpa"]),
                                                                       float(row["sigma0_mle_hi_mpa"])],
@@ -154,16 +154,16 @@ def markdown(study: dict) -> str:
         a = run["alpha"]
         alpha = "—" if a is None else f"{a:.2f} ({run['alpha_ci'][0]:.2f} – {run['alpha_ci'][1]:.2f})"
         for i, (size, c) in enumerate(run["classes"].items()):
-            grains = f"{c['n']}" + (f" ({c['refused']} refused)" if c.get("refused") else "")
+            grains = f"{c['n']}" + (f" ({c['failed']} failed)" if c.get("failed") else "")
             lines.append(f"| {r} | {f} | {size} | {grains} | {c['spheres_mean'] or 0:.0f} | {c['sigma0_mpa']:.1f} "
                          f"({c['sigma0_ci'][0]:.1f} – {c['sigma0_ci'][1]:.1f}) | {c['m']:.2f} ({c['m_ci'][0]:.2f} – "
                          f"{c['m_ci'][1]:.2f}) | {alpha if i == 0 else ''} | {_fmt(c.get('porosity'))} | "
                          f"{_fmt(c.get('p_peak'))} | {_fmt(c.get('travel_share'))} | {(c['lammps_s'] or 0) / 3600:.2f} |")
     partial = [(name, run) for name, run in study["runs"].items() if run.get("complete_classes")]
     if partial:
-        lines += ["", "Refused: grains the generator refused at this radius (fewer than 50 spheres); they are the "
-                  "class's smallest, so its σ0 and m describe the larger grains only. α over the classes that "
-                  "lost no grain:", ""]
+        lines += ["", "Failed: grains in the campaign's failures.parquet, each with its error. Where the generator "
+                  "refused them for too few spheres they are the class's smallest, and its σ0 and m describe the "
+                  "larger grains only. α over the classes that lost no grain:", ""]
         for name, run in partial:
             a, ci = run["alpha_complete"], run["alpha_complete_ci"]
             text = "—" if a is None else f"{a:.2f} ({ci[0]:.2f} – {ci[1]:.2f})"

@@ -11,11 +11,11 @@ from resolution_study import analyse, markdown
 CAMPAIGN = ROOT / "docs" / "results" / "resolution-study-R0.8" / "R0.8mm"
 
 
-def test_refused_grains_are_counted_and_alpha_is_also_given_without_their_class():
+def test_failed_grains_are_counted_and_alpha_is_also_given_without_their_class():
     run = analyse(CAMPAIGN, n_boot=200, seed=1)
     small = run["classes"]["6-9"]
-    assert small["refused"] == 10 and small["n"] == 10
-    assert run["classes"]["18-21"]["refused"] == 0
+    assert small["failed"] == 10 and small["n"] == 10
+    assert run["classes"]["18-21"]["failed"] == 0
     assert run["complete_classes"] == ["12-15", "18-21"]
     lo, hi = run["alpha_complete_ci"]
     assert lo < run["alpha_complete"] < hi
@@ -23,4 +23,4 @@ def test_refused_grains_are_counted_and_alpha_is_also_given_without_their_class(
     assert small["spheres_mean"] > 50
     text = markdown({"command": "test", "commit": "test", "seed": 1, "profile": "p", "grains": 20,
                      "runs": {"R0.8mm": {"radius_mm": 0.8, "flaws": 0.0, **run}}})
-    assert "10 (10 refused)" in text and "over 12-15, 18-21" in text
+    assert "10 (10 failed)" in text and "over 12-15, 18-21" in text
