@@ -167,12 +167,20 @@ def test_a_foreign_results_table_is_refused(tmp_path):
     _fake_rows(root, [cfg for _, _, cfg in other.configs()])
     with pytest.raises(DataError, match="5 of 5 rows are not grains of this sweep's definition"):
         run_sweep(root, spec, workers=1)
-    # the same grains, but their run directories are another sweep's: refused too
+    # the same grains, but their run directories are another sweep's, still on disk: refused too
     shutil.rmtree(root)
     Sweep(root).write_spec(asdict(spec))
-    _fake_rows(root, [cfg for _, _, cfg in spec.configs()], runs_too=False, recorded_in=tmp_path / "other" / "runs")
-    with pytest.raises(DataError, match="3 row.*not in .*runs"):
+    other_runs = tmp_path / "other" / "runs"
+    for cfg in [cfg for _, _, cfg in spec.configs()]:
+        (other_runs / run_dir_name(cfg)).mkdir(parents=True)
+    _fake_rows(root, [cfg for _, _, cfg in spec.configs()], runs_too=False, recorded_in=other_runs)
+    with pytest.raises(DataError, match="3 row.*not in .*runs.*still there.*copy its run directories too"):
         run_sweep(root, spec, workers=1)
+    # a committed table cloned to another machine: recorded elsewhere, gone from everywhere; it stands
+    shutil.rmtree(other_runs)
+    table = run_sweep(root, spec, workers=1)  # nothing left to crush
+    assert len(table) == 3 and (table["sigma"] == 2e7).all()
+    assert not any((root / "runs").iterdir())
     # this sweep's own rows whose run directories were deleted to save space: their results stand
     shutil.rmtree(root)
     Sweep(root).write_spec(asdict(spec))

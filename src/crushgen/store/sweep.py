@@ -145,14 +145,18 @@ class Sweep:
     def check_rows(self, rows: Iterable[dict], expected: dict[str, str]) -> None:
         """Refuse rows that are not this campaign's: ``expected`` maps each grain's digest to its run
         directory's name.  Duplicated digests, digests of another definition and rows whose run
-        directory is neither in this sweep's ``runs/`` nor recorded there (a table copied from another
-        sweep) are each a :class:`DataError` naming the table."""
+        directory is another sweep's, still on disk (the curves would be read from there, so the two
+        sweeps would share files), are each a :class:`DataError` naming the table.
+
+        A row of this definition whose run directory is gone from everywhere (a committed or published
+        table without its runs, cloned elsewhere) stands: its digest is one this definition makes, so it
+        is this campaign's crush, and resuming skips it."""
         rows = list(rows)
         counts = Counter(r.get("digest") for r in rows)
         twice = sorted(str(d) for d, n in counts.items() if n > 1)
         foreign = [r for r in rows if r.get("digest") not in expected]
         outside = [r for r in rows if r.get("digest") in expected
-                   and not (self.runs / expected[r["digest"]]).is_dir() and not self._recorded_here(r.get("run_dir"))]
+                   and not (self.runs / expected[r["digest"]]).is_dir() and self._elsewhere(r.get("run_dir"))]
         where = self.results_path
         if twice:
             raise DataError(f"{where}: {len(twice)} grain(s) have several rows (digest {twice[0]}): a damaged or "
@@ -167,14 +171,15 @@ class Sweep:
         if outside:
             raise DataError(
                 f"{where}: {len(outside)} row(s) name run directories that are not in {self.runs} (first: "
-                f"{outside[0].get('run_dir')!r}): a table copied from another sweep; move it away and resume", where
+                f"{outside[0].get('run_dir')!r}, still there): a table copied from another sweep; copy its run "
+                "directories too, or move the table away and resume", where
             )
 
-    def _recorded_here(self, recorded) -> bool:
-        """Whether a row's recorded run directory was in this sweep's ``runs/`` (it may have been deleted
-        since, to save space: the row's result still stands)."""
+    def _elsewhere(self, recorded) -> bool:
+        """Whether a row's recorded run directory exists outside this sweep's ``runs/``."""
         try:
-            return isinstance(recorded, str) and Path(recorded).resolve().parent == self.runs.resolve()
+            path = Path(recorded) if isinstance(recorded, str) and recorded else None
+            return path is not None and path.is_dir() and path.resolve().parent != self.runs.resolve()
         except OSError:
             return False
 
