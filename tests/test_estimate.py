@@ -29,6 +29,31 @@ def test_a_fixed_radius_campaign_grows_as_d_cubed_and_its_steps_as_d():
         assert row["crush_s"] > row["lammps_s"]  # and the grain's building, rendering and summary
 
 
+def test_the_estimate_counts_the_grains_the_generator_would_refuse():
+    """At R = 0.8 mm about half of the 6-9 mm grains hold fewer than 50 spheres (the generator refuses
+    them, a campaign there measured 10 of 20); the estimate says so per class, and none at 18-21 mm."""
+    from crushgen.config import ConfigError, load_config
+    from crushgen.generator.grain import build_grain
+
+    spec = SweepSpec(sizes=["6-9", "18-21"], grains=12, seed=1,
+                     overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.8 mm"'])
+    table = campaign_estimate(spec, sample=12).set_index("size_class")
+    assert 0.2 <= table.loc["6-9", "refused"] <= 0.8 and table.loc["18-21", "refused"] == 0
+    # the share is the generator's own rule: a grain the estimate counts as refused is refused
+    refused = 0
+    for i in range(12):
+        cfg = load_config(None, ['grain.size_class="6-9"', f"seed={spec.grain_seed('6-9', i)}", *spec.overrides])
+        try:
+            build_grain(cfg)
+        except ConfigError as err:
+            assert "fewer than 50" in str(err)
+            refused += 1
+    assert refused / 12 == pytest.approx(table.loc["6-9", "refused"], abs=0.01)
+    fine = SweepSpec(sizes=["6-9"], grains=6, seed=1,
+                     overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.42 mm"'])
+    assert (campaign_estimate(fine)["refused"] == 0).all()
+
+
 def test_weaker_bonds_mean_a_slower_platen_and_more_steps_but_a_shorter_travel():
     """The quasi-static platen speed follows the bonds' failure strain, the travel to the stop only
     its 0.22th power: Table 2 as published (failure strain 19.63× smaller than the default profile's)

@@ -252,6 +252,7 @@ def sweep(
     )
     spec.validate()
     _warn_resolution(spec.base_config(), profile)
+    from .generator.packing import MIN_GRAIN_SPHERES
     from .runs.estimate import CLUSTER_START_S, campaign_estimate, remaining_seconds
 
     local = not (scheduler or slurm)  # the workers are this machine's: their cost can be measured here
@@ -267,6 +268,10 @@ def sweep(
         console.print(f"about {table['class_h'].sum():.2f} h in all (spheres x steps to the stop rule x the cost of a "
                       f"sphere-step, {cost.sphere_step_s * 1e6:.2f} µs at {cost.spheres} spheres, {cost.source}; "
                       "a guide, not a promise)")
+        for row in table[table["refused"] > 0].itertuples():
+            console.print(f"[yellow]warning:[/] {row.refused:.0%} of the sampled {row.size_class} mm grains would hold "
+                          f"fewer than {MIN_GRAIN_SPHERES} spheres: the generator refuses them, so the class "
+                          "would lose its smallest grains (lower packing.sphere_radius)")
         return
     engine = _engine(None)  # a missing engine is reported before any cluster starts
     slurm_opts = _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)

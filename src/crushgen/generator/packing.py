@@ -35,13 +35,17 @@ class Packing:
         return 1.0 - float((4.0 / 3.0 * np.pi * self.radii**3).sum()) / self.volume
 
 
+#: the fewest spheres a grain may hold: fewer cannot form a bonded network that fails by fracture
+MIN_GRAIN_SPHERES = 50
+
+
 def sphere_count_and_radius(cfg: PackingConfig, volume: float) -> tuple[int, float]:
     """Number of spheres and mean radius giving ``cfg.solid_fraction`` in ``volume``."""
     mean_cube = 1.0 + cfg.radius_spread**2  # E[u^3] for u uniform in [1-s, 1+s]
     if cfg.resolution is Resolution.count:
         n = cfg.spheres
         if cfg.volume_exponent:
-            n = max(50, int(round(n * (volume / (np.pi / 6.0 * cfg.reference_size**3)) ** cfg.volume_exponent)))
+            n = max(MIN_GRAIN_SPHERES, int(round(n * (volume / (np.pi / 6.0 * cfg.reference_size**3)) ** cfg.volume_exponent)))
         r = (3.0 * cfg.solid_fraction * volume / (4.0 * np.pi * n * mean_cube)) ** (1.0 / 3.0)
     else:
         r = cfg.sphere_radius
@@ -209,13 +213,13 @@ def pack_spheres(poly: Polyhedron, cfg: PackingConfig, rng: np.random.Generator)
     Raises
     ------
     ConfigError
-        When the grain would hold fewer than 50 spheres, or its spheres do not fit inside it.
+        When the grain would hold fewer than ``MIN_GRAIN_SPHERES`` spheres, or its spheres do not fit inside it.
     """
     volume = poly.volume
     n, r_mean = sphere_count_and_radius(cfg, volume)
-    if n < 50:
+    if n < MIN_GRAIN_SPHERES:
         raise ConfigError(
-            f"packing would hold only {n} spheres (fewer than 50): lower packing.sphere_radius "
+            f"packing would hold only {n} spheres (fewer than {MIN_GRAIN_SPHERES}): lower packing.sphere_radius "
             f"or use packing.resolution = 'count'"
         )
     final = r_mean * rng.uniform(1 - cfg.radius_spread, 1 + cfg.radius_spread, n)

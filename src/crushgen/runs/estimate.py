@@ -36,7 +36,7 @@ from ..generator.geometry import make_polyhedron
 from ..generator.grain import streams
 from ..generator.micro import critical_timestep
 from ..generator.deck import render
-from ..generator.packing import sphere_count_and_radius
+from ..generator.packing import MIN_GRAIN_SPHERES, sphere_count_and_radius
 from ..postproc.tables import loop_time
 from ..store import RunDir
 from .launch import run_lammps
@@ -171,8 +171,10 @@ def travel_at_loading_speed(speedup: float) -> float:
 
 def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost = STORED_COST) -> pd.DataFrame:
     """Per class of ``spec`` (a :class:`~crushgen.runs.sweep.SweepSpec`): mean sphere count, d/R, the
-    estimated steps, LAMMPS seconds and whole seconds (with the overhead) per crush, and hours for the
-    class on ``workers`` workers, at ``cost`` of a sphere-step (see :func:`measure_cost`)."""
+    estimated steps, LAMMPS seconds and whole seconds (with the overhead) per crush, hours for the
+    class on ``workers`` workers, at ``cost`` of a sphere-step (see :func:`measure_cost`), and
+    ``refused``: the share of the sampled grains that would hold fewer than ``MIN_GRAIN_SPHERES``
+    spheres, which the generator refuses (they fail in the sweep and are its smallest grains)."""
     base = spec.base_tree()
     rows = []
     for size in spec.sizes:
@@ -191,10 +193,11 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
             seconds.append(s)
         lammps = float(np.mean(seconds))
         per_crush = lammps + cost.overhead(float(np.mean(counts)))
+        refused = float(np.mean([n < MIN_GRAIN_SPHERES for n in counts]))
         rows.append({"size_class": size, "spheres": round(float(np.mean(counts))),
                      "d_over_R": round(float(np.mean(d_over_r)), 1), "steps": round(float(np.mean(steps)), -2),
                      "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
-                     "class_h": round(per_crush * spec.grains / workers / 3600.0, 3)})
+                     "class_h": round(per_crush * spec.grains / workers / 3600.0, 3), "refused": round(refused, 2)})
     return pd.DataFrame(rows)
 
 
