@@ -104,6 +104,24 @@ def test_every_case_has_a_baseline_of_its_own_and_none_shares_the_signatures_see
     assert "a baseline campaign of its own" in report
 
 
+def test_a_benchmark_committed_without_its_run_directories_resumes_with_nothing_to_crush(bench, tmp_path):
+    """A long benchmark runs in parts on machines that come and go: its tables alone (every sweep's
+    sweep.json and results.parquet, not runs/) are enough to resume it elsewhere; it counts its crushes
+    from the tables, and the very same cases are scored again."""
+    root, scored = bench
+    meta = json.loads((root / "benchmark.json").read_text())
+    rows = sum(len(pd.read_parquet(f.parent / "results.parquet")) for f in root.glob("**/sweep.json"))
+    assert meta["crushes"] == rows == sum(1 for _ in root.glob("**/runs/*/result.json")) > 0
+    clone = tmp_path / "clone"
+    shutil.copytree(root, clone, ignore=shutil.ignore_patterns("runs", ".lock"))
+    assert not list(clone.glob("**/runs"))
+    plan = BenchmarkPlan(**{k: v for k, v in json.loads((root / "plan.json").read_text()).items()})
+    again = run_benchmark(clone, plan, workers=1).set_index("truth")
+    assert not any(any(d.iterdir()) for d in clone.glob("**/runs"))  # nothing crushed
+    assert again["call"].to_dict() == scored["call"].to_dict()
+    assert json.loads((clone / "benchmark.json").read_text())["crushes"] == rows
+
+
 def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     root, _ = bench
     lab = root / "cases" / "case000" / "lab.csv"

@@ -29,7 +29,7 @@ from scipy import stats as sps
 
 from ..analysis.lab import DROP_COLUMN
 from ..runs.sweep import SweepSpec, read_results, run_sweep
-from ..store import read_json, read_parquet, write_csv, write_json, write_text
+from ..store import Sweep, read_json, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
@@ -213,7 +213,9 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
         calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES, plan.lab_modes)
     write_json(root / "diagnoses.json", calls)
     scored = score(root)
-    crushes = sum(1 for _ in root.glob("**/runs/*/result.json"))
+    # the tables' rows, not the run directories: a benchmark resumed from committed tables holds
+    # only the runs crushed since
+    crushes = sum(len(Sweep(spec_file.parent).results()) for spec_file in root.glob("**/sweep.json"))
     engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
     # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
     old = read_json(root / "benchmark.json") if (root / "benchmark.json").exists() else {}
