@@ -116,7 +116,14 @@ def test_a_benchmark_committed_without_its_run_directories_resumes_with_nothing_
     shutil.copytree(root, clone, ignore=shutil.ignore_patterns("runs", ".lock"))
     assert not list(clone.glob("**/runs"))
     plan = BenchmarkPlan(**{k: v for k, v in json.loads((root / "plan.json").read_text()).items()})
-    again = run_benchmark(clone, plan, workers=1).set_index("truth")
+    # on another machine the rows' recorded run directories are gone (while they exist, the clone's rows
+    # name another sweep's runs and are refused: tests/test_storage.py)
+    hidden = tmp_path / "original"
+    shutil.move(root, hidden)
+    try:
+        again = run_benchmark(clone, plan, workers=1).set_index("truth")
+    finally:
+        shutil.move(hidden, root)
     assert not any(any(d.iterdir()) for d in clone.glob("**/runs"))  # nothing crushed
     assert again["call"].to_dict() == scored["call"].to_dict()
     assert json.loads((clone / "benchmark.json").read_text())["crushes"] == rows
