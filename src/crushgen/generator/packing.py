@@ -45,7 +45,8 @@ def sphere_count_and_radius(cfg: PackingConfig, volume: float) -> tuple[int, flo
     if cfg.resolution is Resolution.count:
         n = cfg.spheres
         if cfg.volume_exponent:
-            n = max(MIN_GRAIN_SPHERES, int(round(n * (volume / (np.pi / 6.0 * cfg.reference_size**3)) ** cfg.volume_exponent)))
+            scaled = n * (volume / (np.pi / 6.0 * cfg.reference_size**3)) ** cfg.volume_exponent
+            n = max(MIN_GRAIN_SPHERES, int(round(scaled)))
         r = (3.0 * cfg.solid_fraction * volume / (4.0 * np.pi * n * mean_cube)) ** (1.0 / 3.0)
     else:
         r = cfg.sphere_radius

@@ -177,9 +177,11 @@ class Sweep:
 
     def _elsewhere(self, recorded) -> bool:
         """Whether a row's recorded run directory exists outside this sweep's ``runs/``."""
+        if not isinstance(recorded, str) or not recorded:
+            return False
         try:
-            path = Path(recorded) if isinstance(recorded, str) and recorded else None
-            return path is not None and path.is_dir() and path.resolve().parent != self.runs.resolve()
+            path = Path(recorded)
+            return path.is_dir() and path.resolve().parent != self.runs.resolve()
         except OSError:
             return False
 
