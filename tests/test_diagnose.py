@@ -12,7 +12,7 @@ import pytest
 from crushgen.diagnose.benchmark import (LAB_COLUMNS, BenchmarkPlan, diagnose_case, metrics, run_benchmark,
                                          write_benchmark_report)
 from crushgen.diagnose.signatures import SIGNATURES
-from crushgen.diagnose.stages import run_confirm, run_explain
+from crushgen.diagnose.stages import confirmation_stem, run_confirm, run_explain
 from crushgen.diagnose.report import write_diagnosis
 
 pytestmark = pytest.mark.lammps
@@ -155,10 +155,21 @@ def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     # measured): the fixed-count model is scale-free, so cohesion acts alike in both
     held = confirmation.table[~confirmation.table["fitted_on"]]
     assert len(held) and (abs(held["gap_after"] / held["se_after"]) < 2.5).all(), held
-    record = json.loads((root / "confirmation.json").read_text())
+    explanation = json.loads((root / "explanation.json").read_text())
+    stem = confirmation_stem(explanation, "cohesion")
+    assert stem == ("confirmation" if result.verdict == "cohesion" else "confirmation-cohesion")
+    record = json.loads((root / f"{stem}.json").read_text())
     assert record["provenance"]["confirm_spec"]["seed"] != json.loads((root / "baseline" / "sweep.json").read_text())["seed"]
+    # a second candidate is confirmed into the same directory on a campaign of its own; the first stays
+    first = (root / f"{stem}.json").read_bytes()
+    other = next(c.name for c in result.candidates if c.name != "cohesion")
+    run_confirm(root / "baseline", str(lab), root, workers=2, effect=other)
+    second = json.loads((root / f"confirmation-{other}.json").read_text())
+    assert second["effects"] == [other] and (root / f"confirmation-{other}.csv").exists()
+    assert second["provenance"]["confirm_campaign"] != record["provenance"]["confirm_campaign"]
+    assert (root / f"{stem}.json").read_bytes() == first
     text = write_diagnosis(root).read_text()
-    assert "held out" in text and "cohesion" in text
+    assert "held out" in text and "gap shrinks with cohesion" in text and f"gap shrinks with {other}" in text
 
 
 def test_signatures_with_modes_measure_the_post_peak_drop_and_the_mode_shifts(bench, tmp_path):

@@ -737,3 +737,32 @@ def test_null_gaps_between_8_and_35_grains_are_called_significant_at_the_nominal
         rate = np.mean(np.asarray(values) < 0.05)
         # binomial sd at 400 pairs: 0.011
         assert 0.025 < rate < 0.075, (stat, rate)
+
+
+def test_both_members_of_a_set_verdict_confirmed_in_one_directory_are_reported(tmp_path):
+    """The committed study's set verdict (flaws or flaws_by_porosity) with both members confirmed:
+    the chosen member's confirmation.json and the other's confirmation-<name>.json in one directory
+    both reach diagnosis.md and the sweep report, each with its own remaining share."""
+    import shutil
+
+    from crushgen.analysis.report import diagnosis_blocks
+    from crushgen.diagnose.report import confirmation_records, write_diagnosis
+
+    committed = Path(__file__).parents[1] / "docs" / "results" / "heldout-400x35"
+    diag = tmp_path / "sweep" / "diagnosis"
+    diag.mkdir(parents=True)
+    for name in ("gap.json", "gap.csv", "explanation.json", "explanation.csv", "confirmation.json", "confirmation.csv"):
+        shutil.copy(committed / "diagnosis" / name, diag / name)
+    for ext in ("json", "csv"):
+        shutil.copy(committed / "diagnosis-fbp" / f"confirmation.{ext}", diag / f"confirmation-flaws_by_porosity.{ext}")
+    records = confirmation_records(diag)
+    assert [stem for stem, _ in records] == ["confirmation", "confirmation-flaws_by_porosity"]
+    assert [r["effects"] for _, r in records] == [["flaws"], ["flaws_by_porosity"]]
+    held = {r["effects"][0]: next(s for s in r["summary"] if s["classes"] == "held out")["remaining_share"]
+            for _, r in records}
+    assert held["flaws"] != held["flaws_by_porosity"]
+    text = write_diagnosis(diag).read_text()
+    assert "gap shrinks with flaws (" in text and "gap shrinks with flaws_by_porosity (" in text
+    blocks = json.dumps(diagnosis_blocks(tmp_path / "sweep", tmp_path / "report"), ensure_ascii=False)
+    for effect in held:
+        assert f"How far with {effect} (held out" in blocks

@@ -12,6 +12,7 @@ from crushgen.cli import app
 from crushgen.runs.estimate import (COST_GROWTH, PROBE_SPHERES, SPHERE_STEP_S, STORED_COST, TRAVEL_STRAIN_EXPONENT,
                                     TRAVEL_TO_STOP, CrushCost,
                                     campaign_estimate, measure_cost, travel_at_loading_speed)
+from crushgen.generator.packing import MIN_GRAIN_SPHERES
 from crushgen.runs.sweep import SweepSpec
 
 
@@ -49,6 +50,10 @@ def test_the_estimate_counts_the_grains_the_generator_would_refuse():
             assert "fewer than 50" in str(err)
             refused += 1
     assert refused / 12 == pytest.approx(table.loc["6-9", "refused"], abs=0.01)
+    # a refused grain costs no crush: the figures per crush are the crushed grains', the hours theirs only
+    row = table.loc["6-9"]
+    assert row["spheres"] >= MIN_GRAIN_SPHERES
+    assert row["class_h"] == pytest.approx(row["crush_s"] * 12 * (1 - refused / 12) / 2 / 3600, rel=0.02)
     fine = SweepSpec(sizes=["6-9"], grains=6, seed=1,
                      overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.42 mm"'])
     assert (campaign_estimate(fine)["refused"] == 0).all()

@@ -383,16 +383,19 @@ def diagnosis_blocks(root: Path, out: Path) -> list[dict]:
     if not (diag / "gap.json").exists():
         return []
     read = lambda name: read_json(diag / name) if (diag / name).exists() else None  # noqa: E731
-    gap, ex, co = read("gap.json"), read("explanation.json"), read("confirmation.json")
+    gap, ex = read("gap.json"), read("explanation.json")
+    # the chosen effect's confirmation first, then any other candidate's (a member of a set verdict)
+    confirmations = [read_json(p) for p in [diag / "confirmation.json", *sorted(diag.glob("confirmation-*.json"))]
+                     if p.exists()]
     items = [f"Where: {gap['verdict']} (against {gap['provenance']['real']})."]
     if ex:
         chosen = ex["chosen"]
         which = (f"{' + '.join(chosen['effects'])} at θ = {', '.join(f'{t:.3g}' for t in chosen['theta'])}"
                  if chosen else "no effect chosen")
         items.append(f"Why: {ex['verdict']}; {which} (fitted on {', '.join(ex['fit_sizes'])}).")
-    if co:
-        items += [f"How far ({r['classes']}: {r['sizes']}): remaining share of the gap {fmt(r['remaining_share'])} "
-                  f"({fmt(r['ci_lo'])}-{fmt(r['ci_hi'])})" for r in co["summary"]]
+    for co in confirmations:
+        items += [f"How far with {' + '.join(co['effects'])} ({r['classes']}: {r['sizes']}): remaining share of the "
+                  f"gap {fmt(r['remaining_share'])} ({fmt(r['ci_lo'])}-{fmt(r['ci_hi'])})" for r in co["summary"]]
     link = os.path.relpath(diag / "diagnosis.md", out)
     return [heading("Sim-to-real gap (crushgen diagnose)"), bullets(items), para(f"Details: {link}")]
 

@@ -61,14 +61,16 @@ def remaining_share(before: dict, after: dict, real: dict, keys: list, se: np.nd
 
 def confirm(baseline_dir: str | Path, real: StrengthData, effects: tuple[str, ...], theta: tuple[float, ...],
             root: str | Path, fit_sizes: list[str], grains: int | None = None, seed_offset: int = 1000,
-            n_boot: int = 1000, workers: int = 2, free_level: bool = False, **sweep_kw) -> Confirmation:
-    """Crush a fresh campaign with ``effects`` at ``theta`` and compare its gap with the baseline's."""
+            n_boot: int = 1000, workers: int = 2, free_level: bool = False, campaign: str = "confirm",
+            **sweep_kw) -> Confirmation:
+    """Crush a fresh campaign ``root/campaign`` with ``effects`` at ``theta`` and compare its gap with the
+    baseline's."""
     spec = load_spec(baseline_dir)
     sizes = [s for s in spec.sizes if s in real.classes]
     new = spec
     for effect, t in zip(get_effects(list(effects)), theta):
         new = effect_spec(new, effect, t, grains=grains or spec.grains, seed=spec.seed + seed_offset)
-    sweep_dir = Path(root) / "confirm"
+    sweep_dir = Path(root) / campaign
     run_sweep(sweep_dir, new, workers=workers, **sweep_kw)
     before, after = from_sweep(baseline_dir), from_sweep(sweep_dir)
     check_same_measure(before.summary_version, after.summary_version, f"baseline {baseline_dir}",

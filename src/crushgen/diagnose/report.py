@@ -33,6 +33,14 @@ def _provenance(record: dict) -> str:
             f"engine {', '.join(p['engine'])}; crushgen {p['crushgen']}); data: {p['real']}.")
 
 
+def confirmation_records(out: str | Path) -> list[tuple[str, dict]]:
+    """(file stem, record) of every confirmation in a diagnosis directory: the chosen effect's
+    (``confirmation.json``) first, then each other candidate's (``confirmation-<effect>.json``)."""
+    out = Path(out)
+    paths = [out / "confirmation.json"] + sorted(out.glob("confirmation-*.json"))
+    return [(p.stem, read_json(p)) for p in paths if p.exists()]
+
+
 def write_diagnosis(out: str | Path) -> Path:
     """Compose ``out/diagnosis.md`` from the stages found in ``out``."""
     out = Path(out)
@@ -72,10 +80,8 @@ def write_diagnosis(out: str | Path) -> Path:
             parts += ["What each effect moves (mean shift over the classes at each probe, with its z; bold: "
                       "|z| > 2):", "", signature_markdown(pd.read_parquet(sig_path)), ""]
         parts += [markdown_table(pd.read_csv(out / "explanation.csv")), ""]
-    co = out / "confirmation.json"
-    if co.exists():
-        c = read_json(co)
-        parts += ["## How far the gap shrinks (measured on a fresh campaign)", "",
+    for stem, c in confirmation_records(out):
+        parts += [f"## How far the gap shrinks with {' + '.join(c['effects'])} (measured on a fresh campaign)", "",
                   f"{_effect_at(c)}; fresh campaign "
                   f"`{c['provenance']['confirm_campaign']}` (sweep seed {c['provenance']['confirm_spec']['seed']}). "
                   "Remaining share = Σ(gap after / se)² / Σ(gap before / se)², 95 % bootstrap interval."
@@ -83,7 +89,7 @@ def write_diagnosis(out: str | Path) -> Path:
                      f"{c['levels']['before']:.3g} before, {c['levels']['after']:.3g} after)." if c.get("levels") else ""),
                   "",
                   markdown_table(pd.DataFrame(c["summary"])), "",
-                  markdown_table(pd.read_csv(out / "confirmation.csv", dtype={"size_class": str})), ""]
+                  markdown_table(pd.read_csv(out / f"{stem}.csv", dtype={"size_class": str})), ""]
     path = out / "diagnosis.md"
     write_text(path, "\n".join(parts))
     return path

@@ -125,21 +125,40 @@ def _candidate_to_confirm(record: dict, path: Path, effect: str | None) -> dict:
     return candidates[effect]
 
 
+def confirmation_stem(record: dict, effect: str | None) -> str:
+    """File stem (and, with ``confirm`` for ``confirmation``, campaign name) of a confirmation.
+
+    The verdict's chosen effect is ``confirmation``; any other candidate ``X`` (a member of a set
+    verdict, say) is ``confirmation-X``, so that every member of a set can be confirmed into the same
+    diagnosis directory, each on a campaign of its own, without overwriting the others.
+    """
+    chosen = record.get("chosen")
+    if effect is None or (chosen and _candidate_to_confirm(record, Path(), effect)["effects"] == chosen["effects"]):
+        return "confirmation"
+    return f"confirmation-{effect}"
+
+
 def run_confirm(sim_dir: str | Path, real_spec: str, out: str | Path, grains: int | None = None, workers: int = 2,
                 effect: str | None = None, **sweep_kw):
-    """Re-simulate with the verdict's effect (or the candidate ``effect``) at its fitted θ on new seeds."""
+    """Re-simulate with the verdict's effect (or the candidate ``effect``) at its fitted θ on new seeds.
+
+    Writes ``out/confirmation.json`` and ``.csv`` for the chosen effect, ``out/confirmation-<effect>.*``
+    for another candidate (see :func:`confirmation_stem`), each with its campaign beside them.
+    """
     out = Path(out)
     path = out / "explanation.json"
     if not path.exists():
         raise FileNotFoundError(f"{out}: no explanation.json; run `crushgen diagnose explain` into it first")
     record = read_json(path)
     chosen = _candidate_to_confirm(record, path, effect)
+    stem = confirmation_stem(record, effect)
     real = load_data(real_spec)
     result = confirm(sim_dir, real, tuple(chosen["effects"]), tuple(chosen["theta"]), out,
                      record["fit_sizes"], grains=grains, workers=workers,
-                     free_level=bool(record.get("free_level", False)), **sweep_kw)
-    write_csv(out / "confirmation.csv", result.table)
-    write_json(out / "confirmation.json", {
+                     free_level=bool(record.get("free_level", False)),
+                     campaign=stem.replace("confirmation", "confirm", 1), **sweep_kw)
+    write_csv(out / f"{stem}.csv", result.table)
+    write_json(out / f"{stem}.json", {
         "effects": result.effects, "theta": result.theta, "fit_sizes": result.fit_sizes, "levels": result.levels,
         "summary": result.summary.to_dict("records"),
         "provenance": provenance(sim_dir, real, real_spec=real_spec, confirm_campaign=result.sweep_dir,

@@ -174,7 +174,9 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
     estimated steps, LAMMPS seconds and whole seconds (with the overhead) per crush, hours for the
     class on ``workers`` workers, at ``cost`` of a sphere-step (see :func:`measure_cost`), and
     ``refused``: the share of the sampled grains that would hold fewer than ``MIN_GRAIN_SPHERES``
-    spheres, which the generator refuses (they fail in the sweep and are its smallest grains)."""
+    spheres, which the generator refuses (they fail in the sweep and are its smallest grains).  The
+    figures per crush are those of the grains that are crushed, and the class's hours count only
+    them."""
     base = spec.base_tree()
     rows = []
     for size in spec.sizes:
@@ -191,13 +193,21 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
             d_over_r.append(poly.sieve_size / r)
             steps.append(k)
             seconds.append(s)
-        lammps = float(np.mean(seconds))
-        per_crush = lammps + cost.overhead(float(np.mean(counts)))
-        refused = float(np.mean([n < MIN_GRAIN_SPHERES for n in counts]))
-        rows.append({"size_class": size, "spheres": round(float(np.mean(counts))),
-                     "d_over_R": round(float(np.mean(d_over_r)), 1), "steps": round(float(np.mean(steps)), -2),
+        # a refused grain fails at once in the sweep: it costs no crush, so the cost is that of the rest
+        kept = np.array(counts) >= MIN_GRAIN_SPHERES
+        refused = 1.0 - float(np.mean(kept))
+        if not kept.any():  # every sampled grain refused: its figures are shown, but nothing is crushed
+            kept[:] = True
+            refused = 1.0
+        lammps = float(np.mean(np.array(seconds)[kept]))
+        spheres = float(np.mean(np.array(counts)[kept]))
+        per_crush = lammps + cost.overhead(spheres)
+        rows.append({"size_class": size, "spheres": round(spheres),
+                     "d_over_R": round(float(np.mean(np.array(d_over_r)[kept])), 1),
+                     "steps": round(float(np.mean(np.array(steps)[kept])), -2),
                      "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
-                     "class_h": round(per_crush * spec.grains / workers / 3600.0, 3), "refused": round(refused, 2)})
+                     "class_h": round(per_crush * spec.grains * (1.0 - refused) / workers / 3600.0, 3),
+                     "refused": round(refused, 2)})
     return pd.DataFrame(rows)
 
 
