@@ -11,7 +11,8 @@ from typer.testing import CliRunner
 from crushgen.cli import app
 from crushgen.runs.estimate import (COST_GROWTH, PROBE_SPHERES, SPHERE_STEP_S, STORED_COST, TRAVEL_STRAIN_EXPONENT,
                                     TRAVEL_TO_STOP, CrushCost,
-                                    campaign_estimate, measure_cost, travel_at_loading_speed)
+                                    campaign_estimate, measure_cost, queued_grain_seconds,
+                                    travel_at_loading_speed)
 from crushgen.generator.packing import MIN_GRAIN_SPHERES
 from crushgen.runs.sweep import SweepSpec
 
@@ -54,6 +55,10 @@ def test_the_estimate_counts_the_grains_the_generator_would_refuse():
     row = table.loc["6-9"]
     assert row["spheres"] >= MIN_GRAIN_SPHERES
     assert row["class_h"] == pytest.approx(row["crush_s"] * 12 * (1 - refused / 12) / 2 / 3600, rel=0.02)
+    # and so does the sweep's expected time of what it has queued
+    queued = queued_grain_seconds(table.reset_index())
+    assert queued["6-9"] == pytest.approx(row["crush_s"] * (1 - row["refused"]))
+    assert queued["18-21"] == table.loc["18-21", "crush_s"]
     fine = SweepSpec(sizes=["6-9"], grains=6, seed=1,
                      overrides=['packing.resolution="radius"', 'packing.sphere_radius="0.42 mm"'])
     assert (campaign_estimate(fine)["refused"] == 0).all()

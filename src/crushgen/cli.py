@@ -253,7 +253,7 @@ def sweep(
     spec.validate()
     _warn_resolution(spec.base_config(), profile)
     from .generator.packing import MIN_GRAIN_SPHERES
-    from .runs.estimate import CLUSTER_START_S, campaign_estimate, remaining_seconds
+    from .runs.estimate import CLUSTER_START_S, campaign_estimate, queued_grain_seconds, remaining_seconds
 
     local = not (scheduler or slurm)  # the workers are this machine's: their cost can be measured here
     if estimate:
@@ -290,7 +290,7 @@ def sweep(
             todo, crush_s, hours = sum(p.queued.values()), {}, 0.0
             if todo:
                 cost = _crush_cost(spec, engine if local else None)
-                crush_s = campaign_estimate(spec, workers=workers, cost=cost).set_index("size_class")["crush_s"].to_dict()
+                crush_s = queued_grain_seconds(campaign_estimate(spec, workers=workers, cost=cost))
                 hours = (sum(crush_s[c] * n for c, n in p.queued.items()) / workers + CLUSTER_START_S) / 3600
                 console.print(f"expected: about {_duration(hours)} for {todo} crushes on "
                               f"{workers} worker(s) at {cost.sphere_step_s * 1e6:.2f} µs a sphere-step "

@@ -211,6 +211,12 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
     return pd.DataFrame(rows)
 
 
+def queued_grain_seconds(table: pd.DataFrame) -> dict[str, float]:
+    """Expected seconds of one queued grain per class of a :func:`campaign_estimate` table: a crush's,
+    weighted by the share that is crushed (a grain the generator refuses fails at once)."""
+    return {row.size_class: row.crush_s * (1.0 - row.refused) for row in table.itertuples()}
+
+
 def remaining_seconds(crush_s: dict[str, float], queued: dict[str, int], finished: dict[str, int],
                       elapsed: float, workers: int) -> float:
     """Wall seconds a running sweep still needs, from the estimated seconds of one crush per class
