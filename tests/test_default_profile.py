@@ -82,3 +82,23 @@ def test_a_bare_crush_says_which_calibration_its_strength_comes_from(tmp_path):
     assert bare.exit_code == 0, bare.output
     row = json.loads(bare.stdout)  # --json prints the result alone
     assert row["sigma"] > 0 and row["broken_peak"] > 0
+
+
+def test_the_flaws_profile_carries_the_diagnosed_cracks_with_its_own_strength_calibration():
+    """The quick profile with the diagnosis's penny cracks (that of `crushgen sweep --quick`): the cracks are in its configuration, its
+    strength scale is the one fitted with them in place (stronger bonds than the crack-free profile's,
+    since the cracks remove bonds), at the quick profile's resolution, with all four held-out classes."""
+    from crushgen.runs.sweep import QUICK
+
+    name = "qiu2023-basalt-quick-flaws"
+    # the README's main job (`crushgen sweep --quick`) runs with it, so it must ship
+    assert name in shipped_profiles() and QUICK["profile"] == name
+    prov = tomllib.loads(profile_path(name).read_text())["profile"]
+    cfg, plain = load_config(profile=name), load_config(profile="qiu2023-basalt-quick")
+    assert cfg.bonds.flaw_density == pytest.approx(2.33e7) and cfg.bonds.flaw_radius == pytest.approx(2e-3)
+    assert plain.bonds.flaw_density == 0.0
+    assert cfg.bonds.strength_scale == pytest.approx(prov["fitted"]["strength_scale"]["value"])
+    assert cfg.bonds.strength_scale > plain.bonds.strength_scale
+    assert cfg.packing.spheres == plain.packing.spheres == prov["resolution"]["spheres"]
+    assert prov["fit_classes"] == ["9-12"] and prov["grains_per_class"] >= 20
+    assert sorted(h["size_class"] for h in prov["held_out"]) == ["12-15", "15-18", "18-21", "6-9"]

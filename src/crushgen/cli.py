@@ -214,7 +214,8 @@ def sweep(
     config: Optional[Path] = typer.Option(None, help="TOML configuration file"),
     set_: list[str] = typer.Option([], "--set", help=SET_HELP),
     quick: bool = typer.Option(False, help="a small campaign: 8 grains per class at 400 spheres, with the "
-                               "profile calibrated at that resolution (minutes)"),
+                               "profile calibrated at that resolution with the study's penny cracks, "
+                               "qiu2023-basalt-quick-flaws (minutes)"),
     profile: Optional[str] = typer.Option(None, help=PROFILE_HELP),
     workers: int = typer.Option(2, min=1, help="concurrent crushes on the local Dask cluster"),
     scheduler: Optional[str] = SCHEDULER_OPTION,

@@ -29,8 +29,10 @@ from .launch import finished_result, run_lammps, upgrade_run
 
 __all__ = ["QUICK", "Progress", "SweepLocked", "SweepSpec", "make_client", "read_results", "run_sweep", "upgrade_sweep"]
 
-#: A quick campaign that finishes in minutes on a laptop: what the README's main job runs.
-QUICK = {"grains": 8, "overrides": ["packing.spheres=400"], "profile": "qiu2023-basalt-quick"}
+#: A quick campaign that finishes in minutes on a laptop: what the README's main job runs.  Its
+#: profile holds the penny cracks the diagnosis of the study found (a fixed count of spheres is
+#: scale-free; cracks per volume give larger grains more flaws), with the strength calibrated on them.
+QUICK = {"grains": 8, "overrides": ["packing.spheres=400"], "profile": "qiu2023-basalt-quick-flaws"}
 
 
 @dataclass
