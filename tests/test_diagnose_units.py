@@ -747,6 +747,7 @@ def test_both_members_of_a_set_verdict_confirmed_in_one_directory_are_reported(t
 
     from crushgen.analysis.report import diagnosis_blocks
     from crushgen.diagnose.report import confirmation_records, write_diagnosis
+    from crushgen.diagnose.stages import confirmation_stem
 
     committed = Path(__file__).parents[1] / "docs" / "results" / "heldout-400x35"
     diag = tmp_path / "sweep" / "diagnosis"
@@ -755,6 +756,10 @@ def test_both_members_of_a_set_verdict_confirmed_in_one_directory_are_reported(t
         shutil.copy(committed / "diagnosis" / name, diag / name)
     for ext in ("json", "csv"):
         shutil.copy(committed / "diagnosis-fbp" / f"confirmation.{ext}", diag / f"confirmation-flaws_by_porosity.{ext}")
+    # the chosen member's file is confirmation.json, named or not; the other member's carries its name
+    explanation = json.loads((diag / "explanation.json").read_text())
+    assert confirmation_stem(explanation, None) == confirmation_stem(explanation, "flaws") == "confirmation"
+    assert confirmation_stem(explanation, "flaws_by_porosity") == "confirmation-flaws_by_porosity"
     records = confirmation_records(diag)
     assert [stem for stem, _ in records] == ["confirmation", "confirmation-flaws_by_porosity"]
     assert [r["effects"] for _, r in records] == [["flaws"], ["flaws_by_porosity"]]

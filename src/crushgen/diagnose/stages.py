@@ -133,7 +133,8 @@ def confirmation_stem(record: dict, effect: str | None) -> str:
     diagnosis directory, each on a campaign of its own, without overwriting the others.
     """
     chosen = record.get("chosen")
-    if effect is None or (chosen and _candidate_to_confirm(record, Path(), effect)["effects"] == chosen["effects"]):
+    candidates = {c["name"]: c["effects"] for c in record.get("candidates", [])}
+    if effect is None or (chosen and candidates.get(effect) == chosen["effects"]):
         return "confirmation"
     return f"confirmation-{effect}"
 
