@@ -193,18 +193,16 @@ def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost =
             d_over_r.append(poly.sieve_size / r)
             steps.append(k)
             seconds.append(s)
-        # a refused grain fails at once in the sweep: it costs no crush, so the cost is that of the rest
+        # a refused grain fails at once in the sweep: it costs no crush, so the figures are the rest's
+        # (every grain's when all are refused: shown, though nothing will be crushed)
         kept = np.array(counts) >= MIN_GRAIN_SPHERES
         refused = 1.0 - float(np.mean(kept))
-        if not kept.any():  # every sampled grain refused: its figures are shown, but nothing is crushed
-            kept[:] = True
-            refused = 1.0
-        lammps = float(np.mean(np.array(seconds)[kept]))
-        spheres = float(np.mean(np.array(counts)[kept]))
+        crushed = kept if kept.any() else np.ones_like(kept)
+        mean = lambda values: float(np.mean(np.asarray(values)[crushed]))  # noqa: E731
+        lammps, spheres = mean(seconds), mean(counts)
         per_crush = lammps + cost.overhead(spheres)
         rows.append({"size_class": size, "spheres": round(spheres),
-                     "d_over_R": round(float(np.mean(np.array(d_over_r)[kept])), 1),
-                     "steps": round(float(np.mean(np.array(steps)[kept])), -2),
+                     "d_over_R": round(mean(d_over_r), 1), "steps": round(mean(steps), -2),
                      "lammps_s": round(lammps, 1), "crush_s": round(per_crush, 1),
                      "class_h": round(per_crush * spec.grains * (1.0 - refused) / workers / 3600.0, 3),
                      "refused": round(refused, 2)})
