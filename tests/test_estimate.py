@@ -78,6 +78,40 @@ def test_weaker_bonds_mean_a_slower_platen_and_more_steps_but_a_shorter_travel()
     assert pinned["steps"].iloc[0] == pytest.approx(bare["steps"].iloc[0], rel=0.01)
 
 
+def test_cracks_leave_the_share_of_bonds_the_generator_leaves_and_lengthen_the_travel():
+    """Pre-existing cracks cut a share 1 − exp(−ρ π a² r) of the bonds on average (the generator's
+    grains, with discs partly outside the faces, keep a few hundredths more), and the travel to the
+    stop grows as that share to the −0.5: the same campaign costs more steps with cracks, and exactly
+    as many with a density of zero."""
+    import numpy as np
+
+    from crushgen.config import load_config
+    from crushgen.generator.grain import build_grain
+    from crushgen.generator.packing import sphere_count_and_radius
+    from crushgen.runs.estimate import intact_bond_share
+
+    cracks = ["bonds.flaw_density=4e7", "bonds.flaw_radius=0.002", "packing.spheres=300"]
+    kept, expected = [], []
+    for seed in (1, 2, 3):  # about 150 cracks a grain: the Poisson count varies by ±8 %
+        plain = build_grain(load_config(None, ['grain.size_class="18-21"', f"seed={seed}", cracks[2]]))
+        cfg = load_config(None, ['grain.size_class="18-21"', f"seed={seed}", *cracks])
+        cracked = build_grain(cfg)
+        _, radius = sphere_count_and_radius(cfg.packing, cracked.polyhedron.volume)
+        kept.append(len(cracked.bonds.bonds) / len(plain.bonds.bonds))
+        expected.append(intact_bond_share(cfg, radius))
+    assert 0.4 < np.mean(expected) < 0.7  # cracks that matter, not a trace
+    assert np.mean(expected) - 0.02 <= np.mean(kept) <= np.mean(expected) + 0.06
+    sizes = dict(sizes=["12-15"], grains=4, seed=1)
+    with_cracks = campaign_estimate(SweepSpec(**sizes, overrides=cracks)).iloc[0]
+    without = campaign_estimate(SweepSpec(**sizes, overrides=cracks[2:])).iloc[0]
+    assert with_cracks["spheres"] == without["spheres"]
+    ratio = with_cracks["steps"] / without["steps"]
+    assert 1.1 < ratio < 1.6
+    none = campaign_estimate(SweepSpec(**sizes, overrides=["bonds.flaw_density=0", "bonds.flaw_radius=0.002",
+                                                           cracks[2]])).iloc[0]
+    assert none["steps"] == without["steps"]
+
+
 @pytest.mark.lammps
 def test_the_estimate_predicts_a_measured_crush_s_steps(small_crush):
     """Against a real crush of the small grain (250 spheres, strengths × 20): the predicted steps and

@@ -8,7 +8,8 @@ The time of a crush is the work of its time steps, spheres × steps × the cost 
   time step the deck would use (``CrushConfig.platen_speed``, ``timestep_factor`` × the critical
   step of the smallest sphere) and the travel ``TRAVEL_TO_STOP`` of the platen gap, which grows
   slowly with the bonds' failure strain (``TRAVEL_STRAIN_EXPONENT``) while the platen speed is
-  proportional to it;
+  proportional to it, and with pre-existing cracks as the share of bonds the cracks leave
+  (``CRACK_TRAVEL_EXPONENT``: a grain with fewer bonds is softer and comes apart over a longer travel);
 * with ``loading.post_peak_speedup`` = k the platen speeds up at ``SPEEDUP_AT`` of that travel and stops
   at ``STOP_AFTER_SPEEDUP`` of it (its rules then watch the support), the part after the speed-up
   costing 1/k of its steps;
@@ -62,6 +63,10 @@ TRAVEL_TO_STOP, REFERENCE_STRAIN = 0.17, 0.034
 #: (Table 2 as published) and 0.142 at 3.4 % (strength × 16.1), 0.22 on the log scale; 8 grains peaked
 #: at 0.054 and 0.094 of the gap at 0.21 % and 3.1 % (0.21)
 TRAVEL_STRAIN_EXPONENT = 0.22
+#: the travel grows as (share of the bonds left by the pre-existing cracks)^-CRACK_TRAVEL_EXPONENT:
+#: fitted through the origin on 285 grains crushed with and without cracks, the same seeds otherwise
+#: (0.51 ± 0.13; 400-sphere grains at 0.75-0.91 of their bonds, and fixed-radius grains at 0.85-0.96)
+CRACK_TRAVEL_EXPONENT = 0.5
 #: with the post-peak speed-up: the travel at which the platen speeds up and the travel to its stop, as
 #: shares of the travel to the stop at constant speed (medians 0.101 and 0.143 of the gap against 0.157,
 #: 400-sphere crushes of the same grains at speed-up 2 and at constant speed)
@@ -149,7 +154,9 @@ def crush_seconds(cfg, spheres: float, radius: float, height: float,
     rho = cfg.material.density * ld.density_scale
     r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
     dt = ld.timestep_factor * critical_timestep(cfg.material, r_min, rho)
-    share = travel_at_loading_speed(ld.post_peak_speedup) * (failure_strain(cfg) / REFERENCE_STRAIN) ** TRAVEL_STRAIN_EXPONENT
+    share = (travel_at_loading_speed(ld.post_peak_speedup)
+             * (failure_strain(cfg) / REFERENCE_STRAIN) ** TRAVEL_STRAIN_EXPONENT
+             * intact_bond_share(cfg, radius) ** -CRACK_TRAVEL_EXPONENT)
     steps = min(share, ld.max_travel) * height / (cfg.platen_speed() * dt)
     return steps, cost.sphere_step(spheres) * spheres * steps
 
@@ -159,6 +166,19 @@ def failure_strain(cfg) -> float:
     stiffened modulus stiffness_scale × E* (the quasi-static platen speed follows the same ratio)."""
     return (cfg.bonds.weibull_scale * cfg.bonds.strength_scale
             / (cfg.material.effective_modulus * cfg.material.stiffness_scale))
+
+
+def intact_bond_share(cfg, radius: float) -> float:
+    """The expected share of a grain's bonds that its pre-existing cracks leave, for spheres of mean
+    radius ``radius``.
+
+    A segment of length l crosses on average ρ π a² l ⟨|cos θ|⟩ = ρ π a² l / 2 randomly oriented
+    discs of radius a at a density ρ; a bond is about 2r long, so none crosses it with probability
+    exp(−ρ π a² r).  Discs near the faces reach partly outside the grain, so the generator's grains
+    keep a little more (0.01-0.04 more of their bonds at 400 spheres).
+    """
+    density = cfg.bonds.crack_density(cfg.grain.size_class.value)
+    return float(np.exp(-density * np.pi * cfg.bonds.flaw_radius ** 2 * radius))
 
 
 def travel_at_loading_speed(speedup: float) -> float:
