@@ -11,7 +11,6 @@ curve and fragments (crushgen.analysis.modes.classify_run), so the run directori
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
 from pathlib import Path
 
@@ -19,6 +18,7 @@ from pathlib import Path
 from crushgen.analysis.modes import MODES, classify_run
 from crushgen.analysis.weibull import mle_fit
 from crushgen.store import Sweep, write_json, write_text
+from provenance import short_commit
 
 
 def describe(label: str, root: Path) -> dict:
@@ -69,8 +69,7 @@ def main() -> None:
     if any(len(p) != 2 for p in pairs):
         sys.exit("each campaign is LABEL=SWEEP_DIR")
     rows = [describe(label, Path(path)) for label, path in pairs]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    commit = short_commit()
     command = " ".join(["python", "benchmarks/campaign_compare.py", *sys.argv[1:]])
     write_json(args.out.with_suffix(".json"), {"command": command, "commit": commit, "campaigns": rows})
     text = markdown(rows, command, commit)

@@ -21,6 +21,7 @@ import time
 from pathlib import Path
 
 from crushgen.store import write_json, write_text
+from provenance import short_commit
 
 DURATION = re.compile(r"(?P<value>[0-9.]+) (?P<unit>min|h)\b")
 
@@ -62,8 +63,7 @@ def main() -> None:
            "load_before": list(load_before), "load_after": list(os.getloadavg()),
            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())}
     row["ratio"] = row["took_min"] / row["expected_min"]
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    commit = short_commit()
     row["commit"] = commit
     text = "\n".join([
         "# Expected against actual time of a sweep", "",

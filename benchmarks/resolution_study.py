@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import re
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,7 @@ from crushgen.diagnose.effects import EFFECTS
 from crushgen.runs.estimate import campaign_estimate
 from crushgen.runs.sweep import SweepSpec, run_sweep
 from crushgen.store import RESULTS, write_json, write_text
+from provenance import short_commit
 
 #: campaign directories under --out: R<radius>mm, or R<radius>mm-flaws<θ> with porosity-led cracks
 CAMPAIGN = re.compile(r"^R(?P<radius>[0-9.]+)mm(?:-flaws(?P<flaws>[0-9.]+))?$")
@@ -209,8 +209,7 @@ def main() -> None:
     bad = [s for s in sizes if s not in SIZE_CLASSES]
     if bad:
         sys.exit(f"--sizes: unknown class {', '.join(bad)}; valid: {', '.join(SIZE_CLASSES)}")
-    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                            cwd=Path(__file__).parent).stdout.strip() or "?"
+    commit = short_commit()
     study = {"command": " ".join(["python", "benchmarks/resolution_study.py", *sys.argv[1:]]), "commit": commit,
              "seed": args.seed, "profile": args.profile, "grains": args.grains, "runs": {},
              "estimate": estimate(radii, sizes, args.seed, args.grains, args.profile, args.workers)}

@@ -78,3 +78,29 @@ def test_the_eta_check_reads_what_a_sweep_prints(tmp_path):
     assert row["crushes"] == 2 and row["workers"] == 2
     assert row["expected_min"] > 0 and row["took_min"] > 0 and row["sphere_step_us"] > 0
     assert row["cost_source"].startswith("measured now")
+
+
+def test_the_seating_share_counts_the_steps_before_the_support_carries_load(small_crush, tmp_path):
+    """The steps before the support first carries 1 % and 5 % of the peak come before the peak and
+    grow with the threshold; the report reads a sweep-like tree and skips a crush that never finished."""
+    import shutil
+
+    from approach import approach_report, seating_steps
+    from crushgen.postproc.crush import force_displacement
+    from crushgen.store import LOAD_CELL, RESULT
+
+    run_dir, row = small_crush
+    seated = seating_steps(run_dir)
+    assert 0 < seated["steps_0.01"] <= seated["steps_0.05"] < row["step_at_peak"]
+    table = force_displacement(run_dir)
+    before = table[table["step"] < seated["steps_0.05"]]
+    assert (before[LOAD_CELL] <= 0.05 * row["peak_force"] * (1 + 1e-9)).all()
+    assert seated["share_0.05"] == pytest.approx(seated["steps_0.05"] / row["steps"])
+    tree = tmp_path / "sweep" / "runs"
+    shutil.copytree(run_dir, tree / "done")
+    shutil.copytree(run_dir, tree / "running")
+    (tree / "running" / RESULT).unlink()
+    assert seating_steps(tree / "running") is None
+    report = approach_report([tmp_path / "sweep"], tmp_path / "results")
+    assert report["crushes"].tolist() == [1]
+    assert (tmp_path / "results" / "approach.md").read_text().count("| sweep |") == 1
