@@ -693,14 +693,6 @@ def markdown(r: dict) -> str:
               + f"; the slower platen costs a mean {np.mean([g['steps_slow'] for g in q['per_grain']]):.0f} "
               f"instead of {np.mean([g['steps'] for g in q['per_grain']]):.0f} steps."]
     L.append("")
-    ap = _load(results, "approach.json")
-    if ap:
-        o = ap["overall"]
-        rows.append(("an approach phase (a fast platen until the support carries load), not built",
-                     (f"at most steps ×{1 - o['steps_saved_0.01']:.2f} (a threshold of 1 % of the peak) or "
-                      f"×{1 - o['steps_saved_0.05']:.2f} (5 %), at an infinitely fast approach"),
-                     f"upper bound read from {ap['crushes']} recorded crushes: the platen starts on the grain, "
-                     "so these steps are its seating, not travel through air", "approach.md"))
     if "parallel" in r:
         p = r["parallel"]
         L += [f"## 4. Parallel use: 2 MPI ranks per crush vs 2 concurrent serial crushes ({p['spheres']} spheres, seeds {p['seeds']})", "",
