@@ -1,6 +1,6 @@
 """YADE (JCFpm) side by side with crushgen's LAMMPS crush of the same aggregate.
 
-    python benchmarks/yade_peer.py RUN_DIR [--calibrate] [--timeout S] [--out DIR]
+    python benchmarks/yade_peer.py RUN_DIR [RUN_DIR ...] [--calibrate] [--timeout S] [--out DIR]
 
 RUN_DIR is a crushed crushgen run directory (``result.json``): its ``spheres.csv`` (centres,
 radii) and ``bonds.csv`` (bond pairs and per-bond tensile strength and cohesion) are written
@@ -20,7 +20,8 @@ into a YADE script:
 ``--calibrate`` runs YADE a second time with every bond strength multiplied by F_LAMMPS/F_YADE
 (one secant step: a brittle grain's peak scales about linearly with its bond strengths).
 Reports wall time per mm of platen travel and the peak force of both codes.  Writes
-``OUT/yade_peer.json`` (and prints it).
+``OUT/yade_peer.json`` (and prints it).  Given several run directories, it compares each in
+``OUT/<run>/`` and writes the ratios' mean and spread across grains to ``OUT/yade_peer.json``.
 """
 
 from __future__ import annotations
@@ -30,6 +31,8 @@ import json
 import subprocess
 import time
 from pathlib import Path
+
+import numpy as np
 
 from crushgen.store import read_manifest
 from crushgen.runs.launch import read_result
@@ -160,16 +163,10 @@ def run_yade(run_dir: Path, out: Path, factor: float, timeout: float, threads: i
     return res
 
 
-def main(argv=None) -> dict:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("run_dir")
-    ap.add_argument("--out", default="runs/yade_peer")
-    ap.add_argument("--calibrate", action="store_true")
-    ap.add_argument("--timeout", type=float, default=600.0, help="seconds of YADE loop per run (then stopped)")
-    ap.add_argument("--threads", type=int, default=1)
-    ap.add_argument("--lammps-cpu", type=float, help="CPU seconds of the LAMMPS run (from performance.py)")
-    a = ap.parse_args(argv)
-    run_dir, out = Path(a.run_dir).resolve(), Path(a.out).resolve()
+def compare(run_dir: Path, out: Path, calibrate: bool = True, timeout: float = 600.0, threads: int = 1,
+            lammps_cpu: float | None = None) -> dict:
+    """YADE on one crushed crushgen run directory (and once more with the secant strength factor when
+    ``calibrate``): both codes' figures, a markdown table, written to ``out``/yade_peer.json."""
     lmp = read_result(run_dir)  # in the current summary version (the support's force)
     if lmp is None:
         raise SystemExit(f"{run_dir}: no finished crush (result.json missing or damaged)")
@@ -177,11 +174,11 @@ def main(argv=None) -> dict:
                 "steps": lmp["steps"], "wall": lmp["wall_time"], "s_per_mm": lmp["wall_time"] / (1e3 * lmp["final_travel"]),
                 "s_per_1000_steps": 1000 * lmp["wall_time"] / lmp["steps"],
                 "dt": read_manifest(run_dir)["deck"]["dt"], "spheres": lmp["spheres"],
-                "cpu": a.lammps_cpu, "cpu_s_per_mm": a.lammps_cpu / (1e3 * lmp["final_travel"]) if a.lammps_cpu else None}
-    runs = [run_yade(run_dir, out, 1.0, a.timeout, a.threads)]
-    if a.calibrate and runs[0]["peak_force"] > 0 and not runs[0]["timed_out"]:
+                "cpu": lammps_cpu, "cpu_s_per_mm": lammps_cpu / (1e3 * lmp["final_travel"]) if lammps_cpu else None}
+    runs = [run_yade(run_dir, out, 1.0, timeout, threads)]
+    if calibrate and runs[0]["peak_force"] > 0 and not runs[0]["timed_out"]:
         k = lmp["peak_force"] / runs[0]["peak_force"]
-        runs.append(run_yade(run_dir, out, k, a.timeout, a.threads))
+        runs.append(run_yade(run_dir, out, k, timeout, threads))
     md = ["| code | strength factor | peak F (N) | travel at peak (mm) | travel run (mm) | steps | dt (s) | "
           "s/1000 steps | wall (s) | **wall s per mm** | CPU s per mm |", "|---|---|---|---|---|---|---|---|---|---|---|",
           f"| LAMMPS (crushgen) | 1 | {lmp_side['peak_force']:.0f} | {1e3 * lmp_side['travel_at_peak']:.3f} | "
@@ -203,10 +200,55 @@ def main(argv=None) -> dict:
     if len(runs) > 1:
         md.append(f"Calibrated (one secant step on the strength factor, {runs[1]['strength_factor']:.3g}): YADE peak "
                   f"{runs[1]['peak_force']:.0f} N against LAMMPS {lmp_side['peak_force']:.0f} N.")
-    elif a.calibrate:
+    elif calibrate:
         md.append("Not calibrated: the uncalibrated YADE run hit the time limit or carried no load.")
     report = {"run_dir": str(run_dir), "lammps": lmp_side, "yade": runs, "markdown": md}
     out.mkdir(parents=True, exist_ok=True)
+    (out / "yade_peer.json").write_text(json.dumps(report, indent=2))
+    print("\n".join(md))
+    return report
+
+
+def summarise(reports: list[dict]) -> dict:
+    """Across grains: YADE's wall seconds per mm of platen travel over crushgen's (the calibrated YADE run
+    where there is one), and its calibrated peak over crushgen's; mean, range and sample SD."""
+    speed, whole, peak = [], [], []
+    for r in reports:
+        yade = r["yade"][-1]
+        speed.append(yade["s_per_mm"] / r["lammps"]["s_per_mm"])
+        whole.append(yade["wall"] / r["lammps"]["wall"])
+        peak.append(yade["peak_force"] / r["lammps"]["peak_force"])
+    speed, peak = np.array(speed), np.array(peak)
+    return {"grains": len(reports), "yade_over_crushgen_s_per_mm": speed.tolist(),
+            "yade_over_crushgen_whole_crush": whole,
+            "mean": float(speed.mean()), "min": float(speed.min()), "max": float(speed.max()),
+            "sd": float(speed.std(ddof=1)) if len(speed) > 1 else None,
+            "calibrated_peak_ratio": peak.tolist()}
+
+
+def main(argv=None) -> dict:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("run_dirs", nargs="+", help="crushed crushgen run directories (one comparison each)")
+    ap.add_argument("--out", default="runs/yade_peer")
+    ap.add_argument("--calibrate", action="store_true")
+    ap.add_argument("--timeout", type=float, default=600.0, help="seconds of YADE loop per run (then stopped)")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--lammps-cpu", type=float, help="CPU seconds of the LAMMPS run (from performance.py; one run only)")
+    a = ap.parse_args(argv)
+    if a.lammps_cpu is not None and len(a.run_dirs) > 1:
+        ap.error("--lammps-cpu is the CPU time of one run: give one run directory with it")
+    out = Path(a.out).resolve()
+    if len(a.run_dirs) == 1:  # one grain: its report where performance.py reads it
+        return compare(Path(a.run_dirs[0]).resolve(), out, a.calibrate, a.timeout, a.threads, a.lammps_cpu)
+    reports = [compare(Path(d).resolve(), out / Path(d).name, a.calibrate, a.timeout, a.threads) for d in a.run_dirs]
+    summary = summarise(reports)
+    md = [f"YADE JCFpm against crushgen on {summary['grains']} grains: YADE's wall seconds per mm of travel over "
+          f"crushgen's, mean {summary['mean']:.2f} (range {summary['min']:.2f}-{summary['max']:.2f}"
+          + (f", SD {summary['sd']:.2f}" if summary["sd"] is not None else "") + "; >1: crushgen faster); "
+          "per whole crush (each code to its own stop): " + ", ".join(f"{x:.2f}" for x in summary["yade_over_crushgen_whole_crush"])
+          + "; calibrated YADE peak over crushgen's: " + ", ".join(f"{x:.2f}" for x in summary["calibrated_peak_ratio"]) + "."]
+    report = {"grains": [r["run_dir"] for r in reports], "summary": summary, "markdown": md,
+              "per_grain": [r["markdown"] for r in reports]}
     (out / "yade_peer.json").write_text(json.dumps(report, indent=2))
     print("\n".join(md))
     return report
