@@ -797,13 +797,14 @@ def levers_section(r: dict, results: Path) -> list[str]:
                           f"m ≥ {w.get('m_ratio_min', float('nan')):.3f}× per class, {sr['crushes']} crushes" + mode_i),
                          "stop_rules.md"))
     ap = _load(results, "approach.json")
-    if ap:
-        o = ap["overall"]
-        rows.append(("an approach phase (a fast platen until the support carries load), not built",
-                     (f"at most steps ×{1 - o['steps_saved_0.01']:.2f} (a threshold of 1 % of the peak) or "
-                      f"×{1 - o['steps_saved_0.05']:.2f} (5 %), at an infinitely fast approach"),
-                     f"upper bound read from {ap['crushes']} recorded crushes: the platen starts on the grain, "
-                     "so these steps are its seating, not travel through air", "approach.md"))
+    if ap and "share_of_all_steps" in ap:
+        o = ap["share_of_all_steps"]
+        rows.append(("a fast approach (until the support carries 1 % / 5 % of the peak) or a platen faster while "
+                     "no bonds break (until 0.5 % / 1 % are broken): not built",
+                     (f"at most steps ×{1 - o['seating_0.01']:.2f} / ×{1 - o['seating_0.05']:.2f}, or "
+                      f"×{1 - o['intact_0.005']:.2f} / ×{1 - o['intact_0.01']:.2f}, at an infinitely fast platen"),
+                     f"upper bounds read from {ap['crushes']} recorded crushes (the platen starts on the grain: the "
+                     "first steps seat it, they are no travel through air)", "approach.md"))
     if "parallel" in r:
         p = r["parallel"]
         rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",

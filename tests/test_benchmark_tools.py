@@ -80,27 +80,30 @@ def test_the_eta_check_reads_what_a_sweep_prints(tmp_path):
     assert row["cost_source"].startswith("measured now")
 
 
-def test_the_seating_share_counts_the_steps_before_the_support_carries_load(small_crush, tmp_path):
-    """The steps before the support first carries 1 % and 5 % of the peak come before the peak and
-    grow with the threshold; the report reads a sweep-like tree and skips a crush that never finished."""
+def test_the_phases_of_a_crush_come_in_order_and_the_report_skips_unfinished_crushes(small_crush, tmp_path):
+    """Seating (support below 1 %, then 5 % of the peak) ends before the peak, and so does the intact
+    phase (0.5 %, then 1 % of the bonds broken) of a crush that breaks bonds; the report reads a
+    sweep-like tree and skips a crush that never finished."""
     import shutil
 
-    from approach import approach_report, seating_steps
+    from approach import approach_report, phase_steps
     from crushgen.postproc.crush import force_displacement
     from crushgen.store import LOAD_CELL, RESULT
 
     run_dir, row = small_crush
-    seated = seating_steps(run_dir)
-    assert 0 < seated["steps_0.01"] <= seated["steps_0.05"] < row["step_at_peak"]
+    ends = phase_steps(run_dir)
+    assert 0 < ends["steps_seating_0.01"] <= ends["steps_seating_0.05"] < ends["steps_to_peak"] == row["step_at_peak"]
+    assert ends["steps_intact_0.005"] <= ends["steps_intact_0.01"] <= row["steps"]
+    assert row["broken_peak"] < 0.005 * row["bonds"] or ends["steps_intact_0.005"] <= row["step_at_peak"]
     table = force_displacement(run_dir)
-    before = table[table["step"] < seated["steps_0.05"]]
-    assert (before[LOAD_CELL] <= 0.05 * row["peak_force"] * (1 + 1e-9)).all()
-    assert seated["share_0.05"] == pytest.approx(seated["steps_0.05"] / row["steps"])
+    seated = table[table["step"] < ends["steps_seating_0.05"]]
+    assert (seated[LOAD_CELL] <= 0.05 * row["peak_force"] * (1 + 1e-9)).all()
+    assert ends["share_seating_0.05"] == pytest.approx(ends["steps_seating_0.05"] / row["steps"])
     tree = tmp_path / "sweep" / "runs"
     shutil.copytree(run_dir, tree / "done")
     shutil.copytree(run_dir, tree / "running")
     (tree / "running" / RESULT).unlink()
-    assert seating_steps(tree / "running") is None
+    assert phase_steps(tree / "running") is None
     report = approach_report([tmp_path / "sweep"], tmp_path / "results")
     assert report["crushes"].tolist() == [1]
     assert (tmp_path / "results" / "approach.md").read_text().count("| sweep |") == 1
