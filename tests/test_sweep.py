@@ -230,3 +230,37 @@ def _as_summary_version_1_table(root: Path) -> None:
     table = read_parquet(root / RESULTS).drop(columns=["summary_version"])
     table["peak_force"] = table.pop("peak_force_top")
     table.to_parquet(root / RESULTS, index=False)
+
+
+def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crushing(finished_sweep, tmp_path):
+    """`crushgen archive` copies the tables whole and of each run its manifest and result: the copy
+    reads as the original, a sweep on it crushes nothing, and a busy sweep or a used destination is refused."""
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+    from crushgen.store import MANIFEST, RESULT, archive
+
+    root, table, _ = finished_sweep
+    copy = tmp_path / "copy"
+    out = CliRunner().invoke(app, ["archive", str(root), str(copy)])
+    assert out.exit_code == 0, out.output
+    assert "4 run directories" in " ".join(out.output.split())
+    runs = sorted((copy / "runs").iterdir())
+    assert len(runs) == 4 and all(sorted(p.name for p in d.iterdir()) == sorted([MANIFEST, RESULT]) for d in runs)
+    assert not (copy / LOCK).exists()
+    assert (copy / RESULTS).read_bytes() == (root / RESULTS).read_bytes()
+    assert Sweep(copy).results()["digest"].tolist() == table["digest"].tolist()
+    before = result_times(copy)
+    again = run_sweep(copy, tiny_spec(), workers=1)
+    assert result_times(copy) == before  # nothing crushed again
+    assert sorted(again["digest"]) == sorted(table["digest"])
+    assert all(sorted(p.name for p in d.iterdir()) == sorted([MANIFEST, RESULT]) for d in (copy / "runs").iterdir())
+    # refused: a destination in use, one inside the campaign, a sweep that is running
+    with pytest.raises(DataError, match="not empty"):
+        archive(root, copy)
+    with pytest.raises(DataError, match="inside"):
+        archive(root, root / "copy")
+    with Sweep(root).lock():
+        with pytest.raises(SweepLocked, match="running"):
+            archive(root, tmp_path / "busy")
+    assert not (tmp_path / "busy").exists()

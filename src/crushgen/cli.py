@@ -349,6 +349,23 @@ def upgrade(
 
 
 @app.command()
+def archive(
+    source: Path = typer.Argument(..., help="a sweep, calibration, diagnosis or benchmark directory"),
+    dest: Path = typer.Argument(..., help="a new directory for the copy"),
+) -> None:
+    """A light copy to share or commit: tables and definitions whole, each run's manifest and result only.
+
+    `report` and `diagnose` read the copy as they read the original, and `sweep` resumes on it without
+    crushing a finished grain again; LAMMPS's outputs (curves, dumps) stay with the original.
+    """
+    from .store import archive as archive_tree
+
+    counts = archive_tree(source, dest)
+    console.print(f"{dest}: {counts['run_dirs']} run directories, {counts['files']} files, "
+                  f"{counts['bytes_after'] / 1e6:.1f} MB of {counts['bytes_before'] / 1e6:.1f} MB")
+
+
+@app.command()
 def report(
     sweep_dir: Path = typer.Argument(..., help="a sweep directory written by `crushgen sweep`"),
     out: Optional[Path] = typer.Option(None, help="output folder (default SWEEP_DIR/report)"),

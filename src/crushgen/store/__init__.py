@@ -4,6 +4,7 @@ Every other floor reads and writes run directories and sweeps through
 :class:`RunDir` and :class:`Sweep`; no other module names their files.
 """
 
+from .archive import archive
 from .io import (read_json, read_json_object, read_parquet, read_text, replace_dir, replace_file, write_csv,
                  write_json, write_parquet, write_png, write_text)
 from .rundir import (ATOM_DUMP, BOND_DUMP, BOND_TABLE, BOND_TYPES, BREAKS, DATA, DECK, DONE, INPUTS, LOAD_CELL, LOG,
@@ -15,6 +16,6 @@ __all__ = [
     "ATOM_DUMP", "BOND_DUMP", "BOND_TABLE", "BOND_TYPES", "BREAKS", "DATA", "DECK", "DONE", "FAILURES", "INPUTS",
     "LOAD_CELL", "LOCK", "LOG", "MANIFEST", "MANIFEST_KEYS", "OUTPUTS", "PARSE_KEYS", "PEAK_FORCE_MEANING", "PLATEN_TABLE", "RESULT", "RESULTS",
     "RUNS", "SCHEMA", "SCREEN", "SLOWDOWN", "SPEC", "SPEEDUP", "SPHERES", "SUMMARY_VERSION", "RunDir", "StaleResult", "Sweep", "SweepLocked",
-    "check_result", "check_same_measure", "read_json", "read_manifest", "read_json_object", "read_parquet", "read_text", "replace_dir",
+    "archive", "check_result", "check_same_measure", "read_json", "read_manifest", "read_json_object", "read_parquet", "read_text", "replace_dir",
     "replace_file", "summary_version", "write_csv", "write_json", "write_parquet", "write_png", "write_text",
 ]

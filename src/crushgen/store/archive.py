@@ -1,0 +1,87 @@
+"""A light copy of a campaign: its definitions and tables whole, of each run directory its manifest and result.
+
+That is what a shared or committed campaign needs: ``crushgen report`` and ``crushgen diagnose`` read
+the copy as they read the original, and ``crushgen sweep`` on it resumes without crushing a finished
+grain again (each row's run directory, with its manifest and result, is still there).  LAMMPS's
+outputs are left behind (log, platen table, break records, dumps; the deck and the grain's tables can
+be rendered again from the manifest), so whatever reads them (force-displacement curves, failure modes
+from fragments, ``inspect``, ``export``) needs the original.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import shutil
+from pathlib import Path
+
+from ..errors import DataError, MissingData
+from .io import replace_dir
+from .rundir import MANIFEST, RESULT
+from .sweep import LOCK, SweepLocked
+
+#: what is kept of each run directory
+KEPT = (MANIFEST, RESULT)
+
+
+def _check_idle(source: Path) -> None:
+    """Refuse a tree in which a sweep is running (it holds a sweep lock): its tables are moving."""
+    for lock in source.rglob(LOCK):
+        with open(lock, "a+") as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise SweepLocked(f"{lock.parent}: a sweep is running on it; archive it once it has stopped",
+                                  lock.parent) from None
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def archive(source: str | Path, dest: str | Path) -> dict:
+    """Copy the campaign tree ``source`` (a sweep, a calibration, a diagnosis or benchmark directory) to
+    ``dest``, keeping of every run directory only its manifest and result.
+
+    Returns
+    -------
+    dict
+        ``run_dirs`` copied, ``files`` written, and ``bytes`` before and after.
+
+    Raises
+    ------
+    MissingData
+        When ``source`` is not a directory.
+    DataError
+        When ``dest`` exists and is not empty, lies inside ``source``, or ``source`` holds no run
+        directory; :class:`SweepLocked` while a sweep runs in ``source``.
+    """
+    source, dest = Path(source), Path(dest)
+    if not source.is_dir():
+        raise MissingData(f"{source}: no such directory", source)
+    if dest.exists() and (not dest.is_dir() or any(dest.iterdir())):
+        raise DataError(f"{dest}: exists and is not empty; archive into a new directory", dest)
+    if dest.resolve().is_relative_to(source.resolve()):
+        raise DataError(f"{dest}: lies inside {source}; archive outside the campaign", dest)
+    run_dirs = {p.parent for p in source.rglob(MANIFEST)}
+    if not run_dirs:
+        raise DataError(f"{source}: holds no run directory (no {MANIFEST}); nothing to archive", source)
+    _check_idle(source)
+    counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0}
+
+    def keep(path: Path) -> bool:
+        if path.name == LOCK or (path.name.startswith(".") and ".tmp-" in path.name):
+            return False  # a lock, or a writer's temporary file
+        owner = next((d for d in path.parents if d in run_dirs), None)
+        return owner is None or (path.parent == owner and path.name in KEPT)
+
+    def fill(tmp: Path) -> None:
+        for path in sorted(source.rglob("*")):
+            if not path.is_file():
+                continue
+            counts["bytes_before"] += path.stat().st_size
+            if keep(path):
+                target = tmp / path.relative_to(source)
+                target.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path, target)
+                counts["files"] += 1
+                counts["bytes_after"] += path.stat().st_size
+
+    replace_dir(dest, fill)
+    return counts
