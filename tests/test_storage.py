@@ -362,3 +362,16 @@ def test_an_older_result_is_upgraded_to_the_porosity_after_the_shrink(small_crus
     assert new["summary_version"] == SUMMARY_VERSION
     assert new["porosity"] == pytest.approx(after, rel=1e-7) and new["packing_porosity"] == packed
     assert new["sigma"] == row["sigma"] and new["wall_time"] == row["wall_time"]
+
+
+def test_an_archive_copies_each_directorys_tables_before_its_run_directories():
+    """What makes a snapshot of a running sweep consistent: its table is read before any run's result
+    (a row is written after its result, so every row copied has its result copied too)."""
+    from crushgen.store.archive import copy_order
+
+    paths = ["runs/b/result.json", "sweep.json", "results.parquet", "runs/a/crushgen.json",
+             "campaigns/c1/runs/x/result.json", "campaigns/c1/results.parquet", "calibration.json"]
+    order = [str(p) for p in sorted(map(Path, paths), key=copy_order)]
+    assert order.index("results.parquet") < order.index("runs/a/crushgen.json")
+    assert order.index("campaigns/c1/results.parquet") < order.index("campaigns/c1/runs/x/result.json")
+    assert order[:3] == ["calibration.json", "results.parquet", "sweep.json"]

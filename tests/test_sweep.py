@@ -263,4 +263,8 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
     with Sweep(root).lock():
         with pytest.raises(SweepLocked, match="running"):
             archive(root, tmp_path / "busy")
-    assert not (tmp_path / "busy").exists()
+        assert not (tmp_path / "busy").exists()
+        # ... unless asked: a snapshot of a running campaign, its table copied before its run directories
+        snapshot = archive(root, tmp_path / "snapshot", running=True)
+    assert snapshot["run_dirs"] == 4 and not (tmp_path / "snapshot" / LOCK).exists()
+    assert Sweep(tmp_path / "snapshot").results()["digest"].tolist() == table["digest"].tolist()

@@ -352,6 +352,8 @@ def upgrade(
 def archive(
     source: Path = typer.Argument(..., help="a sweep, calibration, diagnosis or benchmark directory"),
     dest: Path = typer.Argument(..., help="a new directory for the copy"),
+    running: bool = typer.Option(False, "--running", help="copy a campaign a sweep is still running on, as it "
+                                 "stands (its crushes in flight are run again when the copy resumes)"),
 ) -> None:
     """A light copy to share or commit: tables and definitions whole, each run's manifest and result only.
 
@@ -360,7 +362,7 @@ def archive(
     """
     from .store import archive as archive_tree
 
-    counts = archive_tree(source, dest)
+    counts = archive_tree(source, dest, running=running)
     console.print(f"{dest}: {counts['run_dirs']} run directories, {counts['files']} files, "
                   f"{counts['bytes_after'] / 1e6:.1f} MB of {counts['bytes_before'] / 1e6:.1f} MB")
 

@@ -23,6 +23,12 @@ from .sweep import LOCK, SweepLocked
 KEPT = (MANIFEST, RESULT)
 
 
+def copy_order(rel: Path) -> tuple:
+    """Sort key of a file's path relative to the tree: within each directory its own files (tables,
+    definitions) come before those of its subdirectories (``runs/``)."""
+    return (*((0, part) for part in rel.parts[:-1]), (-1, rel.parts[-1]))
+
+
 def _check_idle(source: Path) -> None:
     """Refuse a tree in which a sweep is running (it holds a sweep lock): its tables are moving."""
     for lock in source.rglob(LOCK):
@@ -35,9 +41,14 @@ def _check_idle(source: Path) -> None:
             fcntl.flock(fh, fcntl.LOCK_UN)
 
 
-def archive(source: str | Path, dest: str | Path) -> dict:
+def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict:
     """Copy the campaign tree ``source`` (a sweep, a calibration, a diagnosis or benchmark directory) to
     ``dest``, keeping of every run directory only its manifest and result.
+
+    With ``running`` a campaign a sweep is still running on is copied as it stands: each directory's
+    tables are copied before its run directories, and a sweep writes a row only after its run's result,
+    so every row of the copy has its result; crushes in flight are copied without one and run again
+    when the copy is resumed.
 
     Returns
     -------
@@ -50,7 +61,7 @@ def archive(source: str | Path, dest: str | Path) -> dict:
         When ``source`` is not a directory.
     DataError
         When ``dest`` exists and is not empty, lies inside ``source``, or ``source`` holds no run
-        directory; :class:`SweepLocked` while a sweep runs in ``source``.
+        directory; :class:`SweepLocked` while a sweep runs in ``source`` (unless ``running``).
     """
     source, dest = Path(source), Path(dest)
     if not source.is_dir():
@@ -62,7 +73,8 @@ def archive(source: str | Path, dest: str | Path) -> dict:
     run_dirs = {p.parent for p in source.rglob(MANIFEST)}
     if not run_dirs:
         raise DataError(f"{source}: holds no run directory (no {MANIFEST}); nothing to archive", source)
-    _check_idle(source)
+    if not running:
+        _check_idle(source)
     counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0}
 
     def keep(path: Path) -> bool:
@@ -72,7 +84,7 @@ def archive(source: str | Path, dest: str | Path) -> dict:
         return owner is None or (path.parent == owner and path.name in KEPT)
 
     def fill(tmp: Path) -> None:
-        for path in sorted(source.rglob("*")):
+        for path in sorted(source.rglob("*"), key=lambda p: copy_order(p.relative_to(source))):
             if not path.is_file():
                 continue
             counts["bytes_before"] += path.stat().st_size
