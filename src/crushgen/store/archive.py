@@ -70,7 +70,9 @@ def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict
         raise DataError(f"{dest}: exists and is not empty; archive into a new directory", dest)
     if dest.resolve().is_relative_to(source.resolve()):
         raise DataError(f"{dest}: lies inside {source}; archive outside the campaign", dest)
-    run_dirs = {p.parent for p in source.rglob(MANIFEST)}
+    # one listing for both: a run directory started after it is neither listed nor half-copied
+    files = sorted((p for p in source.rglob("*") if p.is_file()), key=lambda p: copy_order(p.relative_to(source)))
+    run_dirs = {p.parent for p in files if p.name == MANIFEST}
     if not run_dirs:
         raise DataError(f"{source}: holds no run directory (no {MANIFEST}); nothing to archive", source)
     if not running:
@@ -84,16 +86,20 @@ def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict
         return owner is None or (path.parent == owner and path.name in KEPT)
 
     def fill(tmp: Path) -> None:
-        for path in sorted(source.rglob("*"), key=lambda p: copy_order(p.relative_to(source))):
-            if not path.is_file():
-                continue
-            counts["bytes_before"] += path.stat().st_size
-            if keep(path):
-                target = tmp / path.relative_to(source)
-                target.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(path, target)
-                counts["files"] += 1
-                counts["bytes_after"] += path.stat().st_size
+        for path in files:
+            try:
+                size = path.stat().st_size
+                if keep(path):
+                    target = tmp / path.relative_to(source)
+                    target.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(path, target)
+                    counts["files"] += 1
+                    counts["bytes_after"] += size
+                counts["bytes_before"] += size
+            except FileNotFoundError:
+                if not running:
+                    raise
+                # gone since the listing: a writer's file replaced, or a rerun clearing its outputs
 
     replace_dir(dest, fill)
     return counts
