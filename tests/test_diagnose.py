@@ -49,6 +49,18 @@ def test_null_case_is_called_null(bench):
     assert m["false_alarm_rate"] == 0.0 and m["null_cases"] == 1
     text = write_benchmark_report(root).read_text()
     assert "| false_alarm_rate | 0.00 |" in text and "| case001 | null |" in text
+    # the scorecard against the targets: each line on its own cases, a line without cases not judged
+    card = pd.read_csv(root / "scorecard.csv").set_index("figure")
+    assert "Against the targets" in text
+    assert card.loc["null cases: false alarms", "value"] == 0.0 and card.loc["null cases: false alarms", "met"]
+    covered = card.loc["named cases: θ's 95 % interval covers the truth"]
+    assert covered["cases"] == 1 and covered["value"] in (0.0, 1.0)
+    outside = card.loc[[f for f in card.index if f.startswith("out-of-library")][0]]
+    assert outside["cases"] == 0 and pd.isna(outside["met"])
+    calls = json.loads((root / "diagnoses.json").read_text())
+    lo, hi = calls["case000"]["theta_ci95"]["cohesion"]
+    assert lo <= calls["case000"]["theta_single"]["cohesion"] <= hi
+    assert calls["case000"]["theta_single"]["cohesion"] == pytest.approx(scored.loc["cohesion", "theta_fit"])
     # the power curve: the injected effect's signature predicts a gap above the noise (λ > 1), its
     # detection power is the gap test's (P(χ²_k(λ) > the 5 % critical value)), and the gap the laboratory
     # file showed is a plausible draw of χ²_k(λ); the null case has no λ.  λ stays small here (about 3):

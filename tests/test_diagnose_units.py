@@ -771,3 +771,44 @@ def test_both_members_of_a_set_verdict_confirmed_in_one_directory_are_reported(t
     blocks = json.dumps(diagnosis_blocks(tmp_path / "sweep", tmp_path / "report"), ensure_ascii=False)
     for effect in held:
         assert f"How far with {effect} (held out" in blocks
+
+
+def test_the_scorecard_measures_each_target_on_its_own_cases():
+    """Null χ² against the range of a mean of χ²_k draws, the strong cases' set and alone calls, a
+    confident wrong call, out-of-library catches and θ coverage, each on the cases it concerns."""
+    from scipy import stats
+
+    from crushgen.diagnose.benchmark import OUTSIDE, scorecard
+
+    scored = pd.DataFrame([
+        {"case": "c0", "truth": "null", "call": "null", "in_named_set": False, "named_alone": False,
+         "confident_wrong": False, "theta_covered": None},
+        {"case": "c1", "truth": "null", "call": "cohesion", "in_named_set": False, "named_alone": False,
+         "confident_wrong": False, "theta_covered": None},
+        {"case": "c2", "truth": "flaws", "call": "flaws", "in_named_set": True, "named_alone": True,
+         "confident_wrong": False, "theta_covered": True},
+        {"case": "c3", "truth": "cohesion", "call": "porosity or cohesion", "in_named_set": True,
+         "named_alone": False, "confident_wrong": False, "theta_covered": False},
+        {"case": "c4", "truth": "shape", "call": "seating", "in_named_set": False, "named_alone": False,
+         "confident_wrong": True, "theta_covered": None},
+        {"case": "c5", "truth": OUTSIDE, "call": OUTSIDE, "in_named_set": False, "named_alone": False,
+         "confident_wrong": False, "theta_covered": None},
+    ])
+    power = pd.DataFrame({"case": [f"c{i}" for i in range(6)], "noncentrality": [None, None, 40.0, 20.0, 3.0, None],
+                          "observed_chi2": [3.0, 9.0, 50.0, 30.0, 5.0, 20.0], "statistics": [4, 4, 4, 4, 4, 4]})
+    card = scorecard(scored, power).set_index("figure")
+    fa = card.loc["null cases: false alarms"]
+    assert fa["value"] == 0.5 and fa["cases"] == 2 and not fa["met"]
+    chi = card.loc["null cases: mean χ² of the gap"]
+    assert chi["value"] == 6.0 and chi["met"] == (stats.chi2.ppf(0.025, 8) / 2 <= 6.0 <= stats.chi2.ppf(0.975, 8) / 2)
+    strong = [f for f in card.index if "λ ≥ 12" in f]
+    assert card.loc[strong[0], "value"] == 1.0 and card.loc[strong[0], "cases"] == 2  # the λ = 3 case is left out
+    assert card.loc[strong[1], "value"] == 0.5
+    wrong = next(f for f in card.index if "confident wrong" in f)
+    assert card.loc[wrong, "value"] == pytest.approx(1 / 3) and not card.loc[wrong, "met"]
+    assert card.loc[next(f for f in card.index if "out-of-library" in f), "value"] == 1.0
+    covered = card.loc["named cases: θ's 95 % interval covers the truth"]
+    assert covered["value"] == 0.5 and covered["cases"] == 2
+    # a plan without out-of-library cases cannot meet or miss that line
+    none = scorecard(scored[scored["truth"] != OUTSIDE], power).set_index("figure")
+    assert pd.isna(none.loc[next(f for f in none.index if "out-of-library" in f), "met"])

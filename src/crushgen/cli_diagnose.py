@@ -170,6 +170,8 @@ def benchmark(
     null_share: float = typer.Option(0.2, min=0.0, max=1.0, help="chance that a case is null (no effect)"),
     outside_share: float = typer.Option(0.15, min=0.0, max=1.0, help="chance that a case's cause is outside the "
                                         "library"),
+    fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on in every case (default: all); the "
+                                            "others are held out and predicted, as `explain --fit-sizes` does"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
     from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, metrics, run_benchmark,
@@ -178,7 +180,8 @@ def benchmark(
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
                          independent=independent, outside_kinds=_list(outside, list(OUTSIDE_KINDS), "outside kind"),
-                         lab_travel=lab_travel, lab_modes=lab_modes, p_null=null_share, p_outside=outside_share)
+                         lab_travel=lab_travel, lab_modes=lab_modes, p_null=null_share, p_outside=outside_share,
+                         fit_sizes=_list(fit_sizes, list(SIZE_CLASSES), "size class") if fit_sizes else None)
     scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

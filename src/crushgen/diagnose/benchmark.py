@@ -73,10 +73,18 @@ class BenchmarkPlan:
     #: the laboratory files also record each grain's failure mode and post-peak drop (fitted then; the
     #: signatures and every baseline are read with their modes)
     lab_modes: bool = False
+    #: the classes θ is fitted on in every case's diagnosis; the others are held out and predicted (the
+    #: out-of-library check by prediction); None: every class fitted, none held out
+    fit_sizes: list[str] | None = None
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p_null + self.p_outside <= 1.0:
             raise ValueError(f"p_null + p_outside = {self.p_null + self.p_outside:g}; valid range: 0 to 1")
+        if self.fit_sizes is not None:
+            stray = [c for c in self.fit_sizes if c not in self.sizes]
+            if stray or not self.fit_sizes:
+                raise ValueError(f"fit_sizes {stray or '[]'}: valid: classes of the plan ({', '.join(self.sizes)}), "
+                                 "at least one")
         bad = [k for k in self.outside_kinds if k not in OUTSIDE_KINDS]
         if bad or not self.outside_kinds:
             raise ValueError(f"outside_kinds {bad or '[]'}: valid: {', '.join(OUTSIDE_KINDS)} (at least one)")
@@ -165,13 +173,14 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
 
 
 def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path,
-                  modes: bool = False) -> dict:
+                  modes: bool = False, fit_sizes: list[str] | None = None) -> dict:
     """The diagnosis of one laboratory file: what a user would run, from the CSV alone (``modes``: as
-    ``crushgen diagnose explain --modes``)."""
+    ``crushgen diagnose explain --modes``; ``fit_sizes``: as ``--fit-sizes``, the other classes held out)."""
     real = from_csv(lab_csv)
     modes = modes and real.has_failure_records
     gap = gap_map(from_sweep(baseline_dir, modes=modes), real, modes=modes)
-    result = explain(gap, read_parquet(signatures))
+    holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else None
+    result = explain(gap, read_parquet(signatures), sizes=fit_sizes, holdout=holdout)
     ranking = result.ranking
     if result.verdict == NULL:
         call = "null"
@@ -182,9 +191,14 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
     alternative = next((r for r in ranking if r != call), None)
     theta = dict(zip(result.chosen.effects, result.chosen.theta)) if result.chosen else {}
     named = result.named or [call]
+    singles = [c for c in result.candidates if len(c.effects) == 1]
     return {"call": call, "named": named, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
             "null_p": result.null.p_residual, "ranking": ranking,
-            "weights": {c.name: c.weight for c in result.candidates}}
+            "weights": {c.name: c.weight for c in result.candidates},
+            # every single effect's fit, so a truth named in a set is scored on its own θ and interval
+            "theta_single": {c.name: c.theta[0] for c in singles},
+            "theta_ci95": {c.name: list(c.ci[0]) for c in singles},
+            "null_chi2": result.null.chi2, "statistics": len(result.keys), "holdout": holdout or []}
 
 
 def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **sweep_kw) -> pd.DataFrame:
@@ -210,7 +224,8 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
         own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
-        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES, plan.lab_modes)
+        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES, plan.lab_modes,
+                                            plan.fit_sizes)
     write_json(root / "diagnoses.json", calls)
     scored = score(root)
     # the tables' rows, not the run directories: a benchmark resumed from committed tables holds
@@ -242,8 +257,11 @@ def score(root: str | Path) -> pd.DataFrame:
     for case in labels:
         d = calls[case["case"]]
         truth = case["truth"]
-        est = d["theta"].get(truth) if case["effect"] else None
+        # the truth's own single-effect fit where recorded (diagnoses before it: the chosen one's θ only)
+        est = d.get("theta_single", d["theta"]).get(truth) if case["effect"] else None
+        ci = d.get("theta_ci95", {}).get(truth) if case["effect"] else None
         named = d.get("named", [d["call"]])  # diagnoses written before set verdicts name one call
+        alone = named[0] if len(named) == 1 else None
         rows.append({
             "case": case["case"], "truth": truth, "kind": outside_kind(case), "theta_true": case["theta"],
             "call": d["call"],
@@ -251,6 +269,11 @@ def score(root: str | Path) -> pd.DataFrame:
             "in_named_set": truth in named or any(truth in n.split("+") for n in named),
             "named_alone": named == [truth],
             "theta_fit": est, "theta_error": None if est is None else est - case["theta"],
+            "theta_covered": None if ci is None else bool(ci[0] <= case["theta"] <= ci[1]),
+            # one effect named with Akaike weight ≥ CONFIDENT that is not the truth
+            "confident_wrong": bool(alone not in (None, "null", OUTSIDE, truth) and "+" not in alone
+                                    and d.get("weights", {}).get(alone, 0.0) >= CONFIDENT),
+            "null_chi2": d.get("null_chi2"), "statistics": d.get("statistics"),
         })
     return pd.DataFrame(rows)
 
@@ -275,8 +298,65 @@ def metrics(scored: pd.DataFrame) -> dict:
         **{f"outside_{kind}_called_unexplained": float((sub["call"] == OUTSIDE).mean())
            for kind, sub in by(OUTSIDE).groupby("kind")},
         "theta_rel_error_median": float(rel.median()) if len(rel) else None,
+        "theta_covered_named": _share(effect_cases.loc[effect_cases["in_named_set"], "theta_covered"]),
+        "confident_wrong": float(effect_cases["confident_wrong"].mean()) if len(effect_cases) else None,
     }
 
+
+def _share(flags: pd.Series) -> float | None:
+    """The share of True among the recorded (not None) flags; None when none is recorded."""
+    flags = flags.dropna()
+    return float(flags.astype(bool).mean()) if len(flags) else None
+
+
+def scorecard(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
+    """The benchmark against its targets: one row per figure, with its value, its target, the cases it
+    is measured on and whether it is met (None: no case to measure it on)."""
+    cases = scored.merge(power[["case", "noncentrality", "observed_chi2", "statistics"]], on="case", how="left")
+    effect = cases[~cases["truth"].isin(["null", OUTSIDE])]
+    strong = effect[effect["noncentrality"].astype(float) >= STRONG]
+    null = cases[cases["truth"] == "null"]
+    outside = cases[cases["truth"] == OUTSIDE]
+    named = effect[effect["in_named_set"]]
+    rows = []
+
+    def row(figure, value, target, n, met):
+        rows.append({"figure": figure, "value": value, "target": target, "cases": n,
+                     "met": None if value is None or n == 0 else bool(met)})
+
+    fa = float((null["call"] != "null").mean()) if len(null) else None
+    row("null cases: false alarms", fa, "≤ 0.10", len(null), fa is not None and fa <= 0.10)
+    if len(null):
+        # the sum of independent χ²_k is χ² with Σk degrees of freedom: the mean's 95 % range
+        dof, n = float(null["statistics"].sum()), len(null)
+        lo, hi = sps.chi2.ppf(0.025, dof) / n, sps.chi2.ppf(0.975, dof) / n
+        mean = float(null["observed_chi2"].mean())
+        row("null cases: mean χ² of the gap", mean, f"{lo:.1f}-{hi:.1f} (95 % range, mean k = {dof / n:.1f})", n,
+            lo <= mean <= hi)
+    else:
+        row("null cases: mean χ² of the gap", None, "inside its 95 % range", 0, False)
+    in_set = float(strong["in_named_set"].mean()) if len(strong) else None
+    row(f"effect cases with λ ≥ {STRONG:g}: truth in the named set", in_set, "≥ 0.90", len(strong),
+        in_set is not None and in_set >= 0.90)
+    alone = float(strong["named_alone"].mean()) if len(strong) else None
+    row(f"effect cases with λ ≥ {STRONG:g}: truth named alone", alone, "≥ 0.70", len(strong),
+        alone is not None and alone >= 0.70)
+    wrong = float(effect["confident_wrong"].mean()) if len(effect) else None
+    row(f"effect cases: a confident wrong call (one effect, weight ≥ {CONFIDENT:g}, not the truth)", wrong, "≤ 0.10",
+        len(effect), wrong is not None and wrong <= 0.10)
+    caught = float((outside["call"] == OUTSIDE).mean()) if len(outside) else None
+    row("out-of-library cases: called unexplained (in sample or by the held-out classes)", caught, "≥ 0.60",
+        len(outside), caught is not None and caught >= 0.60)
+    covered = _share(named["theta_covered"])
+    row("named cases: θ's 95 % interval covers the truth", covered, "≥ 0.85",
+        int(named["theta_covered"].notna().sum()), covered is not None and covered >= 0.85)
+    return pd.DataFrame(rows)
+
+
+#: an effect named alone with at least this Akaike weight is a confident call
+CONFIDENT = 0.9
+#: the noncentrality from which an effect counts as strong (issue 14's done-when lines)
+STRONG = 12.0
 
 #: noncentrality bins of the power curve: below detection, marginal, detectable, strong
 POWER_BINS = (0.0, 4.0, 12.0, 30.0, np.inf)
@@ -385,6 +465,11 @@ def write_benchmark_report(root: str | Path) -> Path:
               signature_markdown(read_parquet(root / "signatures" / SIGNATURES)), ""]
     power = power_table(root)
     write_csv(root / "power.csv", power)
+    card = scorecard(scored, power)
+    write_csv(root / "scorecard.csv", card)
+    lines += ["Against the targets (`scorecard.csv`; λ: the noncentrality of the gap the true effect should cause):",
+              "", markdown_table(card.assign(met=card["met"].map({True: "yes", False: "no", None: "n/a"})).map(_na),
+                                 ".2f"), ""]
     curve = power_curve(scored, power)
     if len(curve) and curve["cases"].sum():
         _power_figure(scored, power, root / "power.png")
