@@ -273,7 +273,6 @@ def score(root: str | Path) -> pd.DataFrame:
             # one effect named with Akaike weight ≥ CONFIDENT that is not the truth
             "confident_wrong": bool(alone not in (None, "null", OUTSIDE, truth) and "+" not in alone
                                     and d.get("weights", {}).get(alone, 0.0) >= CONFIDENT),
-            "null_chi2": d.get("null_chi2"), "statistics": d.get("statistics"),
         })
     return pd.DataFrame(rows)
 
@@ -312,7 +311,9 @@ def _share(flags: pd.Series) -> float | None:
 def scorecard(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
     """The benchmark against its targets: one row per figure, with its value, its target, the cases it
     is measured on and whether it is met (None: no case to measure it on)."""
-    cases = scored.merge(power[["case", "noncentrality", "observed_chi2", "statistics"]], on="case", how="left")
+    figures = ["noncentrality", "observed_chi2", "statistics"]
+    cases = scored.drop(columns=[c for c in figures if c in scored]).merge(power[["case", *figures]], on="case",
+                                                                             how="left")
     effect = cases[~cases["truth"].isin(["null", OUTSIDE])]
     strong = effect[effect["noncentrality"].astype(float) >= STRONG]
     null = cases[cases["truth"] == "null"]
