@@ -27,6 +27,7 @@ import pandas as pd
 from crushgen.postproc.crush import force_displacement
 from crushgen.store import LOAD_CELL, RunDir, read_manifest, write_json, write_text
 from provenance import short_commit
+from stop_replay import recorded_crushes
 
 #: support forces, as shares of the crush's peak, below which the grain is still seating
 FORCE_SHARES = (0.01, 0.05)
@@ -50,9 +51,10 @@ def phase_steps(run_dir: str | Path) -> dict | None:
         return None
     bonds = manifest["grain"]["bonds"]
     ends = {f"seating_{x:g}": int(step[np.argmax(force > x * force.max())]) for x in FORCE_SHARES}
-    # a crush that never broke that share of its bonds was intact throughout
-    ends |= {f"intact_{x:g}": int(step[np.argmax(broken >= max(1.0, x * bonds))]) if (broken >= max(1.0, x * bonds)).any()
-             else int(step[-1]) for x in BROKEN_SHARES}
+    for x in BROKEN_SHARES:
+        reached = broken >= max(1.0, x * bonds)
+        # a crush that never broke that share of its bonds was intact throughout
+        ends[f"intact_{x:g}"] = int(step[np.argmax(reached)] if reached.any() else step[-1])
     ends["to_peak"] = int(step[int(force.argmax())])
     row = {"run_dir": str(run_dir), "size_class": manifest.get("size_class"), "engine": result["engine"]["version"],
            "spheres": manifest["grain"]["spheres"], "steps": int(step[-1])}
@@ -72,8 +74,7 @@ def approach_report(roots: list[Path], results: Path, name: str = "approach") ->
     the share of all steps run in each phase.  Writes ``name``.json and ``.md`` under ``results``."""
     rows = []
     for root in roots:
-        dirs = sorted({p.parent for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
-        rows += [dict(r, campaign=root.name) for d in dirs if (r := phase_steps(d)) is not None]
+        rows += [dict(r, campaign=root.name) for d in recorded_crushes(root) if (r := phase_steps(d)) is not None]
     if not rows:
         raise SystemExit(f"no finished crush (platen.txt, crushgen.json, result.json) under {', '.join(map(str, roots))}")
     per_run = pd.DataFrame(rows)

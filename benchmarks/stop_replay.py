@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import LoadingConfig
-from crushgen.store import LOAD_CELL, RunDir, read_manifest
+from crushgen.store import LOAD_CELL, MANIFEST, PLATEN_TABLE, RunDir, read_manifest
 from crushgen.postproc.fragments import FragmentHistory
 
 
@@ -113,10 +113,15 @@ CAMPAIGN_RULES = [DEFAULT, (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.0
                   (0.6, 0.01, 0.02, 0.75), (0.6, 0.01, 0.15, 0.75), (0.5, 0.01, 0.02, 0.75), (0.6, 0.01, 0.02, 0.5)]
 
 
+def recorded_crushes(root: Path) -> list[str]:
+    """Every run directory under ``root`` (a sweep, a calibration, a study) that holds a platen table."""
+    return sorted({str(p.parent) for p in root.rglob(PLATEN_TABLE) if (p.parent / MANIFEST).exists()})
+
+
 def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: bool = False) -> dict:
     """Replay stop rules on every crush under ``root`` (any sweep or benchmark directory) and write
     ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
-    dirs = sorted({str(p.parent) for p in root.rglob("platen.txt") if (p.parent / "crushgen.json").exists()})
+    dirs = recorded_crushes(root)
     # the rule the crushes ran with comes first: the reference every other rule is judged against
     ran = {tuple(read_manifest(d)["config"]["loading"][k] for k in ("stop_drop", "stop_travel", "stop_broken"))
            for d in dirs}

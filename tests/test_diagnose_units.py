@@ -794,6 +794,10 @@ def test_the_scorecard_measures_each_target_on_its_own_cases():
         {"case": "c5", "truth": OUTSIDE, "call": OUTSIDE, "in_named_set": False, "named_alone": False,
          "confident_wrong": False, "theta_covered": None},
     ])
+    # what score() also writes, which the figures the scorecard shares with metrics() read
+    scored = scored.assign(top1=scored["call"] == scored["truth"], top2=scored["call"] == scored["truth"],
+                           kind=None, theta_true=[None, None, 10.0, -1.0, 0.5, None],
+                           theta_error=[None, None, 1.0, None, None, None])
     power = pd.DataFrame({"case": [f"c{i}" for i in range(6)], "noncentrality": [None, None, 40.0, 20.0, 3.0, None],
                           "observed_chi2": [3.0, 9.0, 50.0, 30.0, 5.0, 20.0], "statistics": [4, 4, 4, 4, 4, 4]})
     card = scorecard(scored, power).set_index("figure")

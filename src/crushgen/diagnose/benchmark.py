@@ -311,6 +311,7 @@ def _share(flags: pd.Series) -> float | None:
 def scorecard(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
     """The benchmark against its targets: one row per figure, with its value, its target, the cases it
     is measured on and whether it is met (None: no case to measure it on)."""
+    m = metrics(scored)  # the figures it already computes, judged here against their targets
     figures = ["noncentrality", "observed_chi2", "statistics"]
     cases = scored.drop(columns=[c for c in figures if c in scored]).merge(power[["case", *figures]], on="case",
                                                                              how="left")
@@ -325,7 +326,7 @@ def scorecard(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
         rows.append({"figure": figure, "value": value, "target": target, "cases": n,
                      "met": None if value is None or n == 0 else bool(met)})
 
-    fa = float((null["call"] != "null").mean()) if len(null) else None
+    fa = m["false_alarm_rate"]
     row("null cases: false alarms", fa, "≤ 0.10", len(null), fa is not None and fa <= 0.10)
     if len(null):
         # the sum of independent χ²_k is χ² with Σk degrees of freedom: the mean's 95 % range
@@ -342,13 +343,13 @@ def scorecard(scored: pd.DataFrame, power: pd.DataFrame) -> pd.DataFrame:
     alone = float(strong["named_alone"].mean()) if len(strong) else None
     row(f"effect cases with λ ≥ {STRONG:g}: truth named alone", alone, "≥ 0.70", len(strong),
         alone is not None and alone >= 0.70)
-    wrong = float(effect["confident_wrong"].mean()) if len(effect) else None
+    wrong = m["confident_wrong"]
     row(f"effect cases: a confident wrong call (one effect, weight ≥ {CONFIDENT:g}, not the truth)", wrong, "≤ 0.10",
         len(effect), wrong is not None and wrong <= 0.10)
-    caught = float((outside["call"] == OUTSIDE).mean()) if len(outside) else None
+    caught = m["outside_called_unexplained"]
     row("out-of-library cases: called unexplained (in sample or by the held-out classes)", caught, "≥ 0.60",
         len(outside), caught is not None and caught >= 0.60)
-    covered = _share(named["theta_covered"])
+    covered = m["theta_covered_named"]
     row("named cases: θ's 95 % interval covers the truth", covered, "≥ 0.85",
         int(named["theta_covered"].notna().sum()), covered is not None and covered >= 0.85)
     return pd.DataFrame(rows)

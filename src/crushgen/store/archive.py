@@ -10,14 +10,13 @@ from fragments, ``inspect``, ``export``) needs the original.
 
 from __future__ import annotations
 
-import fcntl
 import shutil
 from pathlib import Path
 
 from ..errors import DataError, MissingData
 from .io import replace_dir
 from .rundir import MANIFEST, RESULT
-from .sweep import LOCK, SweepLocked
+from .sweep import LOCK, Sweep, SweepLocked
 
 #: what is kept of each run directory
 KEPT = (MANIFEST, RESULT)
@@ -32,13 +31,9 @@ def copy_order(rel: Path) -> tuple:
 def _check_idle(source: Path) -> None:
     """Refuse a tree in which a sweep is running (it holds a sweep lock): its tables are moving."""
     for lock in source.rglob(LOCK):
-        with open(lock, "a+") as fh:
-            try:
-                fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
-            except BlockingIOError:
-                raise SweepLocked(f"{lock.parent}: a sweep is running on it; archive it once it has stopped",
-                                  lock.parent) from None
-            fcntl.flock(fh, fcntl.LOCK_UN)
+        if Sweep(lock.parent).is_running():
+            raise SweepLocked(f"{lock.parent}: a sweep is running on it; archive it once it has stopped",
+                              lock.parent)
 
 
 def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict:

@@ -187,6 +187,20 @@ class Sweep:
 
     # ---------------------------------------------------------------------- lock
 
+    def is_running(self) -> bool:
+        """Whether a sweep holds this directory's lock now (probed without taking it for long, and
+        without writing to the lock file)."""
+        path = self.root / LOCK
+        if not path.exists():
+            return False
+        with open(path) as fh:
+            try:
+                fcntl.flock(fh, fcntl.LOCK_SH | fcntl.LOCK_NB)
+            except BlockingIOError:
+                return True
+            fcntl.flock(fh, fcntl.LOCK_UN)
+        return False
+
     @contextmanager
     def lock(self) -> Iterator[None]:
         """Hold the sweep's lock (a :class:`SweepLocked` error when another process holds it)."""
