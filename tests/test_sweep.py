@@ -238,7 +238,8 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
     from typer.testing import CliRunner
 
     from crushgen.cli import app
-    from crushgen.store import MANIFEST, RESULT, archive
+    from crushgen.postproc.crush import force_displacement
+    from crushgen.store import MANIFEST, PLATEN_TABLE, RESULT, archive
 
     root, table, _ = finished_sweep
     copy = tmp_path / "copy"
@@ -268,3 +269,12 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
         snapshot = archive(root, tmp_path / "snapshot", running=True)
     assert snapshot["run_dirs"] == 4 and not (tmp_path / "snapshot" / LOCK).exists()
     assert Sweep(tmp_path / "snapshot").results()["digest"].tolist() == table["digest"].tolist()
+    # with --curves each run keeps its platen table: the copy's curve is the original's
+    out = CliRunner().invoke(app, ["archive", str(root), str(tmp_path / "curves"), "--curves"])
+    assert out.exit_code == 0, out.output
+    kept_runs = sorted((tmp_path / "curves" / "runs").iterdir())
+    assert len(kept_runs) == 4
+    for kept in kept_runs:
+        assert sorted(p.name for p in kept.iterdir()) == sorted([MANIFEST, RESULT, PLATEN_TABLE])
+        original = root / "runs" / kept.name
+        pd.testing.assert_frame_equal(force_displacement(kept), force_displacement(original))

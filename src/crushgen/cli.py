@@ -354,15 +354,18 @@ def archive(
     dest: Path = typer.Argument(..., help="a new directory for the copy"),
     running: bool = typer.Option(False, "--running", help="copy a campaign a sweep is still running on, as it "
                                  "stands (its crushes in flight are run again when the copy resumes)"),
+    curves: bool = typer.Option(False, "--curves", help="keep each run's platen table too (its force-displacement "
+                                "curve, for the report's force figure; a few hundred kB a crush)"),
 ) -> None:
     """A light copy to share or commit: tables and definitions whole, each run's manifest and result only.
 
     `report` and `diagnose` read the copy as they read the original, and `sweep` resumes on it without
-    crushing a finished grain again; LAMMPS's outputs (curves, dumps) stay with the original.
+    crushing a finished grain again; LAMMPS's other outputs (logs, break records, dumps) stay with the
+    original.
     """
     from .store import archive as archive_tree
 
-    counts = archive_tree(source, dest, running=running)
+    counts = archive_tree(source, dest, running=running, curves=curves)
     console.print(f"{dest}: {counts['run_dirs']} run directories, {counts['files']} files, "
                   f"{counts['bytes_after'] / 1e6:.1f} MB of {counts['bytes_before'] / 1e6:.1f} MB")
 

@@ -4,8 +4,9 @@ That is what a shared or committed campaign needs: ``crushgen report`` and ``cru
 the copy as they read the original, and ``crushgen sweep`` on it resumes without crushing a finished
 grain again (each row's run directory, with its manifest and result, is still there).  LAMMPS's
 outputs are left behind (log, platen table, break records, dumps; the deck and the grain's tables can
-be rendered again from the manifest), so whatever reads them (force-displacement curves, failure modes
-from fragments, ``inspect``, ``export``) needs the original.
+be rendered again from the manifest), so whatever reads them (failure modes from fragments, ``inspect``,
+``export``) needs the original.  Asked for, the platen table stays too: the force-displacement curve,
+which the report's force figure and the step benchmarks read, at a few hundred kB a crush.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 from ..errors import DataError, MissingData
 from .io import replace_dir
-from .rundir import MANIFEST, RESULT
+from .rundir import MANIFEST, PLATEN_TABLE, RESULT
 from .sweep import LOCK, Sweep, SweepLocked
 
 #: what is kept of each run directory
@@ -36,9 +37,10 @@ def _check_idle(source: Path) -> None:
                               lock.parent)
 
 
-def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict:
+def archive(source: str | Path, dest: str | Path, running: bool = False, curves: bool = False) -> dict:
     """Copy the campaign tree ``source`` (a sweep, a calibration, a diagnosis or benchmark directory) to
-    ``dest``, keeping of every run directory only its manifest and result.
+    ``dest``, keeping of every run directory only its manifest and result (and with ``curves`` its
+    platen table).
 
     With ``running`` a campaign a sweep is still running on is copied as it stands: each directory's
     tables are copied before its run directories, and a sweep writes a row only after its run's result,
@@ -73,12 +75,13 @@ def archive(source: str | Path, dest: str | Path, running: bool = False) -> dict
     if not running:
         _check_idle(source)
     counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0}
+    kept = KEPT + ((PLATEN_TABLE,) if curves else ())
 
     def keep(path: Path) -> bool:
         if path.name == LOCK or (path.name.startswith(".") and ".tmp-" in path.name):
             return False  # a lock, or a writer's temporary file
         owner = next((d for d in path.parents if d in run_dirs), None)
-        return owner is None or (path.parent == owner and path.name in KEPT)
+        return owner is None or (path.parent == owner and path.name in kept)
 
     def fill(tmp: Path) -> None:
         for path in files:
