@@ -92,7 +92,7 @@ def approach_report(roots: list[Path], results: Path, name: str = "approach") ->
          "Command: `python benchmarks/approach.py " + " ".join(str(r) for r in roots) + f"` (crushgen {short_commit()}, "
          f"engine {engine}). Each cell: the phase's share of the crush's steps, mean / median / worst over the class. "
          "A loading k times faster in a phase saves at most that share × (1 − 1/k).", "",
-         "| campaign | class | crushes | spheres | mean steps | " + " | ".join(PHASES.values()) + " |",
+         "| campaign | class | crushes | spheres (median) | mean steps | " + " | ".join(PHASES.values()) + " |",
          "|---|---|---|---|---|" + "---|" * len(PHASES)]
     for d in table.to_dict(orient="records"):
         L.append(f"| {d['campaign']} | {d['size_class']} | {d['crushes']} | {d['spheres']:.0f} | {d['steps']:.0f} | "
