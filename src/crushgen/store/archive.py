@@ -29,9 +29,10 @@ def copy_order(rel: Path) -> tuple:
     return (*((0, part) for part in rel.parts[:-1]), (-1, rel.parts[-1]))
 
 
-def _check_idle(source: Path) -> None:
-    """Refuse a tree in which a sweep is running (it holds a sweep lock): its tables are moving."""
-    for lock in source.rglob(LOCK):
+def _check_idle(files: list[Path]) -> None:
+    """Refuse a tree (the listing of its files) in which a sweep is running (it holds a sweep lock):
+    its tables are moving."""
+    for lock in (p for p in files if p.name == LOCK):
         if Sweep(lock.parent).is_running():
             raise SweepLocked(f"{lock.parent}: a sweep is running on it; archive it once it has stopped",
                               lock.parent)
@@ -73,7 +74,7 @@ def archive(source: str | Path, dest: str | Path, running: bool = False, curves:
     if not run_dirs:
         raise DataError(f"{source}: holds no run directory (no {MANIFEST}); nothing to archive", source)
     if not running:
-        _check_idle(source)
+        _check_idle(files)
     counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0}
     kept = KEPT + ((PLATEN_TABLE,) if curves else ())
 
