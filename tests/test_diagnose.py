@@ -141,6 +141,39 @@ def test_a_benchmark_committed_without_its_run_directories_resumes_with_nothing_
     assert json.loads((clone / "benchmark.json").read_text())["crushes"] == rows
 
 
+def test_an_interim_score_diagnoses_only_the_finished_cases(bench, tmp_path):
+    """A benchmark of hours is checked while it runs: `--interim` diagnoses the cases whose laboratory
+    and own baseline are complete, scores them as the finished benchmark would, and crushes nothing."""
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+    from crushgen.diagnose.benchmark import finished_cases, interim_score
+
+    root, scored = bench
+    clone = tmp_path / "running"
+    shutil.copytree(root, clone, ignore=shutil.ignore_patterns(".lock"))
+    (clone / "diagnoses.json").unlink()
+    (clone / "benchmark.json").unlink()
+    before = sorted(p.name for p in clone.glob("**/runs/*"))
+    # case001's own baseline lacks a grain (a benchmark stopped within it): not finished
+    own = clone / "cases" / "case001" / "baseline"
+    results = pd.read_parquet(own / "results.parquet")
+    results.iloc[1:].to_parquet(own / "results.parquet")
+    assert [c["case"] for c in finished_cases(clone)] == ["case000"]
+    interim, planned = interim_score(clone)
+    assert planned == 2 and interim["case"].tolist() == ["case000"]
+    pd.testing.assert_series_equal(interim.set_index("truth").loc["cohesion"], scored.loc["cohesion"])
+    out = CliRunner().invoke(app, ["diagnose", "benchmark", "--out", str(clone), "--interim"])
+    assert out.exit_code == 0, out.output
+    assert "1 of 2 cases finished" in out.output
+    text = (clone / "benchmark.md").read_text()
+    assert "interim: 1 diagnosed so far" in text and "| case000 | cohesion |" in text and "case001" not in text
+    assert sorted(p.name for p in clone.glob("**/runs/*")) == before  # nothing crushed
+    # a folder without drawn cases is refused with the option named
+    empty = CliRunner().invoke(app, ["diagnose", "benchmark", "--out", str(tmp_path / "none"), "--interim"])
+    assert empty.exit_code != 0 and "--out" in empty.output
+
+
 def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
     root, _ = bench
     lab = root / "cases" / "case000" / "lab.csv"

@@ -172,11 +172,25 @@ def benchmark(
                                         "library"),
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on in every case (default: all); the "
                                             "others are held out and predicted, as `explain --fit-sizes` does"),
+    interim: bool = typer.Option(False, "--interim", help="crush nothing: diagnose and score the cases finished "
+                                 "so far in --out (safe beside the benchmark running there); the plan options "
+                                 "are read from --out"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
-    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, metrics, run_benchmark,
+    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, interim_score, metrics, run_benchmark,
                                      write_benchmark_report)
 
+    if interim:
+        if not (out / "truth" / "labels.json").exists():
+            raise typer.BadParameter(f"{out} holds no benchmark whose cases are drawn yet (no truth/labels.json)",
+                                     param_hint="--out")
+        scored, planned = interim_score(out)
+        console.print(f"{len(scored)} of {planned} cases finished")
+        if len(scored):
+            console.print(json.dumps(metrics(scored), indent=2))
+            _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")
+            console.print(f"report: {write_benchmark_report(out)}")
+        return
     plan = BenchmarkPlan(sizes=_list(sizes, list(SIZE_CLASSES), "size class"), grains=grains, cases=cases,
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
                          independent=independent, outside_kinds=_list(outside, list(OUTSIDE_KINDS), "outside kind"),

@@ -206,8 +206,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     root = Path(root)
     root.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
-    spec = SweepSpec.with_profile(plan.profile, sizes=plan.sizes, grains=plan.grains, seed=plan.seed,
-                                  overrides=list(plan.overrides))
+    spec = _baseline_spec(plan)
     baseline = root / "baseline"
     run_sweep(baseline, spec, workers=workers, **sweep_kw)
     measure_signatures(baseline, get_effects(plan.effects), root / "signatures", grains=plan.grains,
@@ -224,20 +223,64 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
         own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
-        calls[case["case"]] = diagnose_case(lab, own, root / "signatures" / SIGNATURES, plan.lab_modes,
-                                            plan.fit_sizes)
-    write_json(root / "diagnoses.json", calls)
+        calls[case["case"]] = _diagnose(root, plan, case)
+        # after every case, so that an interim score reads the cases diagnosed so far
+        write_json(root / "diagnoses.json", calls)
     scored = score(root)
-    # the tables' rows, not the run directories: a benchmark resumed from committed tables holds
-    # only the runs crushed since
-    crushes = sum(len(Sweep(spec_file.parent).results()) for spec_file in root.glob("**/sweep.json"))
-    engines = sorted(set(read_results(baseline)["engine_version"].astype(str)))
     # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
     old = read_json(root / "benchmark.json") if (root / "benchmark.json").exists() else {}
     spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if old.get("plan") == asdict(plan) else 0.0)
-    meta = {"plan": asdict(plan), "wall_time_s": spent, "crushes": crushes, "engine": engines}
-    write_json(root / "benchmark.json", meta)
+    write_json(root / "benchmark.json", {**_cost(root), "plan": asdict(plan), "wall_time_s": spent})
     return scored
+
+
+def _baseline_spec(plan: BenchmarkPlan) -> SweepSpec:
+    return SweepSpec.with_profile(plan.profile, sizes=plan.sizes, grains=plan.grains, seed=plan.seed,
+                                  overrides=list(plan.overrides))
+
+
+def _diagnose(root: Path, plan: BenchmarkPlan, case: dict) -> dict:
+    return diagnose_case(root / "cases" / case["case"] / "lab.csv", case_baseline(root, case["case"], plan.independent),
+                         root / "signatures" / SIGNATURES, plan.lab_modes, plan.fit_sizes)
+
+
+def _cost(root: Path) -> dict:
+    """Crushes recorded under a benchmark (the tables' rows, not the run directories: a benchmark
+    resumed from committed tables holds only the runs crushed since), the hours they took (each
+    crush's wall time, summed over the workers) and their engines."""
+    tables = [Sweep(spec_file.parent).results() for spec_file in sorted(root.glob("**/sweep.json"))]
+    tables = [t for t in tables if len(t)]
+    rows = pd.concat(tables, ignore_index=True) if tables else pd.DataFrame()
+    hours = float(rows["wall_time"].astype(float).sum()) / 3600 if "wall_time" in rows else None
+    engines = sorted(set(rows["engine_version"].astype(str))) if "engine_version" in rows else []
+    return {"crushes": len(rows), "crush_hours": hours, "engine": engines}
+
+
+def finished_cases(root: str | Path) -> list[dict]:
+    """The cases of a benchmark whose laboratory and (independent plans) own baseline are complete:
+    what an interim score may diagnose while the benchmark still runs."""
+    root = Path(root)
+    plan = BenchmarkPlan(**saved_plan(root))
+    expected = len(plan.sizes) * plan.grains
+    done = []
+    for case in read_json(root / "truth" / "labels.json"):
+        if not (root / "cases" / case["case"] / "lab.csv").exists():
+            continue
+        own = Sweep(case_baseline(root, case["case"], plan.independent))
+        if plan.independent and len(own.results()) + len(own.failures()) < expected:
+            continue
+        done.append(case)
+    return done
+
+
+def interim_score(root: str | Path) -> tuple[pd.DataFrame, int]:
+    """Diagnose and score the finished cases of a benchmark that may still be running (nothing is
+    crushed; ``diagnoses.json`` is rewritten with these cases); returns them and the plan's case count."""
+    root = Path(root)
+    plan = BenchmarkPlan(**saved_plan(root))
+    calls = {case["case"]: _diagnose(root, plan, case) for case in finished_cases(root)}
+    write_json(root / "diagnoses.json", calls)
+    return score(root), len(read_json(root / "truth" / "labels.json"))
 
 
 def saved_plan(root: str | Path) -> dict:
@@ -255,6 +298,8 @@ def score(root: str | Path) -> pd.DataFrame:
     calls = read_json(root / "diagnoses.json")
     rows = []
     for case in labels:
+        if case["case"] not in calls:  # not finished yet (an interim score)
+            continue
         d = calls[case["case"]]
         truth = case["truth"]
         # the truth's own single-effect fit where recorded (diagnoses before it: the chosen one's θ only)
@@ -374,10 +419,11 @@ def power_table(root: str | Path) -> pd.DataFrame:
     """
     root = Path(root)
     labels = read_json(root / "truth" / "labels.json")
+    diagnosed = read_json(root / "diagnoses.json")
     signatures = read_parquet(root / "signatures" / SIGNATURES)
     independent = saved_plan(root).get("independent", False)  # older directories: one shared baseline
     rows = []
-    for case in labels:
+    for case in (c for c in labels if c["case"] in diagnosed):
         baseline = from_sweep(case_baseline(root, case["case"], independent))
         gap = gap_map(baseline, from_csv(root / "cases" / case["case"] / "lab.csv"))
         g, se, keys, _ = signed_fit_vector(gap, gap.sizes, signatures, [case["effect"]] if case["effect"] else [])
@@ -439,9 +485,11 @@ def write_benchmark_report(root: str | Path) -> Path:
     """``root/benchmark.md``: figures of merit, confusion matrix, every case, cost and provenance."""
     root = Path(root)
     scored = score(root)
-    meta = read_json(root / "benchmark.json")
+    plan = saved_plan(root)
+    planned = plan["cases"] if plan["fixed"] is None else len(plan["fixed"])
+    # a finished benchmark's record; an interim one (still running) counts its tables so far
+    meta = read_json(root / "benchmark.json") if len(scored) == planned else {**_cost(root), "wall_time_s": None}
     m = metrics(scored)
-    plan = meta["plan"]
     conf = confusion(scored)
     figures = pd.DataFrame(list(m.items()), columns=["figure", "value"], dtype=object).map(_na)
     cases = scored[["case", "truth", "theta_true", "call", "theta_fit", "top2"]].set_axis(
@@ -449,14 +497,18 @@ def write_benchmark_report(root: str | Path) -> Path:
     lines = [
         "# Diagnosis benchmark on withheld effects", "",
         f"Plan: classes {', '.join(plan['sizes'])}, {plan['grains']} grains per class in the baseline, every "
-        f"signature and every case; {plan['cases'] if plan['fixed'] is None else len(plan['fixed'])} cases; "
-        f"profile {plan['profile']}, overrides {plan['overrides']}; probes {plan['probes']}; seed {plan['seed']}; "
+        f"signature and every case; {planned} cases"
+        + ("; " if len(scored) == planned else f" (**interim: {len(scored)} diagnosed so far**); ")
+        + f"profile {plan['profile']}, overrides {plan['overrides']}; probes {plan['probes']}; seed {plan['seed']}; "
         f"effects {', '.join(plan['effects'] or ['all'])}. "
         + ("Every case has a baseline campaign of its own (`cases/<id>/baseline`, fresh seeds); the signatures "
            "were measured once, on `baseline/`. " if plan.get("independent") else
            "Every case is compared with the one shared baseline `baseline/` (cases not independent). ")
-        + f"Cost: {meta['crushes']} crushes, "
-        f"{meta['wall_time_s'] / 60:.0f} min wall time. Engine: {', '.join(meta.get('engine', ['?']))}.", "",
+        + f"Cost: {meta['crushes']} crushes"
+        + (f", {meta['crush_hours']:.2f} crush-hours" if meta.get("crush_hours") is not None else "")
+        + (f", {meta['wall_time_s'] / 60:.0f} min wall time (the last uninterrupted run)" if meta.get("wall_time_s")
+           else "")
+        + f". Engine: {', '.join(meta.get('engine', ['?']))}.", "",
         markdown_table(figures, ".2f"), "",
         "Confusion matrix (rows: truth, columns: the diagnosis' call):", "",
         markdown_table(conf.rename_axis(None, axis=1).reset_index().rename(columns={"truth": "truth \\ call"})), "",
