@@ -227,6 +227,14 @@ class LoadingConfig(Strict):
     density_scale: Ratio = Field(100.0, ge=1.0, le=1e6, description="mass scaling S (effective speed v·√S)")
     local_damping: Ratio = Field(0.7, ge=0.0, lt=1.0, description="PFC local damping (fix damping/cundall)")
     bond_damping: Ratio = Field(0.05, ge=0.0, le=1.0, description="viscous bond damping, fraction of critical")
+    # the time step follows the lightest sphere; in a quasi-static crush the smallest spheres' inertia
+    # hardly matters, so giving them more mass (PFC's density scaling) buys a longer step for all
+    mass_floor: Ratio = Field(
+        0.0, ge=0.0, le=1.0,
+        description="no sphere lighter than this × the mass of a sphere of the mean radius (the smaller "
+        "spheres' density raised to it); the time step then follows the lightest sphere so made; 0: every "
+        "sphere its true mass",
+    )
     timestep_factor: Ratio = Field(
         0.2, ge=1e-3, le=0.5,
         description="dt = factor × sqrt(m_min / k_max) (0.3 still converged, 0.4 breaks bonds before the load: "
@@ -407,6 +415,7 @@ DIGEST_OPTIONAL: dict[str, Any] = {
     "bonds.weak_plane_factor": 1.0,
     "bonds.weak_plane_width": 1e-3,
     "loading.post_peak_speedup": 1.0,
+    "loading.mass_floor": 0.0,
     "loading.post_peak_drop": 0.7,
     "loading.post_peak_travel": 0.01,
     "loading.post_peak_broken": 0.1,

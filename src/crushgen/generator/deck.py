@@ -18,10 +18,11 @@ import numpy as np
 
 from .. import __version__
 from ..config import ConfigError, CrushConfig
+from ..errors import MissingData
 from ..store import BOND_TABLE, BOND_TYPES, DATA, DECK, RESULT, SPHERES, RunDir
 from ..templates import DECKS
 from .grain import Grain, build_grain, sphere_table
-from .micro import bond_coefficients, contact_stiffness, critical_timestep
+from .micro import bond_coefficients, contact_stiffness, critical_timestep, mass_floor_radius, sphere_densities
 
 
 
@@ -35,6 +36,8 @@ class DeckParameters:
     dt: float
     critical_dt: float
     density_scaled: float
+    #: spheres smaller than this carry its sphere's mass (loading.mass_floor); the lightest sphere's radius
+    floor_radius: float
     speed: float
     z_top0: float
     gap0: float
@@ -106,11 +109,12 @@ def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
     """
     ld = cfg.loading
     rho = cfg.material.density * ld.density_scale
-    crit = _positive("time step", critical_timestep(cfg.material, float(grain.radii.min()), rho))
+    r_mean, r_max = float(grain.radii.mean()), float(grain.radii.max())
+    floor_radius = mass_floor_radius(grain.radii.min(), r_mean, ld.mass_floor)
+    crit = _positive("time step", critical_timestep(cfg.material, floor_radius, rho))
     dt = _positive("time step", ld.timestep_factor * crit)
     speed = _positive("platen speed", cfg.platen_speed())
     step_travel = _positive("platen speed", speed * dt)
-    r_mean, r_max = float(grain.radii.mean()), float(grain.radii.max())
     z_top0 = float((grain.positions[:, 2] + grain.radii).max() + 1e-3 * r_mean)
     out_every = _steps("steps between table rows", ld.output_interval / step_travel)
     # test the stop rule every 0.25 % of the gap (in whole table intervals)
@@ -126,6 +130,7 @@ def deck_parameters(grain: Grain, cfg: CrushConfig) -> DeckParameters:
         dt=dt,
         critical_dt=crit,
         density_scaled=rho,
+        floor_radius=floor_radius,
         speed=speed,
         z_top0=z_top0,
         gap0=z_top0,
@@ -150,8 +155,14 @@ def _check_coefficients(coeffs) -> None:
                       f"{int(coeffs['type'].iloc[row])})", "finite numbers")
 
 
+def _bond_coefficients(grain: Grain, cfg: CrushConfig, p: DeckParameters):
+    # the damping follows the raised masses only where they are raised (true masses: every bond's own)
+    floor = p.floor_radius if cfg.loading.mass_floor > 0 else 0.0
+    return bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled, floor)
+
+
 def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str, str]:
-    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+    coeffs = _bond_coefficients(grain, cfg, p)
     _check_coefficients(coeffs)
     contact = contact_stiffness(cfg.material, float(grain.radii.mean()))
     ld = cfg.loading
@@ -196,7 +207,8 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
     x, r = grain.positions, grain.radii
     span = float(np.ptp(x[:, :2], axis=0).max()) + 2 * float(r.max())
     centre = x[:, :2].mean(axis=0)
-    atoms = zip(range(1, grain.n_spheres + 1), (2 * r).tolist(), *x.T.tolist())
+    densities = sphere_densities(r, p.density_scaled, p.floor_radius)
+    atoms = zip(range(1, grain.n_spheres + 1), (2 * r).tolist(), densities.tolist(), *x.T.tolist())
     b = grain.bonds.bonds
     data = _ENV.get_template("grain.data.j2").render(
         n_atoms=grain.n_spheres,
@@ -205,7 +217,6 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
         xlo=centre[0] - 2.5 * span, xhi=centre[0] + 2.5 * span,
         ylo=centre[1] - 2.5 * span, yhi=centre[1] + 2.5 * span,
         zlo=-0.5 * p.gap0, zhi=1.5 * p.gap0,
-        density=p.density_scaled,
         atoms=atoms,
         bonds=zip(b["bond"].tolist(), b["type"].tolist(), b["id1"].tolist(), b["id2"].tolist()),
     )
@@ -223,7 +234,7 @@ def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
     """Write deck, data file, bond tables and manifest (with the files' digests) into ``path`` atomically."""
     p = deck_parameters(grain, cfg)
     files = _render_files(grain, cfg, p)
-    coeffs = bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled)
+    coeffs = _bond_coefficients(grain, cfg, p)
 
     def write_inputs(tmp: Path) -> None:
         for name, text in files.items():
@@ -269,8 +280,14 @@ def render(cfg: CrushConfig, out_root: str | Path) -> Path:
     run = RunDir(root / run_dir_name(cfg))
     if run.config_digest() == cfg.digest():
         if run.has_digests():
-            run.verify()
-            return run.path
+            try:
+                run.verify()
+                return run.path
+            except MissingData:
+                if (run / RESULT).exists():
+                    raise
+                # an unfinished crush whose inputs are gone (a light copy of a running campaign keeps
+                # only manifests): nothing finished is lost by rendering it again
         if (run / RESULT).exists():
             return run.path  # a finished crush of an older crushgen: kept for reading, never run again
     grain = build_grain(cfg)  # a refused configuration (ConfigError) creates no directory

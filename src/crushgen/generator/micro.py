@@ -37,13 +37,15 @@ def sphere_mass(radius: np.ndarray | float, density: float) -> np.ndarray | floa
 
 
 def bond_coefficients(
-    types: pd.DataFrame, material: MaterialConfig, loading: LoadingConfig, density: float
+    types: pd.DataFrame, material: MaterialConfig, loading: LoadingConfig, density: float,
+    floor_radius: float = 0.0,
 ) -> pd.DataFrame:
     """The 12 ``bond_coeff`` values of every bond type (SI units).
 
     ``density`` is the (scaled) density that LAMMPS uses for masses; the bond
     damping is a fraction of critical damping for that mass, so that density
-    scaling does not silently change it.
+    scaling does not silently change it.  ``floor_radius``: spheres smaller than it
+    carry its sphere's mass (:func:`sphere_densities`), which the damping follows too.
     """
     e = material.effective_modulus * material.stiffness_scale
     kappa = material.stiffness_ratio
@@ -59,7 +61,7 @@ def bond_coefficients(
 
     # damping: a fraction of critical for the two spheres the bond joins (r ≈ L/2)
     sphere_r = length / 2.0
-    m_eff = sphere_mass(sphere_r, density) / 2.0
+    m_eff = sphere_mass(np.maximum(sphere_r, floor_radius), density) / 2.0
     i_eff = 0.4 * m_eff * sphere_r**2
     zeta = loading.bond_damping
     return pd.DataFrame(
@@ -97,6 +99,19 @@ def contact_stiffness(material: MaterialConfig, mean_radius: float) -> ContactSt
     kn_wall = e * np.pi * mean_radius**2 / mean_radius
     k = material.stiffness_ratio
     return ContactStiffness(kn_pair, kn_pair / k, kn_wall, kn_wall / k)
+
+
+def mass_floor_radius(min_radius: float, mean_radius: float, mass_floor: float) -> float:
+    """The radius whose sphere is the lightest once no sphere is lighter than ``mass_floor`` × the
+    mass of a sphere of ``mean_radius`` (``loading.mass_floor``; 0: ``min_radius``, the true masses)."""
+    return max(float(min_radius), float(mass_floor) ** (1.0 / 3.0) * float(mean_radius))
+
+
+def sphere_densities(radii: np.ndarray, density: float, floor_radius: float) -> np.ndarray:
+    """Each sphere's density: ``density``, raised for spheres smaller than ``floor_radius`` so that
+    each has the mass of a sphere of that radius."""
+    radii = np.asarray(radii, dtype=float)
+    return density * np.maximum(1.0, (float(floor_radius) / radii) ** 3)
 
 
 def critical_timestep(material: MaterialConfig, min_radius: float, density: float) -> float:

@@ -349,7 +349,9 @@ def open_universe(run_dir_or_dump: str | Path):
         raise ValueError(f"{dump}: the atom ids differ from those of {SPHERES}")
     radii = spheres["radius"].reindex(ids).to_numpy()  # 9 digits; the dump has LAMMPS's default 6
     u.add_TopologyAttr("radii", radii)
-    u.atoms.masses = float(manifest["deck"]["density_scaled"]) * 4.0 / 3.0 * math.pi * radii**3
+    # spheres smaller than the deck's floor radius carry its sphere's mass (loading.mass_floor)
+    mass_radii = np.maximum(radii, float(manifest["deck"].get("floor_radius", 0.0)))
+    u.atoms.masses = float(manifest["deck"]["density_scaled"]) * 4.0 / 3.0 * math.pi * mass_radii**3
     bonds = bond_topology(run_dir)
     ends = np.column_stack([np.searchsorted(ids, bonds["id1"]), np.searchsorted(ids, bonds["id2"])])
     u.add_bonds([tuple(map(int, e)) for e in ends], types=[str(t) for t in bonds["type"]])

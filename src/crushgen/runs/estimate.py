@@ -35,7 +35,7 @@ import pandas as pd
 from ..config import load_config
 from ..generator.geometry import make_polyhedron
 from ..generator.grain import streams
-from ..generator.micro import critical_timestep
+from ..generator.micro import critical_timestep, mass_floor_radius
 from ..generator.deck import render
 from ..generator.packing import MIN_GRAIN_SPHERES, sphere_count_and_radius
 from ..postproc.tables import loop_time
@@ -153,7 +153,8 @@ def crush_seconds(cfg, spheres: float, radius: float, height: float,
     ld = cfg.loading
     rho = cfg.material.density * ld.density_scale
     r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
-    dt = ld.timestep_factor * critical_timestep(cfg.material, r_min, rho)
+    lightest = mass_floor_radius(r_min, radius * SHRINK, ld.mass_floor)
+    dt = ld.timestep_factor * critical_timestep(cfg.material, lightest, rho)
     share = (travel_at_loading_speed(ld.post_peak_speedup)
              * (failure_strain(cfg) / REFERENCE_STRAIN) ** TRAVEL_STRAIN_EXPONENT
              * intact_bond_share(cfg, radius) ** -CRACK_TRAVEL_EXPONENT)
