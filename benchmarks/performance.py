@@ -778,6 +778,17 @@ def levers_section(r: dict, results: Path) -> list[str]:
                          (f"peak {b['ratio_to_reference']['mean'] / a['ratio_to_reference']['mean']:.3f}× (10 grains; "
                          f"0.3 still passes, 0.4 breaks {by.get(0.4, {}).get('early_breaks', float('nan')):.1%} of the "
                          "bonds before the load)"), "convergence-timestep_factor.md"))
+    floor, floored = _load(results, "convergence-mass_floor.json"), _load(results, "convergence-timestep_factor-mass_floor1.json")
+    if floor and floored:
+        by, at = {c["value"]: c for c in floor["table"]}, {c["value"]: c for c in floored["table"]}
+        if 0.0 in by and 1.0 in by and 0.4 in at:
+            a, b = by[0.0], by[1.0]
+            rows.append(("mass floor 1 (no sphere lighter than one of the mean radius) at timestep factor 0.2",
+                         (f"steps to the peak ×{b['mean_step_at_peak'] / a['mean_step_at_peak']:.2f}, steps run "
+                          f"×{b['mean_steps'] / a['mean_steps']:.2f}"),
+                         (f"peak {b['ratio_to_reference']['mean']:.3f}× (10 grains); with it, factor 0.4 breaks "
+                          f"{at[0.4]['early_breaks']:.1%} of the bonds before the load: the floor spends the margin a "
+                          "larger factor would, so the two do not combine"), "convergence-mass_floor.md"))
     sr = _load(results, "stop_rules.json")
     if sr:
         rules = {(x["stop_drop"], x["stop_travel"], x["stop_broken"]): x for x in sr["rules"]}

@@ -178,6 +178,31 @@ def test_post_peak_speedup_keeps_the_peak_and_saves_steps(small_crush, tmp_path,
     np.testing.assert_allclose(speed, np.where(is_fast, 4 * v, v), rtol=1e-6)
 
 
+def _early_breaks(run_dir, bonds):
+    """Share of the bonds broken when the support first carries 10 % of its peak (a step too long
+    for the bonds breaks them under almost no load)."""
+    table = force_displacement(run_dir)
+    f = table[LOAD_CELL].to_numpy()
+    return table["broken"].to_numpy()[int(np.argmax(f >= 0.1 * f.max()))] / bonds
+
+
+def test_a_mass_floor_lengthens_the_step_and_keeps_the_crush(small_crush, tmp_path, engine):
+    """With no sphere lighter than one of the mean radius the step is longer by r_mean / r_min
+    (dt ∝ √(m/k) ∝ r), the same grain still breaks under load rather than before it, and its crushing
+    force stays within the spread that 10 grains of 400 spheres showed between the two (0.88-1.11)."""
+    run_dir, row = small_crush
+    heavy_dir = render(small_config("loading.mass_floor=1"), tmp_path)
+    heavy = run_lammps(heavy_dir, engine)
+    deck, heavy_deck = (RunDir(d).manifest()["deck"] for d in (run_dir, heavy_dir))
+    spheres = RunDir(run_dir).manifest()["grain"]
+    assert heavy_deck["floor_radius"] == pytest.approx(spheres["mean_radius"], rel=1e-9)
+    assert heavy_deck["dt"] / deck["dt"] == pytest.approx(heavy_deck["floor_radius"] / deck["floor_radius"], rel=1e-9)
+    assert heavy_deck["dt"] > 1.1 * deck["dt"]
+    assert heavy["complete"] and heavy["broken_peak"] > 0
+    assert heavy["peak_force"] == pytest.approx(row["peak_force"], rel=0.2)
+    assert _early_breaks(heavy_dir, heavy["bonds"]) <= _early_breaks(run_dir, row["bonds"]) + 0.01
+
+
 def test_end_of_run_line_reports_the_crushing_force(small_crush):
     """The log's last line gives the support's peak over the table rows: result.json's peak force."""
     run_dir, row = small_crush
