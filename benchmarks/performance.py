@@ -751,6 +751,23 @@ def _load(results: Path, name: str) -> dict | None:
     return json.loads(f.read_text()) if f.exists() else None
 
 
+def _knob_row(results: Path, name: str, reference: float, value: float, lever: str, note: str,
+              early: bool = False) -> list[tuple]:
+    """A speed-lever row from a convergence benchmark (benchmarks/convergence.py): the steps to the peak
+    and run, and the peak, at ``value`` against ``reference`` on the same grains (none if not measured)."""
+    conv = _load(results, name)
+    by = {c["value"]: c for c in conv["table"]} if conv else {}
+    if reference not in by or value not in by:
+        return []
+    a, b = by[reference], by[value]
+    if early:
+        note = note.format(early=f"{b['early_breaks']:.2%} against {a['early_breaks']:.2%}")
+    return [(lever,
+             (f"steps to the peak ×{b['mean_step_at_peak'] / a['mean_step_at_peak']:.2f}, steps run "
+              f"×{b['mean_steps'] / a['mean_steps']:.2f} (after the peak a grain comes apart on a new path)"),
+             f"peak {b['ratio_to_reference']['mean']:.3f}× ({len(conv['seeds'])} grains); {note}", name.replace(".json", ".md"))]
+
+
 def levers_section(r: dict, results: Path) -> list[str]:
     """How each speed lever contributes: its cost factor and what it does to the peak, from the benchmarks'
     own result files (each names its run)."""
@@ -778,17 +795,13 @@ def levers_section(r: dict, results: Path) -> list[str]:
                          (f"peak {b['ratio_to_reference']['mean'] / a['ratio_to_reference']['mean']:.3f}× (10 grains; "
                          f"0.3 still passes, 0.4 breaks {by.get(0.4, {}).get('early_breaks', float('nan')):.1%} of the "
                          "bonds before the load)"), "convergence-timestep_factor.md"))
-    floor, floored = _load(results, "convergence-mass_floor.json"), _load(results, "convergence-timestep_factor-mass_floor1.json")
-    if floor and floored:
-        by, at = {c["value"]: c for c in floor["table"]}, {c["value"]: c for c in floored["table"]}
-        if 0.0 in by and 1.0 in by and 0.4 in at:
-            a, b = by[0.0], by[1.0]
-            rows.append(("mass floor 1 (no sphere lighter than one of the mean radius) at timestep factor 0.2",
-                         (f"steps to the peak ×{b['mean_step_at_peak'] / a['mean_step_at_peak']:.2f}, steps run "
-                          f"×{b['mean_steps'] / a['mean_steps']:.2f}"),
-                         (f"peak {b['ratio_to_reference']['mean']:.3f}× (10 grains); with it, factor 0.4 breaks "
-                          f"{at[0.4]['early_breaks']:.1%} of the bonds before the load: the floor spends the margin a "
-                          "larger factor would, so the two do not combine"), "convergence-mass_floor.md"))
+    floored = _load(results, "convergence-timestep_factor-mass_floor1.json")
+    at = {c["value"]: c for c in floored["table"]} if floored else {}
+    if 0.4 in at:
+        rows += _knob_row(results, "convergence-mass_floor.json", 0.0, 1.0,
+                          "mass floor 1 (no sphere lighter than one of the mean radius) at timestep factor 0.2",
+                          f"with it, factor 0.4 breaks {at[0.4]['early_breaks']:.1%} of the bonds before the load: the "
+                          "floor spends the margin a larger factor would, so the two do not combine")
     sr = _load(results, "stop_rules.json")
     if sr:
         rules = {(x["stop_drop"], x["stop_travel"], x["stop_broken"]): x for x in sr["rules"]}
@@ -810,12 +823,15 @@ def levers_section(r: dict, results: Path) -> list[str]:
     ap = _load(results, "approach.json")
     if ap and "share_of_all_steps" in ap:
         o = ap["share_of_all_steps"]
-        rows.append(("a fast approach (until the support carries 1 % / 5 % of the peak) or a platen faster while "
-                     "no bonds break (until 0.5 % / 1 % are broken): not built",
+        rows.append(("a fast approach (until the support carries 1 % / 5 % of the peak; not built) or a platen "
+                     "faster while no bonds break (until 0.5 % / 1 % are broken: loading.intact_speedup)",
                      (f"at most steps ×{1 - o['seating_0.01']:.2f} / ×{1 - o['seating_0.05']:.2f}, or "
                       f"×{1 - o['intact_0.005']:.2f} / ×{1 - o['intact_0.01']:.2f}, at an infinitely fast platen"),
                      f"upper bounds read from {ap['crushes']} recorded crushes (the platen starts on the grain: the "
                      "first steps seat it, they are no travel through air)", "approach.md"))
+    rows += _knob_row(results, "convergence-intact_speedup.json", 1.0, 4.0,
+                      "intact speed-up 4 (the platen 4× faster until 0.5 % of the bonds are broken)",
+                      "bonds broken before 10 % of the peak {early}", early=True)
     if "parallel" in r:
         p = r["parallel"]
         rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",

@@ -111,3 +111,15 @@ def test_platen_speed_keeps_the_quasi_static_number():
     i = base.platen_speed() * (2650 * 100 * 3.8e9) ** 0.5 / 8.1e6
     assert i == pytest.approx(0.01)
     assert load_config(overrides=["loading.platen_speed='1 mm/min'"]).platen_speed() == pytest.approx(1e-3 / 60)
+
+
+def test_a_fast_intact_phase_must_end_before_the_stop_and_speed_up_rules():
+    """At the fast intact speed neither the stop rule nor the post-peak speed-up may act: a threshold at
+    or above theirs is refused, naming both fields; off (intact_speedup 1) it is not checked."""
+    refuse("loading.intact_speedup=4", "loading.intact_broken=0.02",
+           match=r"loading.intact_broken = 0.02 must be below loading.stop_broken = 0.02 .*valid range: gt 0, lt 0.02")
+    refuse("loading.intact_speedup=4", "loading.post_peak_speedup=2", "loading.post_peak_broken=0.004",
+           match=r"below loading.post_peak_broken = 0.004")
+    refuse("loading.intact_speedup=0.5", match=r"loading.intact_speedup")
+    assert load_config(overrides=["loading.intact_broken=0.03"]).loading.intact_speedup == 1.0
+    assert load_config(overrides=["loading.intact_speedup=4", "loading.post_peak_broken=0.004"]).loading.intact_broken == 0.005

@@ -178,6 +178,30 @@ def test_post_peak_speedup_keeps_the_peak_and_saves_steps(small_crush, tmp_path,
     np.testing.assert_allclose(speed, np.where(is_fast, 4 * v, v), rtol=1e-6)
 
 
+def test_a_fast_intact_phase_slows_down_at_the_first_damage(small_crush, tmp_path, engine):
+    """With loading.intact_speedup the platen moves 4x faster until 0.5 % of the bonds are broken, then at
+    the quasi-static speed: the switch comes once, before the peak, at the first table interval past
+    that count; the platen's position is continuous; the crushing force stays within the spread one
+    grain shows under other loading histories (0.88-1.11 over 10 grains with a mass floor) and the
+    crush takes fewer steps."""
+    run_dir, row = small_crush
+    fast_dir = render(small_config("loading.intact_speedup=4"), tmp_path)
+    fast = run_lammps(fast_dir, engine)
+    ends = [int(line.split()[2]) for line in RunDir(fast_dir).log_text().splitlines()
+            if line.startswith("CRUSHGEN_INTACT_END")]
+    assert len(ends) == 1 and ends[0] < fast["step_at_peak"]
+    table = force_displacement(fast_dir)
+    threshold = np.ceil(0.005 * fast["bonds"])
+    steps, broken = table["step"].to_numpy(), table["broken"].to_numpy()
+    assert broken[steps == ends[0]][0] >= threshold
+    v = RunDir(fast_dir).manifest()["deck"]["speed"]
+    speed = np.diff(table["travel"]) / np.diff(table["time"])
+    np.testing.assert_allclose(speed, np.where(steps[1:] <= ends[0], 4 * v, v), rtol=1e-6)
+    assert fast["complete"] and fast["broken_peak"] > 0
+    assert fast["peak_force"] == pytest.approx(row["peak_force"], rel=0.15)
+    assert fast["steps"] < row["steps"]
+
+
 def _early_breaks(run_dir, bonds):
     """Share of the bonds broken when the support first carries 10 % of its peak (a step too long
     for the bonds breaks them under almost no load)."""

@@ -163,6 +163,17 @@ def test_a_post_peak_speedup_costs_fewer_steps_and_never_none():
     assert 0.5 < travel_at_loading_speed(2) / TRAVEL_TO_STOP < 1.0
 
 
+def test_a_fast_intact_phase_saves_the_steps_of_its_travel_and_combines_with_the_post_peak_speedup():
+    """At 4x the speed until 0.5 % of the bonds are broken, 3/4 of that phase's share of the steps is
+    saved; with both speed-ups the savings add."""
+    spec = lambda *o: SweepSpec(sizes=["9-12"], grains=2, seed=1, overrides=list(o))
+    plain, intact, both = (campaign_estimate(spec(*o))["steps"].iloc[0] for o in
+                           ((), ("loading.intact_speedup=4",), ("loading.intact_speedup=4", "loading.post_peak_speedup=2")))
+    assert intact / plain == pytest.approx(1 - 0.124 * 0.75, rel=0.02)
+    assert both / plain == pytest.approx(travel_at_loading_speed(2) / TRAVEL_TO_STOP - 0.124 * 0.75, rel=0.02)
+    assert travel_at_loading_speed(1, 4, 0.02) == travel_at_loading_speed(1, 4, 0.01) < travel_at_loading_speed(1)
+
+
 def test_the_cost_of_a_sphere_step_grows_mildly_with_the_grain_and_scales_the_estimate():
     """A grain ten times larger costs 10^COST_GROWTH more a sphere-step; a machine twice as slow doubles
     the LAMMPS time of every class and the overhead as measured, not the steps."""

@@ -251,6 +251,18 @@ class LoadingConfig(Strict):
         "platen, with its first contact sphere knocked away, is not crushed yet",
     )
     max_travel: Ratio = Field(0.3, gt=0.0, le=0.9, description="never move the platen more than this × gap")
+    # before the first bonds break the grain is elastic: a faster platen there only shortens the climb,
+    # which is about an eighth of a crush's steps (benchmarks/results/approach.md)
+    intact_speedup: Ratio = Field(
+        1.0, ge=1.0, le=8.0,
+        description="platen speed × this until intact_broken of the bonds are broken, then the quasi-static "
+        "speed; 1: constant speed",
+    )
+    intact_broken: Ratio = Field(
+        0.005, gt=0.0, le=0.05,
+        description="share of the bonds broken that ends the fast intact phase (below stop_broken and "
+        "post_peak_broken, so that neither rule can fire at the fast speed)",
+    )
     # once the grain has failed its crushing force is known and the rest of the crush only decides its
     # fragments: the platen may finish faster
     post_peak_speedup: Ratio = Field(
@@ -271,6 +283,17 @@ class LoadingConfig(Strict):
     )
     output_interval: Length = Field(2e-6, gt=0.0, le=1e-3, description="platen travel between table rows, m")
     dump_interval: Length = Field(0.0, ge=0.0, le=1e-2, description="platen travel between dumps, m (0: no dumps)")
+
+    @model_validator(mode="after")
+    def _check_intact_phase(self) -> "LoadingConfig":
+        if self.intact_speedup > 1.0:
+            for name in ("stop_broken", *(("post_peak_broken",) if self.post_peak_speedup > 1.0 else ())):
+                if self.intact_broken >= getattr(self, name):
+                    raise ValueError(
+                        f"loading.intact_broken = {self.intact_broken:g} must be below loading.{name} = "
+                        f"{getattr(self, name):g} when loading.intact_speedup > 1 (valid range: gt 0, lt "
+                        f"{getattr(self, name):g}): the fast intact phase must end before that rule can act")
+        return self
 
 
 class RunConfig(Strict):
@@ -415,6 +438,8 @@ DIGEST_OPTIONAL: dict[str, Any] = {
     "bonds.weak_plane_factor": 1.0,
     "bonds.weak_plane_width": 1e-3,
     "loading.post_peak_speedup": 1.0,
+    "loading.intact_speedup": 1.0,
+    "loading.intact_broken": 0.005,
     "loading.mass_floor": 0.0,
     "loading.post_peak_drop": 0.7,
     "loading.post_peak_travel": 0.01,

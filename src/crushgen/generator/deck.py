@@ -202,7 +202,11 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str
         fast_travel=ld.post_peak_travel * p.z_top0,
         fast_broken=int(np.ceil(ld.post_peak_broken * grain.n_bonds)),
         slow_rise=0.5 * (1.0 + ld.post_peak_drop),
-        chunk_cut=p.chunk - p.out_every * max(1, round(p.chunk / p.out_every / ld.post_peak_speedup)),
+        chunk_cut=_chunk_cut(p, ld.post_peak_speedup),
+        intact_speedup=ld.intact_speedup,
+        intact_extra=p.speed * (ld.intact_speedup - 1.0),
+        intact_broken=int(np.ceil(ld.intact_broken * grain.n_bonds)),
+        intact_cut=_chunk_cut(p, ld.intact_speedup),
     )
     x, r = grain.positions, grain.radii
     span = float(np.ptp(x[:, :2], axis=0).max()) + 2 * float(r.max())
@@ -256,6 +260,12 @@ def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
         "versions": _versions(),
     }
     return RunDir.create(path, write_inputs, manifest).path
+
+
+def _chunk_cut(p: DeckParameters, speedup: float) -> int:
+    """Steps a chunk loses at ``speedup`` times the speed, so that it is about as long in travel as a
+    slow chunk (and still a whole number of table rows)."""
+    return p.chunk - p.out_every * max(1, round(p.chunk / p.out_every / speedup))
 
 
 def run_dir_name(cfg: CrushConfig) -> str:

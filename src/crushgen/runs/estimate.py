@@ -13,6 +13,8 @@ The time of a crush is the work of its time steps, spheres × steps × the cost 
 * with ``loading.post_peak_speedup`` = k the platen speeds up at ``SPEEDUP_AT`` of that travel and stops
   at ``STOP_AFTER_SPEEDUP`` of it (its rules then watch the support), the part after the speed-up
   costing 1/k of its steps;
+* with ``loading.intact_speedup`` = k the travel until ``intact_broken`` of the bonds are broken
+  (``INTACT_SHARE`` of the travel to the stop) costs 1/k of its steps;
 * the cost of a sphere-step is measured on the machine at hand when asked (:func:`measure_cost`:
   a short crush of a small grain, whose LAMMPS loop time is read from its log), else the median
   ``SPHERE_STEP_S`` of stored campaigns; it grows mildly with the sphere count (``COST_GROWTH``).
@@ -71,6 +73,10 @@ CRACK_TRAVEL_EXPONENT = 0.5
 #: shares of the travel to the stop at constant speed (medians 0.101 and 0.143 of the gap against 0.157,
 #: 400-sphere crushes of the same grains at speed-up 2 and at constant speed)
 SPEEDUP_AT, STOP_AFTER_SPEEDUP = 0.64, 0.91
+#: the share of the steps (so of the travel at constant speed) run before a given share of the bonds
+#: is broken: means over 295 recorded crushes of 336-7,979 spheres (benchmarks/results/approach.md);
+#: interpolated between, held beyond the last
+INTACT_SHARE = ((0.0, 0.005, 0.01), (0.0, 0.124, 0.166))
 #: the contact-free radius shrink of a packing (about 0.94: docs/model.md)
 SHRINK = 0.94
 #: seconds a crush costs besides LAMMPS's steps: building and rendering the grain, starting LAMMPS,
@@ -155,7 +161,7 @@ def crush_seconds(cfg, spheres: float, radius: float, height: float,
     r_min = radius * (1.0 - cfg.packing.radius_spread) * SHRINK  # radii are uniform in r(1 ± spread)
     lightest = mass_floor_radius(r_min, radius * SHRINK, ld.mass_floor)
     dt = ld.timestep_factor * critical_timestep(cfg.material, lightest, rho)
-    share = (travel_at_loading_speed(ld.post_peak_speedup)
+    share = (travel_at_loading_speed(ld.post_peak_speedup, ld.intact_speedup, ld.intact_broken)
              * (failure_strain(cfg) / REFERENCE_STRAIN) ** TRAVEL_STRAIN_EXPONENT
              * intact_bond_share(cfg, radius) ** -CRACK_TRAVEL_EXPONENT)
     steps = min(share, ld.max_travel) * height / (cfg.platen_speed() * dt)
@@ -182,12 +188,14 @@ def intact_bond_share(cfg, radius: float) -> float:
     return float(np.exp(-density * np.pi * cfg.bonds.flaw_radius ** 2 * radius))
 
 
-def travel_at_loading_speed(speedup: float) -> float:
+def travel_at_loading_speed(speedup: float, intact_speedup: float = 1.0, intact_broken: float = 0.0) -> float:
     """The platen travel to the stop rule as a share of the gap, counting the travel after a post-peak
-    speed-up of ``speedup`` at 1/speedup (so that steps = share × gap / (v × dt))."""
-    if speedup <= 1.0:
-        return TRAVEL_TO_STOP
-    return TRAVEL_TO_STOP * (SPEEDUP_AT + (STOP_AFTER_SPEEDUP - SPEEDUP_AT) / speedup)
+    speed-up of ``speedup`` at 1/speedup, and that of a fast intact phase (until ``intact_broken`` of
+    the bonds are broken) at 1/``intact_speedup`` (so that steps = share × gap / (v × dt))."""
+    share = 1.0 if speedup <= 1.0 else SPEEDUP_AT + (STOP_AFTER_SPEEDUP - SPEEDUP_AT) / speedup
+    if intact_speedup > 1.0:
+        share -= float(np.interp(intact_broken, *INTACT_SHARE)) * (1.0 - 1.0 / intact_speedup)
+    return TRAVEL_TO_STOP * share
 
 
 def campaign_estimate(spec, sample: int = 6, workers: int = 2, cost: CrushCost = STORED_COST) -> pd.DataFrame:
