@@ -737,13 +737,33 @@ def markdown(r: dict) -> str:
           (f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
           f"({es['per_crush_2500_source']}; CPU s of LAMMPS + Python phases, i.e. idle-machine wall time), "
           f"{es['concurrent_crushes']} at a time → **≈ {es['campaign_2500_h']:.2f} h** at I = 0.01 "
-          f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps). Goal ≤ 1 h."),
+          f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps): a projection from one "
+          "grain of the benchmark's profile, whose strength sets the steps; the campaign as run is below. Goal ≤ 1.5 h."),
+          *measured_campaign_lines(HERE / "results"),
           (f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
           f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law)."),
           (f"* The rest on a cluster: the campaign at 2,500 spheres is {es['cores_for_1h_2500']:.1f} core-hours of "
           f"independent serial crushes, so `crushgen sweep --slurm --workers {math.ceil(es['cores_for_1h_2500'])}` "
           "(or `--scheduler` with as many single-core workers) finishes it in about an hour."), ""]
     return "\n".join(L) + "\n"
+
+
+#: the campaign comparison at the default resolution (benchmarks/campaign_equivalence.py --name)
+CAMPAIGN_2500 = "campaign_equivalence_2500.json"
+
+
+def measured_campaign_lines(results: Path, workers: int = 2) -> list[str]:
+    """The 2,500-sphere campaigns as run (fast settings against the slow reference): each one's wall
+    time on ``workers`` cores from its crushes' summed wall times, and the equivalence verdict."""
+    eq = _load(results, CAMPAIGN_2500)
+    if not eq:
+        return [f"* Not yet measured on whole campaigns ({CAMPAIGN_2500} is missing)."]
+    ref, fast = (eq["cost"][k] for k in eq["labels"])
+    verdict = "equivalent" if eq["passes"] else "**not** equivalent"
+    return [(f"* Measured ({CAMPAIGN_2500.replace('.json', '.md')}): {eq['labels'][1]}, {fast['crushes']} crushes, "
+             f"{fast['crush_hours']:.2f} crush-hours → **{fast['crush_hours'] / workers:.2f} h** on {workers} cores, "
+             f"{fast['mean_steps']:.0f} steps per crush; {eq['labels'][0]}: {ref['crush_hours']:.2f} crush-hours → "
+             f"{ref['crush_hours'] / workers:.2f} h, {ref['mean_steps']:.0f} steps; {verdict} by the 3 % test.")]
 
 
 def _load(results: Path, name: str) -> dict | None:
