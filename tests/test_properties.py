@@ -477,12 +477,28 @@ def valid_trees(draw) -> dict:
         for s in sections:
             node = node.setdefault(s, {})
         node[key] = value
+    _end_the_intact_phase_first(tree.get("loading", {}))
     klass = tree["grain"]["size_class"]
     if draw(st.booleans()):
         lo, hi = (float(x) * 1e-3 for x in klass.split("-"))
         tree["grain"]["size"] = draw(st.floats(lo, hi))
     assume(lammps_can_run(tree))
     return tree
+
+
+def _end_the_intact_phase_first(loading: dict) -> None:
+    """Fields drawn one by one can break the one cross-field rule of the loading: a fast intact phase
+    must end (intact_broken) before the stop rule or the post-peak speed-up can act; keep it below them,
+    or switch the phase off where no share can be (a stop rule needing no broken bond)."""
+    if loading.get("intact_speedup", 1.0) <= 1.0:
+        return
+    limits = [loading.get("stop_broken", 0.02)]
+    if loading.get("post_peak_speedup", 1.0) > 1.0:
+        limits.append(loading.get("post_peak_broken", 0.1))
+    if min(limits) <= 0.0:
+        loading["intact_speedup"] = 1.0
+    elif loading.get("intact_broken", 0.005) >= min(limits):
+        loading["intact_broken"] = min(limits) / 2
 
 
 #: LAMMPS reads step intervals (thermo, fix print, dump, run N) as 32-bit integers
