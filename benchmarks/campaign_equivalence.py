@@ -88,6 +88,43 @@ def cost(t: pd.DataFrame) -> dict:
             "engine": str(t["engine_version"].iloc[0])}
 
 
+#: the settings a speed lever may change; any other difference makes the two campaigns different
+#: physics (another strength, another profile), which no equivalence test can judge
+NUMERICAL = ("loading.timestep_factor", "loading.post_peak_", "loading.intact_", "loading.mass_floor",
+             "loading.stop_", "loading.max_travel", "loading.output_interval", "run.")
+
+
+def _leaves(tree: dict, prefix: str = "") -> dict:
+    out = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            out.update(_leaves(value, f"{prefix}{key}."))
+        else:
+            out[f"{prefix}{key}"] = value
+    return out
+
+
+def setting_differences(reference: str | Path, fast: str | Path) -> dict[str, tuple]:
+    """The configuration fields in which the two campaigns differ (read from the ``sweep.json`` beside
+    each results table): field -> (reference value, fast value); empty when either has no definition."""
+    specs = [Path(p).parent / "sweep.json" for p in (reference, fast)]
+    if not all(f.exists() for f in specs):
+        return {}
+    from crushgen.runs.sweep import SweepSpec
+
+    a, b = (_leaves(SweepSpec.from_dict(json.loads(f.read_text())).base_config().model_dump(mode="json")) for f in specs)
+    return {k: (a.get(k), b.get(k)) for k in sorted(set(a) | set(b)) if a.get(k) != b.get(k)}
+
+
+def check_only_numerical(differences: dict[str, tuple]) -> None:
+    """Refuse two campaigns that differ in anything a speed lever does not set, naming the fields."""
+    physical = {k: v for k, v in differences.items() if not k.startswith(NUMERICAL)}
+    if physical:
+        listed = "; ".join(f"{k}: {r!r} against {f!r}" for k, (r, f) in physical.items())
+        raise SystemExit(f"error: the campaigns differ in more than numerical settings ({listed}); run the fast "
+                         "campaign with the reference's values (--set), or pass --any-difference to compare anyway")
+
+
 def main(argv: list[str] | None = None) -> dict:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("reference")
@@ -96,16 +133,24 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--name", default="campaign_equivalence")
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
     ap.add_argument("--min-grains", type=int, default=10, help="leave out classes with fewer grains in both")
+    ap.add_argument("--any-difference", action="store_true",
+                    help="compare even when the campaigns differ in more than numerical settings")
     a = ap.parse_args(argv)
+    differences = setting_differences(a.reference, a.fast)
+    if not a.any_difference:
+        check_only_numerical(differences)
     ref, fast = shared_grains(read_parquet(a.reference), read_parquet(a.fast), a.min_grains)
     rows = compare(ref, fast)
     report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows,
+              "differences": {k: list(v) for k, v in differences.items()},
               "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},
               "passes": all(r["sigma0_within_tolerance"] and r["inside_each_other"] for r in rows)}
     c0, c1 = report["cost"][a.labels[0]], report["cost"][a.labels[1]]
     L = [f"# {a.labels[1]} against {a.labels[0]}: the same grains, per class", "",
          (f"Reference: `{a.reference}`; fast: `{a.fast}`. Engine {c1['engine']}. σ0 and m: maximum likelihood, "
          "bootstrap 95 % intervals; paired σ ratio: the same grain in both, mean with a 95 % t interval."), "",
+         "Settings that differ: " + ("; ".join(f"`{k}` {r!r} → {f!r}" for k, (r, f) in differences.items())
+                                     or "none recorded (no sweep.json beside a table)") + ".", "",
          (f"| class | n | σ0 {a.labels[0]} (MPa) | σ0 {a.labels[1]} (MPa) | σ0 ratio | m {a.labels[0]} | m {a.labels[1]} "
          "| m ratio | paired σ ratio | σ0 within 3 % | σ0, m inside each other's interval |"),
          "|---|---|---|---|---|---|---|---|---|---|---|"]

@@ -62,6 +62,29 @@ def test_campaigns_summarised_on_different_platens_are_not_compared():
 
 
 
+def test_campaigns_that_differ_in_physics_are_not_compared(tmp_path):
+    """The equivalence test judges speed levers: two shipped campaigns of the same grains that differ
+    only in the post-peak speed-up are compared and the difference named; a campaign whose bond
+    strength differs is refused, naming the field and both values."""
+    import json
+    import shutil
+
+    from campaign_equivalence import main, setting_differences
+
+    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    ref, fast = (root / name / "results.parquet" for name in ("campaign-400x35-gen3", "campaign-400x35-speedup2"))
+    assert setting_differences(ref, fast) == {"loading.post_peak_speedup": (1.0, 2.0)}
+    other = tmp_path / "stronger"
+    other.mkdir()
+    shutil.copy(fast, other / "results.parquet")
+    spec = json.loads((fast.parent / "sweep.json").read_text())
+    spec["overrides"] = [o for o in spec["overrides"] if not o.startswith("bonds.strength_scale")]  # the profile's 16.099
+    (other / "sweep.json").write_text(json.dumps(spec))
+    with pytest.raises(SystemExit, match=r"bonds.strength_scale: 14.542 against 16.099"):
+        main([str(ref), str(other / "results.parquet"), "--results", str(tmp_path / "out")])
+    assert not (tmp_path / "out").exists()
+
+
 def test_the_eta_check_reads_what_a_sweep_prints(tmp_path):
     """benchmarks/eta_check.py reads the expected and the taken time off a real sweep's output: the
     sweep prints both, with the measured cost of a sphere-step, and the two agree in crushes."""
