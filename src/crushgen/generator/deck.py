@@ -161,8 +161,7 @@ def _bond_coefficients(grain: Grain, cfg: CrushConfig, p: DeckParameters):
     return bond_coefficients(grain.bonds.types, cfg.material, cfg.loading, p.density_scaled, floor)
 
 
-def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters) -> dict[str, str]:
-    coeffs = _bond_coefficients(grain, cfg, p)
+def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters, coeffs) -> dict[str, str]:
     _check_coefficients(coeffs)
     contact = contact_stiffness(cfg.material, float(grain.radii.mean()))
     ld = cfg.loading
@@ -237,8 +236,8 @@ def _versions() -> dict[str, str]:
 def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
     """Write deck, data file, bond tables and manifest (with the files' digests) into ``path`` atomically."""
     p = deck_parameters(grain, cfg)
-    files = _render_files(grain, cfg, p)
     coeffs = _bond_coefficients(grain, cfg, p)
+    files = _render_files(grain, cfg, p, coeffs)
 
     def write_inputs(tmp: Path) -> None:
         for name, text in files.items():
