@@ -5,6 +5,7 @@ import os
 import signal
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -150,6 +151,19 @@ def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
     row = run_lammps(render(cfg, tmp_path), engine)
     assert row["broken_peak"] >= cfg.loading.stop_broken * row["bonds"]
     assert row["sigma"] > 5e6, row["sigma"]
+
+
+def test_a_grain_that_reaches_the_travel_limit_intact_is_not_crushed(small_crush, tmp_path, engine):
+    """The travel limit reached before loading.stop_broken of the bonds broke: the run is complete but the
+    grain was not crushed, and the result says so (the small grain's real crush is)."""
+    from crushgen.config import failure_bonds
+
+    _, crushed = small_crush
+    assert crushed["crushed"] is True and crushed["broken_end"] >= failure_bonds(0.02, crushed["bonds"])
+    row = run_lammps(render(small_config("loading.max_travel=0.004"), tmp_path), engine)
+    assert row["complete"] and row["final_travel"] > 0.004 * row["d_gap"]
+    assert row["broken_end"] < failure_bonds(0.02, row["bonds"]) and row["crushed"] is False
+    assert json.loads((Path(row["run_dir"]) / RESULT).read_text())["crushed"] is False
 
 
 def test_post_peak_speedup_keeps_the_peak_and_saves_steps(small_crush, tmp_path, engine):

@@ -96,6 +96,30 @@ def test_diagnosis_sees_only_the_laboratory_file(bench, tmp_path):
     assert not {"truth", "theta_true", "seed"} & {k for c in calls.values() for k in c}
 
 
+def test_a_fit_on_the_edge_of_the_measured_range_asks_the_benchmark_for_a_further_probe(bench, tmp_path):
+    """As `diagnose explain` does by default: a θ that ends on the edge of what the probes measured is
+    measured there before it is trusted (here a laboratory far weaker than any probe pushes cohesion to
+    1.5 × its probe), and the fit is repeated on the signatures with that probe; at most ``rounds`` times."""
+    root, _ = bench
+    lab = pd.read_csv(root / "cases" / "case000" / "lab.csv")
+    lab["sigma_mpa"] *= 0.2
+    weak = tmp_path / "weak.csv"
+    lab.to_csv(weak, index=False)
+    table = pd.read_parquet(root / "signatures" / SIGNATURES)
+    asked = []
+
+    def further(more):
+        asked.append(more)
+        return table
+
+    args = (weak, root / "cases" / "case000" / "baseline", root / "signatures" / SIGNATURES)
+    call = diagnose_case(*args, further=further, rounds=1)
+    assert asked == [{"cohesion": [-1.5]}], asked
+    assert call["theta_single"]["cohesion"] == pytest.approx(-1.5)
+    assert diagnose_case(*args, further=further, rounds=0) == diagnose_case(*args) == call
+    assert len(asked) == 1
+
+
 def test_every_case_has_a_baseline_of_its_own_and_none_shares_the_signatures_seeds(bench):
     """Independent cases: a user's baseline is one draw, so each case gets its own, with grains no
     other campaign of the benchmark has; the signature baseline is used for the signatures only."""

@@ -214,6 +214,29 @@ def test_all_failed_class_and_vanished_run_dir_are_reported(sweep, tmp_path):
 
 
 @pytest.mark.lammps
+def test_a_grain_that_was_not_crushed_is_left_out_of_every_statistic(sweep, tmp_path):
+    """A grain that topples or slides under the platen reaches the travel limit with its bonds whole: its
+    peak force is no strength.  The report leaves it out and says so; rows summarised before crushgen
+    recorded ``crushed`` are judged by the same rule from their manifests."""
+    from crushgen.store import Sweep
+
+    results = results_of(sweep)
+    assert results["crushed"].all() and Sweep(sweep).crushed(results).all()
+    doctored = results.copy()
+    doctored["crushed"] = doctored["crushed"].astype(object)
+    first = doctored.index[doctored["size_class"] == "6-9"][0]
+    doctored.loc[first, "crushed"] = False
+    md = (write_report(derived_sweep(sweep, tmp_path / "toppled", doctored), n_boot=200).parent / "report.md").read_text()
+    assert "1 finished crush(es) left out of every statistic: the grain was not crushed" in md and "1 in 6-9" in md
+    assert table_rows(md, "6-9")[1][1] == str(GRAINS - 1) and table_rows(md, "12-15")[1][1] == str(GRAINS)
+    # an older table without the column: the rule on each run's manifest (loading.stop_broken of the bonds)
+    old = results.drop(columns=["crushed"])
+    old.loc[first, "broken_end"] = 0
+    kept, left_out = Sweep(derived_sweep(sweep, tmp_path / "old", old)).strength_results()
+    assert list(left_out["run_dir"]) == [results.loc[first, "run_dir"]] and len(kept) == len(results) - 1
+
+
+@pytest.mark.lammps
 def test_moved_sweep_finds_its_run_dirs_under_runs(sweep, tmp_path):
     moved = tmp_path / "moved"
     shutil.copytree(sweep, moved, ignore=shutil.ignore_patterns("report"))

@@ -14,7 +14,7 @@ from .cli_common import Typer, console, echo_table, err, fail
 from .errors import EngineError
 from .config import (DEFAULT_PROFILE, SIZE_CLASSES, CrushConfig, command_profile, load_config,
                      profile_resolution_warning, shipped_profiles)
-from .store import MANIFEST_KEYS, RESULTS, RunDir, write_text
+from .store import MANIFEST_KEYS, RESULTS, RunDir, Sweep, write_text
 
 app = Typer(
     add_completion=False,
@@ -138,6 +138,8 @@ def _print_result(row: dict) -> None:
         ("wall time", f"{row.get('wall_time', float('nan')):.1f} s"),
         ("engine", f"{row.get('engine', {}).get('version', '?')} ({row.get('engine', {}).get('path', '?')})"),
         ("run directory", row["run_dir"]),
+        *([("not crushed", "fewer than loading.stop_broken of the bonds broke before the travel limit (the grain "
+            "rolled, toppled or slid): σ is no crushing strength")] if row.get("crushed") is False else []),
     ]
     for k, v in fmt:
         t.add_row(k, v)
@@ -308,6 +310,10 @@ def sweep(
         took = (time.monotonic() - started["t"]) / 3600
         console.print(f"took {_duration(took)} for {started['todo']} crushes (expected {_duration(started['hours'])})")
     console.print(f"{len(table)} crushes in {out / RESULTS}")
+    table, not_crushed = Sweep(out).strength_results()
+    if len(not_crushed):
+        console.print(f"[yellow]{len(not_crushed)} of them did not crush their grain (it rolled, toppled or slid "
+                      "under the platen): left out of the strengths below and of every statistic[/yellow]")
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
@@ -338,7 +344,6 @@ def upgrade(
     """Re-summarise results an older crushgen wrote, from the runs' own outputs (reading never does this)."""
     from .runs.launch import upgrade_run
     from .runs.sweep import upgrade_sweep
-    from .store import Sweep
 
     if Sweep(target).is_sweep():
         changed = upgrade_sweep(target)

@@ -17,6 +17,8 @@ app = Typer(no_args_is_help=True, help="Where simulation and laboratory disagree
 SIM_HELP = "simulated campaign: a crushgen sweep directory"
 REAL_HELP = "laboratory data: qiu2023 (Table 3, experiment), a per-grain or per-class CSV, or another sweep directory"
 PROBES_HELP = "all: every probe of each effect; first: only its first (cheaper)"
+FURTHER_HELP = ("rounds of further probes where a fitted θ ends on the edge of its measured range (0: none; then "
+                "the edge is only reported)")
 OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance); default SIM/diagnosis"
 
 
@@ -96,8 +98,7 @@ def explain(
     probes: str = typer.Option("all", help=PROBES_HELP),
     free_level: bool = typer.Option(False, "--free-level", help="also fit a common strength level (a re-calibrated "
                                     "strength scale), so that effects are judged on the gap's shape across classes"),
-    further_probes: int = typer.Option(1, min=0, max=5, help="rounds of further probes where a fitted θ ends on the "
-                                       "edge of its measured range (0: none; then the edge is only reported)"),
+    further_probes: int = typer.Option(1, min=0, max=5, help=FURTHER_HELP),
     modes: bool = typer.Option(False, help="also fit the post-peak drop and the fractions of modes I and III where "
                                "the laboratory records them (columns post_peak_drop, mode); reads every run's curve "
                                "and fragments"),
@@ -172,6 +173,8 @@ def benchmark(
                                         "library"),
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on in every case (default: all); the "
                                             "others are held out and predicted, as `explain --fit-sizes` does"),
+    further_probes: int = typer.Option(1, min=0, max=5, help=FURTHER_HELP + "; measured on the signatures' "
+                                       "baseline and shared by every later case"),
     interim: bool = typer.Option(False, "--interim", help="crush nothing: diagnose and score the cases finished "
                                  "so far in --out (safe beside the benchmark running there); the plan options "
                                  "are read from --out"),
@@ -195,7 +198,8 @@ def benchmark(
                          seed=seed, overrides=list(set_), profile=profile, effects=_effects(effects), probes=probes,
                          independent=independent, outside_kinds=_list(outside, list(OUTSIDE_KINDS), "outside kind"),
                          lab_travel=lab_travel, lab_modes=lab_modes, p_null=null_share, p_outside=outside_share,
-                         fit_sizes=_list(fit_sizes, list(SIZE_CLASSES), "size class") if fit_sizes else None)
+                         fit_sizes=_list(fit_sizes, list(SIZE_CLASSES), "size class") if fit_sizes else None,
+                         further_rounds=further_probes)
     scored = run_benchmark(out, plan, workers)
     console.print(json.dumps(metrics(scored), indent=2))
     _show(confusion(scored).reset_index(), "confusion (rows: truth, columns: call)")

@@ -46,6 +46,8 @@ class SweepData:
     failures: pd.DataFrame
     classes: list[str]
     notes: list[str] = field(default_factory=list)
+    #: finished crushes whose grain was not crushed (left out of every statistic)
+    not_crushed: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 def check_columns(results: pd.DataFrame, required=REQUIRED_COLUMNS) -> None:
@@ -78,14 +80,20 @@ def load_sweep(sweep_dir: str | Path) -> SweepData:
     spec = sweep.spec()
     if spec is None:
         notes.append(f"{SPEC} is missing: the sweep's definition is unknown; classes are those found in {RESULTS}.")
-    results = sweep.results()
+    results, not_crushed = sweep.strength_results()
+    if len(not_crushed):
+        per_class = not_crushed.groupby("size_class").size()
+        notes.append(
+            f"{len(not_crushed)} finished crush(es) left out of every statistic: the grain was not crushed (fewer "
+            "than loading.stop_broken of its bonds broke before the travel limit; it rolled, toppled or slid "
+            "under the platen): " + ", ".join(f"{n} in {c}" for c, n in per_class.items()) + ".")
     if not len(results):
         # nothing finished yet (no file, or a table written from no rows): a report of empty classes
         results = pd.DataFrame({c: pd.Series(dtype=float) for c in REQUIRED_COLUMNS}).astype({"size_class": object})
     check_columns(results)
     failures = sweep.failures()
     labels = (spec or {}).get("sizes", []), results["size_class"].dropna(), failures["size_class"].dropna()
-    return SweepData(sweep.root, spec, results, failures, order_classes(*labels), notes)
+    return SweepData(sweep.root, spec, results, failures, order_classes(*labels), notes, not_crushed)
 
 
 def resolve_run_dir(root: Path, run_dir) -> Path | None:

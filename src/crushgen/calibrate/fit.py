@@ -42,6 +42,7 @@ import pandas as pd
 from ..config import ConfigError, load_config
 from ..units import parse_number
 from ..runs.sweep import SweepSpec, run_sweep
+from ..store import Sweep
 from .targets import ClassStats, Target, class_stats
 
 #: calibratable parameters: name -> (configuration key, lower bound, upper bound)
@@ -196,7 +197,8 @@ class Calibration:
         spec = SweepSpec.with_profile(self.profile, sizes=sizes, grains=self.grains, seed=self.seed,
                                       overrides=overrides, config_file=self.config_file)
         sweep_dir = self.root / "campaigns" / tag
-        table = run_sweep(sweep_dir, spec, workers=self.workers, **self.cluster)
+        run_sweep(sweep_dir, spec, workers=self.workers, **self.cluster)
+        table = Sweep(sweep_dir).strength_results()[0]  # a grain that was not crushed has no strength
         table.attrs["sweep_dir"] = str(sweep_dir)
         return table
 

@@ -15,6 +15,11 @@ give every case the same error.  The signatures are properties of the model:
 they are measured once, on the signature baseline (``baseline/``, the plan's
 seed), and every case reuses them with their errors.  ``independent=False``
 compares every case with the signature baseline instead (cheaper, and biased).
+
+Every case is diagnosed as ``diagnose explain`` diagnoses by default: a θ that ends on the edge of the
+measured range gets a further probe there, measured on the signature baseline; it joins the shared
+signatures (``signatures/signatures.json`` lists them), so a resumed benchmark diagnoses every case
+with all of them.  A grain that was not crushed has no strength: a case's laboratory leaves it out.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from __future__ import annotations
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -76,6 +82,10 @@ class BenchmarkPlan:
     #: the classes θ is fitted on in every case's diagnosis; the others are held out and predicted (the
     #: out-of-library check by prediction); None: every class fitted, none held out
     fit_sizes: list[str] | None = None
+    #: rounds of further probes where a fitted θ ends on the edge of its measured range, as
+    #: ``diagnose explain`` measures them by default; they join the shared signatures, so every later
+    #: diagnosis has them too
+    further_rounds: int = 1
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.p_null + self.p_outside <= 1.0:
@@ -163,7 +173,9 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
     else:
         extra = WEAK_PLANE if outside_kind(case) == "weak_plane" else []
         case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"], "overrides": [*spec.overrides, *extra]})
-    results = run_sweep(sims, case_spec, workers=workers, **sweep_kw)
+    run_sweep(sims, case_spec, workers=workers, **sweep_kw)
+    # a laboratory repeats a test whose grain rolled away uncrushed: it records no strength for it
+    results = Sweep(sims).strength_results()[0]
     if modes:  # every run classified, as a laboratory classifies what it crushed
         results = from_sweep(sims, modes=True).grains
     lab = root / "cases" / case["case"] / "lab.csv"
@@ -173,14 +185,26 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
 
 
 def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path,
-                  modes: bool = False, fit_sizes: list[str] | None = None) -> dict:
+                  modes: bool = False, fit_sizes: list[str] | None = None,
+                  further: Callable[[dict[str, list[float]]], pd.DataFrame] | None = None, rounds: int = 1) -> dict:
     """The diagnosis of one laboratory file: what a user would run, from the CSV alone (``modes``: as
-    ``crushgen diagnose explain --modes``; ``fit_sizes``: as ``--fit-sizes``, the other classes held out)."""
+    ``crushgen diagnose explain --modes``; ``fit_sizes``: as ``--fit-sizes``, the other classes held out).
+
+    ``further`` measures the probes a fit asks for where its θ ended on the edge of the measured range
+    and returns the signature table with them, up to ``rounds`` times (as ``explain --further-probes``);
+    without it the signatures are used as they are."""
     real = from_csv(lab_csv)
     modes = modes and real.has_failure_records
     gap = gap_map(from_sweep(baseline_dir, modes=modes), real, modes=modes)
     holdout = [c for c in gap.sizes if c not in fit_sizes] if fit_sizes else None
-    result = explain(gap, read_parquet(signatures), sizes=fit_sizes, holdout=holdout)
+    table = read_parquet(signatures)
+    result = explain(gap, table, sizes=fit_sizes, holdout=holdout)
+    for _ in range(rounds if further is not None else 0):
+        more = result.further_probes()
+        if not more:
+            break
+        table = further(more)
+        result = explain(gap, table, sizes=fit_sizes, holdout=holdout)
     ranking = result.ranking
     if result.verdict == NULL:
         call = "null"
@@ -209,8 +233,16 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     spec = _baseline_spec(plan)
     baseline = root / "baseline"
     run_sweep(baseline, spec, workers=workers, **sweep_kw)
-    measure_signatures(baseline, get_effects(plan.effects), root / "signatures", grains=plan.grains,
-                       workers=workers, probes=plan.probes, modes=plan.lab_modes, **sweep_kw)
+    extra = further_probes_measured(root)
+
+    def signatures(more: dict[str, list[float]] | None = None) -> pd.DataFrame:
+        for effect, thetas in (more or {}).items():
+            extra[effect] = sorted({*extra.get(effect, []), *thetas})
+        return measure_signatures(baseline, get_effects(plan.effects), root / "signatures", grains=plan.grains,
+                                  workers=workers, probes=plan.probes, further=extra, modes=plan.lab_modes,
+                                  **sweep_kw)
+
+    signatures()
     cases = plan_cases(plan)
     truth = root / "truth"
     truth.mkdir(exist_ok=True)
@@ -223,13 +255,15 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
         own = case_baseline(root, case["case"], plan.independent)
         if plan.independent:  # the user's simulation: another draw of the same model
             run_sweep(own, SweepSpec(**{**asdict(spec), "seed": case["baseline_seed"]}), workers=workers, **sweep_kw)
-        calls[case["case"]] = _diagnose(root, plan, case)
+        calls[case["case"]] = _diagnose(root, plan, case, signatures)
         # after every case, so that an interim score reads the cases diagnosed so far
         write_json(root / "diagnoses.json", calls)
     scored = score(root)
     # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
     old = read_json(root / "benchmark.json") if (root / "benchmark.json").exists() else {}
-    spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if old.get("plan") == asdict(plan) else 0.0)
+    # the same plan: a plan saved before a field existed holds that field's default
+    same = old.get("plan") is not None and asdict(BenchmarkPlan(**old["plan"])) == asdict(plan)
+    spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if same else 0.0)
     write_json(root / "benchmark.json", {**_cost(root), "plan": asdict(plan), "wall_time_s": spent})
     return scored
 
@@ -239,9 +273,15 @@ def _baseline_spec(plan: BenchmarkPlan) -> SweepSpec:
                                   overrides=list(plan.overrides))
 
 
-def _diagnose(root: Path, plan: BenchmarkPlan, case: dict) -> dict:
+def _diagnose(root: Path, plan: BenchmarkPlan, case: dict, further=None) -> dict:
     return diagnose_case(root / "cases" / case["case"] / "lab.csv", case_baseline(root, case["case"], plan.independent),
-                         root / "signatures" / SIGNATURES, plan.lab_modes, plan.fit_sizes)
+                         root / "signatures" / SIGNATURES, plan.lab_modes, plan.fit_sizes, further, plan.further_rounds)
+
+
+def further_probes_measured(root: str | Path) -> dict[str, list[float]]:
+    """The further probes a benchmark's diagnoses have asked for so far (they are part of its signatures)."""
+    path = Path(root) / "signatures" / "signatures.json"
+    return {k: list(v) for k, v in read_json(path).get("further_probes", {}).items()} if path.exists() else {}
 
 
 def _cost(root: Path) -> dict:

@@ -49,6 +49,8 @@ class StrengthData:
     summary_version: int | None = None
     #: how a summary's σ0 and m were estimated: "mle", or "rank" (least squares on Ps = i/N, the study's)
     estimator: str = "mle"
+    #: a campaign's crushes left out because the grain was not crushed (it reached the travel limit intact)
+    not_crushed: int = 0
 
     @property
     def classes(self) -> list[str]:
@@ -137,7 +139,9 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     root, path = sweep.root, sweep.results_path
     if not path.exists():
         raise MissingData(f"{root}: no {RESULTS}; no crush of this sweep has finished", root)
-    table = sweep.results()
+    table, left_out = sweep.strength_results()
+    if not len(table):
+        raise MissingData(f"{root}: none of its {len(left_out)} finished crushes crushed its grain", root)
     grains = grains_from_frame(table, str(path))
     if "travel_at_peak" in table:  # m, as the simulation records it
         grains["travel_at_peak"] = table["travel_at_peak"].astype(float).to_numpy()
@@ -149,8 +153,11 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
         classified = [classify_run(_run_path(sweep, d)) for d in table["run_dir"]]
         grains["mode"] = [mode for mode, _ in classified]
         grains[DROP_COLUMN] = [float(features["post_peak_drop"]) for _, features in classified]
-    return StrengthData(root.name, f"crushgen sweep {root}", grains=grains,
-                        summary_version=summary_version(table, str(path)))
+    source = f"crushgen sweep {root}"
+    if len(left_out):
+        source += f" ({len(left_out)} crushes left out: the grain was not crushed)"
+    return StrengthData(root.name, source, grains=grains, summary_version=summary_version(table, str(path)),
+                        not_crushed=len(left_out))
 
 
 def _run_path(sweep: Sweep, recorded) -> Path:

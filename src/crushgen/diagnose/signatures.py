@@ -94,7 +94,7 @@ def _grain_table(sweep_dir: str | Path, modes: bool) -> tuple[pd.DataFrame, int]
     """A campaign's per-grain table and its summary version: its results, or with ``modes`` also
     each run's failure mode and post-peak drop (read from its curve and fragments)."""
     if not modes:
-        results = Sweep(sweep_dir).require().results()
+        results = Sweep(sweep_dir).require().strength_results()[0]
         return results, summary_version(results)
     data = from_sweep(sweep_dir, modes=True)
     return data.grains, data.summary_version

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..config import ConfigError, CrushConfig
+from ..config import ConfigError, CrushConfig, failure_bonds
 from ..errors import MissingData
 from ..store import BOND_TABLE, BOND_TYPES, DATA, DECK, RESULT, SPHERES, RunDir
 from ..templates import DECKS
@@ -192,7 +192,7 @@ def _render_files(grain: Grain, cfg: CrushConfig, p: DeckParameters, coeffs) -> 
         max_travel=p.max_travel,
         stop_travel=p.stop_travel,
         stop_drop=ld.stop_drop,
-        stop_broken=int(np.ceil(ld.stop_broken * grain.n_bonds)),
+        stop_broken=failure_bonds(ld.stop_broken, grain.n_bonds),
         chunk=p.chunk,
         max_chunks=p.max_chunks,
         speedup=ld.post_peak_speedup,

@@ -26,6 +26,7 @@ import pandas as pd
 
 from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
                      SUMMARY_VERSION, RunDir)
+from ..config import was_crushed
 from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
@@ -205,4 +206,5 @@ def summarise(run_dir: str | Path) -> dict:
     row.update({f"{k}_end": _finite_or_none(v) for k, v in at_end.items()})
     row["broken_peak"] = int(at_peak["broken"])
     row["broken_end"] = int(at_end["broken"])
+    row["crushed"] = was_crushed(row["broken_end"], manifest["config"]["loading"]["stop_broken"], len(bonds))
     return row

@@ -24,11 +24,13 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterable, Iterator
 
+import numpy as np
 import pandas as pd
 
+from ..config import was_crushed
 from ..errors import DataError, MissingData
 from .io import read_json_object, read_parquet, write_json, write_parquet
-from .rundir import PEAK_FORCE_MEANING, RunDir
+from .rundir import MANIFEST, PEAK_FORCE_MEANING, RunDir
 
 SPEC = "sweep.json"
 RESULTS = "results.parquet"
@@ -115,6 +117,37 @@ class Sweep:
     def results(self) -> pd.DataFrame:
         """One row per finished crush, as stored (empty, with the key columns, before any finished)."""
         return self._table(RESULTS, KEY_COLUMNS)
+
+    def crushed(self, table: pd.DataFrame) -> pd.Series:
+        """Whether each row of ``table`` (this sweep's results) crushed its grain (:func:`was_crushed`).
+
+        A row's ``crushed`` value as summarised; for a row summarised before crushgen recorded it, the
+        rule applied to its run directory's manifest; True when that is not at hand either (a published
+        table: nothing says otherwise).
+        """
+        flags = []
+        recorded = table["crushed"] if "crushed" in table else pd.Series([None] * len(table), index=table.index)
+        for flag, run_dir, broken, bonds in zip(recorded, table["run_dir"], table.get("broken_end", recorded),
+                                                table.get("bonds", recorded)):
+            if isinstance(flag, (bool, np.bool_)):
+                flags.append(bool(flag))
+                continue
+            run = self.run_dir(run_dir)
+            if run is None or broken is None or bonds is None or not (run.path / MANIFEST).exists():
+                flags.append(True)
+                continue
+            stop_broken = run.manifest("config")["config"]["loading"]["stop_broken"]
+            flags.append(was_crushed(int(broken), float(stop_broken), int(bonds)))
+        return pd.Series(flags, index=table.index, dtype=bool)
+
+    def strength_results(self) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The finished crushes whose grain was crushed (what strength statistics use), and those whose
+        grain was not (it rolled, toppled or slid and reached the travel limit nearly intact)."""
+        table = self.results()
+        if not len(table):
+            return table, table
+        mask = self.crushed(table)
+        return table[mask].reset_index(drop=True), table[~mask].reset_index(drop=True)
 
     def failures(self) -> pd.DataFrame:
         return self._table(FAILURES, FAILURE_COLUMNS)
