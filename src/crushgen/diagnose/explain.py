@@ -15,7 +15,8 @@ classes and not on the level a calibration sets.  The verdict is one of:
 
 * ``no significant gap``: the null model's χ² is consistent with sampling noise;
 * an effect (or a pair): the best model by AICc that also leaves no significant
-  residual (χ² test at 5 %);
+  residual (χ² test at 5 %; with held-out classes the residual of the fitted classes and the
+  prediction of the held-out ones are two tests at 2.5 % each, a family-wise 5 %);
 * a set, ``a or b``: several effects fit and their AICc differ by less than
   ``SET_DAICC``, so the data cannot tell them apart.  The Akaike weights of the
   members are given, with what would separate them: the statistic and class
@@ -204,8 +205,22 @@ class Candidate:
     chi2_holdout: float = float("nan")
     p_holdout: float = float("nan")
 
+    @property
+    def alpha(self) -> float:
+        """The level of each of the model's checks: with held-out classes a model is checked twice (the
+        fitted classes' residual, the held-out classes' prediction), and the two share the family-wise
+        ``ALPHA`` (Bonferroni), so that a true model is rejected 5 % of the time, not about 10 %."""
+        return ALPHA / 2 if np.isfinite(self.p_holdout) else ALPHA
+
+    def fits_in_sample(self) -> bool:
+        return self.p_residual >= self.alpha
+
     def passes_holdout(self) -> bool:
-        return not self.p_holdout < ALPHA  # NaN (no held-out classes) passes
+        return not self.p_holdout < self.alpha  # NaN (no held-out classes) passes
+
+    def fits(self) -> bool:
+        """The residual is consistent with noise in the fitted classes and in the held-out ones."""
+        return self.fits_in_sample() and self.passes_holdout()
 
     @property
     def name(self) -> str:
@@ -375,7 +390,8 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
 
     ``free_level`` fits a common shift of ln σ0 (a re-calibrated strength scale) in every model.
     ``holdout`` classes are not fitted: each candidate's θ (and level) must also leave their gap
-    consistent with noise (χ² test at 5 %), else it is no explanation; when every candidate that
+    consistent with noise, else it is no explanation (the two checks at 2.5 % each, a family-wise
+    5 %: :attr:`Candidate.alpha`); when every candidate that
     fits fails them the verdict is unexplained.
     """
     sizes = sizes or gap.sizes
@@ -449,12 +465,12 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
                            members, separations or [], unmeasurable, spans,
                            {n: tuple(float(t) for t in sigs[n].thetas if t != 0.0) for n in names})
 
-    if null.p_residual >= ALPHA and null.passes_holdout():
+    if null.fits():
         return done(NULL, [])
-    if null.p_residual >= ALPHA:
+    if null.fits_in_sample():
         notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
     singles = sorted(cands, key=lambda c: c.aicc)
-    in_sample = [c for c in singles if c.p_residual >= ALPHA and c.aicc < null.aicc]
+    in_sample = [c for c in singles if c.fits_in_sample() and c.aicc < null.aicc]
     fitting = [c for c in in_sample if c.passes_holdout()]
     if holdout and len(fitting) < len(in_sample):
         notes.append("fit classes " + ", ".join(sizes) + " but fail the held-out " + ", ".join(holdout) + ": " +
@@ -474,7 +490,7 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         for a, b in itertools.combinations(top, 2):
             theta, chi = _fit_pair(problem, [sigs[a], sigs[b]], [spans[a], spans[b]])
             cands.append(candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi))
-        both = sorted([c for c in cands if len(c.effects) == 2 and c.p_residual >= ALPHA and c.passes_holdout()],
+        both = sorted([c for c in cands if len(c.effects) == 2 and c.fits()],
                       key=lambda c: c.aicc)
         if both and both[0].aicc < null.aicc:
             notes.append("no single effect leaves a residual consistent with noise; a pair does")
