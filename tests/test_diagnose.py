@@ -120,6 +120,39 @@ def test_a_fit_on_the_edge_of_the_measured_range_asks_the_benchmark_for_a_furthe
     assert len(asked) == 1
 
 
+def test_a_benchmark_is_rescored_with_the_travel_at_the_peak_crushing_nothing(bench, tmp_path):
+    """The same cases, baselines and signatures, with laboratory files that also record the platen travel
+    at the peak (a laboratory's force-displacement curves give it): the diagnosis fits the mean ln
+    travel too, and nothing is crushed."""
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+    from crushgen.diagnose.benchmark import RESCORE, TRAVEL_COLUMN, rescore_benchmark
+
+    root, scored = bench
+    before = sorted(p.name for p in root.glob("**/runs/*"))
+    dest = tmp_path / "travel"
+    out = CliRunner().invoke(app, ["diagnose", "benchmark", "--out", str(dest), "--rescore-from", str(root),
+                                   "--lab-travel"])
+    assert out.exit_code == 0, out.output
+    assert "2 of 2 cases finished" in out.output
+    assert sorted(p.name for p in root.glob("**/runs/*")) == before  # nothing crushed
+    for case in ("case000", "case001"):
+        lab = pd.read_csv(dest / "cases" / case / "lab.csv")
+        assert list(lab.columns) == [*LAB_COLUMNS, TRAVEL_COLUMN] and (lab[TRAVEL_COLUMN] > 0).all()
+        source = pd.read_csv(root / "cases" / case / "lab.csv")
+        assert sorted(lab["sigma_mpa"]) == pytest.approx(sorted(source["sigma_mpa"]))
+    calls = json.loads((dest / "diagnoses.json").read_text())
+    plain = json.loads((root / "diagnoses.json").read_text())
+    assert calls["case000"]["statistics"] == plain["case000"]["statistics"] + len(SIZES)  # ln travel per class
+    assert calls["case000"]["call"] == "cohesion"  # cohesion barely moves the travel: the call stands
+    text = (dest / "benchmark.md").read_text()
+    assert f"Rescored from `{root}`" in text and "travel at the peak" in text
+    assert json.loads((dest / RESCORE).read_text())["lab_travel"] is True
+    with pytest.raises(ValueError, match="directory of its own"):
+        rescore_benchmark(root, root)
+
+
 def test_every_case_has_a_baseline_of_its_own_and_none_shares_the_signatures_seeds(bench):
     """Independent cases: a user's baseline is one draw, so each case gets its own, with grains no
     other campaign of the benchmark has; the signature baseline is used for the signatures only."""

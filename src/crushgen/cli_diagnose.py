@@ -178,11 +178,24 @@ def benchmark(
     interim: bool = typer.Option(False, "--interim", help="crush nothing: diagnose and score the cases finished "
                                  "so far in --out (safe beside the benchmark running there); the plan options "
                                  "are read from --out"),
+    rescore_from: Optional[Path] = typer.Option(None, "--rescore-from", help="crush nothing: score this benchmark "
+                                                "directory's finished cases again into --out, with laboratory "
+                                                "files that record the travel at the peak when --lab-travel is "
+                                                "given (strengths only otherwise); --out links to its campaigns"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
-    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, interim_score, metrics, run_benchmark,
-                                     write_benchmark_report)
+    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, interim_score, metrics,
+                                     rescore_benchmark, run_benchmark, write_benchmark_report)
 
+    if rescore_from is not None:
+        if not (rescore_from / "truth" / "labels.json").exists():
+            raise typer.BadParameter(f"{rescore_from} holds no benchmark whose cases are drawn yet "
+                                     "(no truth/labels.json)", param_hint="--rescore-from")
+        try:
+            rescore_benchmark(rescore_from, out, travel=lab_travel)
+        except ValueError as err:
+            raise typer.BadParameter(str(err), param_hint="--out") from err
+        interim = True
     if interim:
         if not (out / "truth" / "labels.json").exists():
             raise typer.BadParameter(f"{out} holds no benchmark whose cases are drawn yet (no truth/labels.json)",

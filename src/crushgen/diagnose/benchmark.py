@@ -24,6 +24,7 @@ with all of them.  A grain that was not crushed has no strength: a case's labora
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -174,14 +175,57 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
         extra = WEAK_PLANE if outside_kind(case) == "weak_plane" else []
         case_spec = SweepSpec(**{**asdict(spec), "seed": case["seed"], "overrides": [*spec.overrides, *extra]})
     run_sweep(sims, case_spec, workers=workers, **sweep_kw)
+    return write_lab(sims, root / "cases" / case["case"] / "lab.csv", case, travel, modes)
+
+
+def write_lab(sims: Path, lab: Path, case: dict, travel: bool = False, modes: bool = False) -> Path:
+    """The laboratory file ``lab`` of a case whose campaign ``sims`` has finished."""
     # a laboratory repeats a test whose grain rolled away uncrushed: it records no strength for it
     results = Sweep(sims).strength_results()[0]
     if modes:  # every run classified, as a laboratory classifies what it crushed
         results = from_sweep(sims, modes=True).grains
-    lab = root / "cases" / case["case"] / "lab.csv"
     lab.parent.mkdir(parents=True, exist_ok=True)
     write_csv(lab, _lab_table(results, case, travel, modes))
     return lab
+
+
+#: what a rescored benchmark directory records about its source
+RESCORE = "rescore.json"
+
+
+def rescore_benchmark(source: str | Path, dest: str | Path, travel: bool = True) -> list[str]:
+    """A benchmark directory ``dest`` that scores ``source``'s finished cases again with laboratory files
+    that also record the platen travel at the peak (``travel``; what a laboratory's force-displacement
+    curves give), crushing nothing.
+
+    ``dest`` links (relative links) to ``source``'s baselines, signatures and hidden labels and holds
+    laboratory files, a plan and (after :func:`interim_score`) diagnoses of its own.  Returns the cases
+    written; a case of ``source`` that has not finished is left out, so a running benchmark may be
+    rescored again later.
+    """
+    source, dest = Path(source), Path(dest)
+    if source.resolve() == dest.resolve():
+        raise ValueError(f"{dest}: the rescored benchmark needs a directory of its own, not its source's")
+    plan = {**saved_plan(source), "lab_travel": travel}
+    dest.mkdir(parents=True, exist_ok=True)
+
+    def link(name: str) -> None:
+        here = dest / name
+        here.parent.mkdir(parents=True, exist_ok=True)
+        if not here.is_symlink():
+            here.symlink_to(os.path.relpath(source / name, here.parent), target_is_directory=True)
+
+    for name in ("baseline", "signatures", "truth"):
+        link(name)
+    write_json(dest / "plan.json", plan)
+    write_json(dest / RESCORE, {"source": str(source), "lab_travel": travel})
+    done = []
+    for case in finished_cases(source):
+        link(f"cases/{case['case']}/baseline")
+        write_lab(source / "truth" / "sims" / case["case"], dest / "cases" / case["case"] / "lab.csv", case, travel,
+                  plan["lab_modes"])
+        done.append(case["case"])
+    return done
 
 
 def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str | Path,
@@ -521,6 +565,15 @@ def _na(value):
     return "n/a" if value is None or (isinstance(value, float) and np.isnan(value)) else value
 
 
+def _rescore_note(root: Path) -> list[str]:
+    if not (root / RESCORE).exists():
+        return []
+    what = read_json(root / RESCORE)
+    return [f"Rescored from `{what['source']}`, crushing nothing: the same cases, baselines and signatures, with "
+            "laboratory files that " + ("also record the platen travel at the peak (`travel_at_peak_mm`, fitted as "
+            "the mean ln travel)." if what["lab_travel"] else "record the strengths only."), ""]
+
+
 def write_benchmark_report(root: str | Path) -> Path:
     """``root/benchmark.md``: figures of merit, confusion matrix, every case, cost and provenance."""
     root = Path(root)
@@ -528,7 +581,8 @@ def write_benchmark_report(root: str | Path) -> Path:
     plan = saved_plan(root)
     planned = plan["cases"] if plan["fixed"] is None else len(plan["fixed"])
     # a finished benchmark's record; an interim one (still running) counts its tables so far
-    meta = read_json(root / "benchmark.json") if len(scored) == planned else {**_cost(root), "wall_time_s": None}
+    finished = len(scored) == planned and (root / "benchmark.json").exists()
+    meta = read_json(root / "benchmark.json") if finished else {**_cost(root), "wall_time_s": None}
     m = metrics(scored)
     conf = confusion(scored)
     figures = pd.DataFrame(list(m.items()), columns=["figure", "value"], dtype=object).map(_na)
@@ -549,6 +603,7 @@ def write_benchmark_report(root: str | Path) -> Path:
         + (f", {meta['wall_time_s'] / 60:.0f} min wall time (the last uninterrupted run)" if meta.get("wall_time_s")
            else "")
         + f". Engine: {', '.join(meta.get('engine', ['?']))}.", "",
+        *_rescore_note(root),
         markdown_table(figures, ".2f"), "",
         "Confusion matrix (rows: truth, columns: the diagnosis' call):", "",
         markdown_table(conf.rename_axis(None, axis=1).reset_index().rename(columns={"truth": "truth \\ call"})), "",
