@@ -156,7 +156,7 @@ def test_seating_transient_does_not_end_the_crush(tmp_path, engine):
 def test_a_grain_that_reaches_the_travel_limit_intact_is_not_crushed(small_crush, tmp_path, engine):
     """The travel limit reached before loading.stop_broken of the bonds broke: the run is complete but the
     grain was not crushed, and the result says so (the small grain's real crush is)."""
-    from crushgen.config import failure_bonds
+    from crushgen.store import failure_bonds
 
     _, crushed = small_crush
     assert crushed["crushed"] is True and crushed["broken_end"] >= failure_bonds(0.02, crushed["bonds"])

@@ -17,9 +17,9 @@ from typing import Any
 import numpy as np
 
 from .. import __version__
-from ..config import ConfigError, CrushConfig, failure_bonds
+from ..config import ConfigError, CrushConfig
 from ..errors import MissingData
-from ..store import BOND_TABLE, BOND_TYPES, DATA, DECK, RESULT, SPHERES, RunDir
+from ..store import BOND_TABLE, BOND_TYPES, DATA, DECK, RESULT, SPHERES, RunDir, failure_bonds
 from ..templates import DECKS
 from .grain import Grain, build_grain, sphere_table
 from .micro import bond_coefficients, contact_stiffness, critical_timestep, mass_floor_radius, sphere_densities

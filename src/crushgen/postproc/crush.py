@@ -25,8 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
-                     SUMMARY_VERSION, RunDir)
-from ..config import was_crushed
+                     SUMMARY_VERSION, RunDir, was_crushed)
 from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 

@@ -73,6 +73,19 @@ RESULT_NUMBERS = (
 RESULT_KEYS = ("summary_version", "digest", "seed", "size_class", "complete", "psi_peak", *RESULT_NUMBERS)
 
 
+def failure_bonds(stop_broken: float, n_bonds: int) -> int:
+    """Bonds that must break before the stop rule may call a grain crushed: ``stop_broken`` of them,
+    rounded up (the deck's count)."""
+    return int(math.ceil(stop_broken * n_bonds))
+
+
+def was_crushed(broken: int, stop_broken: float, n_bonds: int) -> bool:
+    """Whether a crush that broke ``broken`` of its ``n_bonds`` bonds crushed the grain: at least the stop
+    rule's share of them, and at least one.  A grain that rolls, topples or slides under the platen
+    reaches the travel limit with (almost) every bond whole; its peak force is no crushing strength."""
+    return broken >= max(1, failure_bonds(stop_broken, n_bonds))
+
+
 def file_digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 

@@ -27,10 +27,9 @@ from typing import Iterable, Iterator
 import numpy as np
 import pandas as pd
 
-from ..config import was_crushed
 from ..errors import DataError, MissingData
 from .io import read_json_object, read_parquet, write_json, write_parquet
-from .rundir import MANIFEST, PEAK_FORCE_MEANING, RunDir
+from .rundir import MANIFEST, PEAK_FORCE_MEANING, RunDir, was_crushed
 
 SPEC = "sweep.json"
 RESULTS = "results.parquet"
