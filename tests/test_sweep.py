@@ -105,6 +105,23 @@ def test_rows_of_an_older_summary_are_remade_from_their_runs_not_mixed(finished_
         run_sweep(root, tiny_spec(), workers=1)
 
 
+def test_a_sweep_says_which_crushes_did_not_crush_their_grain(tmp_path):
+    """The platen stopped at 0.4 % of the gap, before any grain could fail: every run is complete, none
+    crushed its grain, and the sweep's summary says so instead of printing their forces as strengths."""
+    from typer.testing import CliRunner
+
+    from crushgen.cli import app
+
+    out = CliRunner().invoke(app, ["sweep", "--sizes", "6-9", "--grains", "2", "--seed", "3", "--workers", "1",
+                                   "--profile", "none", *[a for o in TINY for a in ("--set", o)],
+                                   "--set", "loading.max_travel=0.004", "--out", str(tmp_path / "s")])
+    assert out.exit_code == 0, out.output
+    assert "2 crushes in" in out.output
+    assert "2 of them did not crush their grain" in out.output and "[yellow]" not in out.output
+    kept, left_out = Sweep(tmp_path / "s").strength_results()
+    assert len(kept) == 0 and len(left_out) == 2 and not left_out["crushed"].any()
+
+
 def test_second_sweep_on_the_same_directory_is_refused(tmp_path):
     with Sweep(tmp_path).lock():
         with pytest.raises(SweepLocked, match="another sweep is running"):

@@ -9,6 +9,7 @@ from typing import Optional
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from .cli_common import Typer, console, echo_table, err, fail
 from .errors import EngineError
@@ -272,9 +273,10 @@ def sweep(
                       f"sphere-step, {cost.sphere_step_s * 1e6:.2f} µs at {cost.spheres} spheres, {cost.source}; "
                       "a guide, not a promise)")
         for row in table[table["refused"] > 0].itertuples():
-            console.print(f"[yellow]warning:[/] {row.refused:.0%} of the sampled {row.size_class} mm grains would hold "
-                          f"fewer than {MIN_GRAIN_SPHERES} spheres: the generator refuses them, so the class "
-                          "would lose its smallest grains (lower packing.sphere_radius)")
+            console.print(Text.assemble(("warning: ", "yellow"),
+                                        f"{row.refused:.0%} of the sampled {row.size_class} mm grains would hold fewer "
+                                        f"than {MIN_GRAIN_SPHERES} spheres: the generator refuses them, so the class "
+                                        "would lose its smallest grains (lower packing.sphere_radius)"))
         return
     engine = _engine(None)  # a missing engine is reported before any cluster starts
     slurm_opts = _slurm_options(slurm, queue, account, walltime, jobs, cores, memory)
@@ -312,8 +314,8 @@ def sweep(
     console.print(f"{len(table)} crushes in {out / RESULTS}")
     table, not_crushed = Sweep(out).strength_results()
     if len(not_crushed):
-        console.print(f"[yellow]{len(not_crushed)} of them did not crush their grain (it rolled, toppled or slid "
-                      "under the platen): left out of the strengths below and of every statistic[/yellow]")
+        console.print(Text(f"{len(not_crushed)} of them did not crush their grain (it rolled, toppled or slid under "
+                           "the platen): left out of the strengths below and of every statistic", style="yellow"))
     if len(table):
         summary = table.groupby("size_class")["sigma"].agg(["count", "mean", "std"]) / [1, 1e6, 1e6]
         summary = summary.reindex([c for c in SIZE_CLASSES if c in summary.index])
@@ -513,7 +515,6 @@ def calibrate(
 @app.command()
 def doctor(lmp: Optional[str] = typer.Option(None, help=LMP_HELP)) -> None:
     """Say which LAMMPS crushgen uses, and which required styles each candidate lacks."""
-    from rich.text import Text
 
     from .runs.engine import ENV_VAR, REQUIRED_STYLES, candidates, find_engine, inspect
 
