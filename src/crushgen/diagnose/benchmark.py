@@ -42,7 +42,7 @@ from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
 from .gap import ALPHA, gap_map
 from .report import markdown_table
-from .signatures import SIGNATURES, effect_spec, load_spec, measure_signatures, signature_markdown
+from .signatures import SIGNATURE_RECORD, SIGNATURES, effect_spec, load_spec, measure_signatures, signature_markdown
 
 OUTSIDE = "outside"
 LAB_COLUMNS = ["size_class", "sigma_mpa"]
@@ -180,10 +180,10 @@ def make_case(root: Path, spec: SweepSpec, case: dict, workers: int = 2, travel:
 
 def write_lab(sims: Path, lab: Path, case: dict, travel: bool = False, modes: bool = False) -> Path:
     """The laboratory file ``lab`` of a case whose campaign ``sims`` has finished."""
-    # a laboratory repeats a test whose grain rolled away uncrushed: it records no strength for it
-    results = Sweep(sims).strength_results()[0]
-    if modes:  # every run classified, as a laboratory classifies what it crushed
-        results = from_sweep(sims, modes=True).grains
+    # a laboratory repeats a test whose grain rolled away uncrushed: it records no strength for it (both
+    # readers leave such grains out); with modes every run is classified, as a laboratory classifies
+    # what it crushed
+    results = from_sweep(sims, modes=True).grains if modes else Sweep(sims).strength_results()[0]
     lab.parent.mkdir(parents=True, exist_ok=True)
     write_csv(lab, _lab_table(results, case, travel, modes))
     return lab
@@ -324,7 +324,7 @@ def _diagnose(root: Path, plan: BenchmarkPlan, case: dict, further=None) -> dict
 
 def further_probes_measured(root: str | Path) -> dict[str, list[float]]:
     """The further probes a benchmark's diagnoses have asked for so far (they are part of its signatures)."""
-    path = Path(root) / "signatures" / "signatures.json"
+    path = Path(root) / "signatures" / SIGNATURE_RECORD
     return {k: list(v) for k, v in read_json(path).get("further_probes", {}).items()} if path.exists() else {}
 
 

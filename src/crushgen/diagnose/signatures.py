@@ -25,6 +25,8 @@ from .data import from_sweep
 from .stats import FIT_STATS, MODE_STATS, OPTIONAL_FIT_STATS, row_statistics, unbiased
 
 SIGNATURES = "signatures.parquet"
+#: how the signatures were measured: baseline, grains, effects, probes (the further ones too)
+SIGNATURE_RECORD = "signatures.json"
 
 
 def load_spec(sweep_dir: str | Path) -> SweepSpec:
@@ -142,7 +144,7 @@ def measure_signatures(baseline_dir: str | Path, effects: list[Effect], root: st
     table = pd.DataFrame(rows)
     root.mkdir(parents=True, exist_ok=True)
     write_parquet(root / SIGNATURES, table)
-    write_json(root / "signatures.json",
+    write_json(root / SIGNATURE_RECORD,
                {"baseline": str(baseline_dir), "grains": grains, "effects": [e.name for e in effects], "probes": probes,
                 "further_probes": further or {}, "modes": modes,
                 "baseline_spec": asdict(spec)})
