@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from crushgen.config import load_config
 from crushgen.diagnose.data import StrengthData, from_csv, from_study
@@ -816,3 +817,24 @@ def test_the_scorecard_measures_each_target_on_its_own_cases():
     # a plan without out-of-library cases cannot meet or miss that line
     none = scorecard(scored[scored["truth"] != OUTSIDE], power).set_index("figure")
     assert pd.isna(none.loc[next(f for f in none.index if "out-of-library" in f), "met"])
+
+
+def test_the_null_model_is_tested_once_on_every_class():
+    """The null model fits nothing, so it has nothing to hold out: one χ² over the fitted and the
+    held-out classes at 5 %, not two checks at 2.5 % that a gap spread over every class can pass both
+    of.  A uniform shift of z = √5 in every class's ln σ0: fitted classes χ² 10 on 4 (p 0.04), held-out
+    5 on 2 (p 0.08), together 15 on 6 (p 0.02)."""
+    shift = np.sqrt(5.0) * 0.03
+    g, keys = gap_with({("ln_sigma0", c): shift for c in SIZES})
+    result = explain(g, known_signatures(keys), effects=["flaws", "cohesion"], sizes=SIZES[:2], holdout=SIZES[2:])
+    null = result.null
+    assert 0.025 < null.p_residual < 0.05 and 0.025 < null.p_holdout < 0.1
+    assert null.p_all == pytest.approx(stats.chi2.sf(15.0, 6), rel=1e-6)
+    assert not null.fits() and result.verdict != NULL
+    assert "cohesion" in result.verdict.split(" or ")
+    assert any("all classes together do" in n for n in result.notes)
+    # a fitted model keeps its two checks: its θ was fitted on the fitted classes only
+    assert all(np.isnan(c.p_all) for c in result.candidates)
+    # without held-out classes the null model's one test is its residual, as before
+    alone = explain(g, known_signatures(keys), effects=["flaws", "cohesion"])
+    assert np.isnan(alone.null.p_all) and alone.null.fits() == (alone.null.p_residual >= 0.05)

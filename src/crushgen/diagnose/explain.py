@@ -204,6 +204,9 @@ class Candidate:
     #: the held-out classes' gap at the fitted θ (and level): χ² and its p (NaN without held-out classes)
     chi2_holdout: float = float("nan")
     p_holdout: float = float("nan")
+    #: p of the χ² over the fitted and the held-out statistics together, for a model that fits nothing
+    #: (the null model without a free level): it has nothing to hold out, so it gets one test on all
+    p_all: float = float("nan")
 
     @property
     def alpha(self) -> float:
@@ -219,7 +222,12 @@ class Candidate:
         return not self.p_holdout < self.alpha  # NaN (no held-out classes) passes
 
     def fits(self) -> bool:
-        """The residual is consistent with noise in the fitted classes and in the held-out ones."""
+        """The residual is consistent with noise in the fitted classes and in the held-out ones.
+
+        A model that fits nothing predicts every class alike; splitting its χ² into two checks at half
+        the level each would only cost power, so it is one test over all statistics at ``ALPHA``."""
+        if np.isfinite(self.p_all):
+            return self.p_all >= ALPHA
         return self.fits_in_sample() and self.passes_holdout()
 
     @property
@@ -235,6 +243,7 @@ class Candidate:
             "chi2": self.chi2, "chi2_exact_signature": self.chi2_exact, "aicc": self.aicc,
             "akaike_weight": self.weight, "p_residual": self.p_residual, "explained": self.explained,
             "theta_on_bound": self.on_bound, "chi2_holdout": self.chi2_holdout, "p_holdout": self.p_holdout,
+            "p_all": self.p_all,
         }
 
 
@@ -435,10 +444,11 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
                        for e, t in zip(effects_, theta))
         lvl = None if level is None else problem.residual(used, theta)[2]
         chi_h, p_h = held_out(effects_, theta, lvl)
+        p_all = float(sps.chi2.sf(chi + chi_h, k + len(hg))) if holdout and n_par == 0 else float("nan")
         return Candidate(effects_, theta, ci, chi, aicc(chi, n_par, k), float(sps.chi2.sf(chi, k - n_par)),
                          1 - chi / chi0 if chi0 > 0 else 0.0, lvl,
                          chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects_),
-                         chi2_holdout=chi_h, p_holdout=p_h)
+                         chi2_holdout=chi_h, p_holdout=p_h, p_all=p_all)
 
     chi0 = problem.chi2([], [])
     null = candidate((), (), (), chi0)
@@ -467,8 +477,11 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
 
     if null.fits():
         return done(NULL, [])
-    if null.fits_in_sample():
+    if null.fits_in_sample() and not null.passes_holdout():
         notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
+    elif null.fits_in_sample():
+        notes.append(f"neither the fitted classes (p = {null.p_residual:.2g}) nor the held-out ones "
+                     f"(p = {null.p_holdout:.2g}) show a gap alone; all classes together do (p = {null.p_all:.2g})")
     singles = sorted(cands, key=lambda c: c.aicc)
     in_sample = [c for c in singles if c.fits_in_sample() and c.aicc < null.aicc]
     fitting = [c for c in in_sample if c.passes_holdout()]

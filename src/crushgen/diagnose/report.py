@@ -60,7 +60,9 @@ def write_diagnosis(out: str | Path) -> Path:
         parts += ["## Which effect explains it", "",
                   f"Fitted on classes {', '.join(e['fit_sizes'])}: statistics {', '.join('/'.join(k) for k in e['statistics'])}; "
                   f"signatures from {e['signature_grains']} grains per class with common random numbers "
-                  f"(`{e['provenance']['signatures']}`). Null model χ² = {e['null_chi2']:.2f} (p = {e['null_p']:.3g}).",
+                  f"(`{e['provenance']['signatures']}`). Null model χ² = {e['null_chi2']:.2f} (p = {e['null_p']:.3g}"
+                  + (f"; with the held-out classes p = {e['null_p_all']:.3g}, the null model's test"
+                     if math.isfinite(e.get("null_p_all", math.nan)) else "") + ").",
                   "", f"Verdict: **{e['verdict']}**.", "", *(f"* {n}" for n in e["notes"]), ""]
         if e["chosen"]:
             c = e["chosen"]
