@@ -261,7 +261,7 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
     named = result.named or [call]
     singles = [c for c in result.candidates if len(c.effects) == 1]
     return {"call": call, "named": named, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
-            "null_p": result.null.p_residual, "null_p_all": result.null.p_all, "ranking": ranking,
+            "null_p": result.null.p_residual, "null_p_all": result.null.p_all_or_none, "ranking": ranking,
             "weights": {c.name: c.weight for c in result.candidates},
             # every single effect's fit, so a truth named in a set is scored on its own θ and interval
             "theta_single": {c.name: c.theta[0] for c in singles},

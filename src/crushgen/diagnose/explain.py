@@ -231,6 +231,11 @@ class Candidate:
         return self.fits_in_sample() and self.passes_holdout()
 
     @property
+    def p_all_or_none(self) -> float | None:
+        """``p_all`` for a record: None (JSON null) where the model has no such test."""
+        return self.p_all if np.isfinite(self.p_all) else None
+
+    @property
     def name(self) -> str:
         return "+".join(self.effects) or "(none)"
 

@@ -62,7 +62,7 @@ def write_diagnosis(out: str | Path) -> Path:
                   f"signatures from {e['signature_grains']} grains per class with common random numbers "
                   f"(`{e['provenance']['signatures']}`). Null model χ² = {e['null_chi2']:.2f} (p = {e['null_p']:.3g}"
                   + (f"; with the held-out classes p = {e['null_p_all']:.3g}, the null model's test"
-                     if math.isfinite(e.get("null_p_all", math.nan)) else "") + ").",
+                     if e.get("null_p_all") is not None else "") + ").",
                   "", f"Verdict: **{e['verdict']}**.", "", *(f"* {n}" for n in e["notes"]), ""]
         if e["chosen"]:
             c = e["chosen"]
