@@ -36,7 +36,7 @@ from scipy import stats as sps
 
 from ..analysis.lab import DROP_COLUMN
 from ..runs.sweep import SweepSpec, read_results, run_sweep
-from ..store import Sweep, read_json, read_parquet, write_csv, write_json, write_text
+from ..store import Sweep, finite_or_none, read_json, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
@@ -261,7 +261,7 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
     named = result.named or [call]
     singles = [c for c in result.candidates if len(c.effects) == 1]
     return {"call": call, "named": named, "top2": [call, alternative], "theta": theta, "gap_verdict": gap.verdict,
-            "null_p": result.null.p_residual, "null_p_all": result.null.p_all_or_none, "ranking": ranking,
+            "null_p": result.null.p_residual, "null_p_all": finite_or_none(result.null.p_all), "ranking": ranking,
             "weights": {c.name: c.weight for c in result.candidates},
             # every single effect's fit, so a truth named in a set is scored on its own θ and interval
             "theta_single": {c.name: c.theta[0] for c in singles},

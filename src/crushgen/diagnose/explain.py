@@ -231,11 +231,6 @@ class Candidate:
         return self.fits_in_sample() and self.passes_holdout()
 
     @property
-    def p_all_or_none(self) -> float | None:
-        """``p_all`` for a record: None (JSON null) where the model has no such test."""
-        return self.p_all if np.isfinite(self.p_all) else None
-
-    @property
     def name(self) -> str:
         return "+".join(self.effects) or "(none)"
 
@@ -482,11 +477,12 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
 
     if null.fits():
         return done(NULL, [])
-    if null.fits_in_sample() and not null.passes_holdout():
-        notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
-    elif null.fits_in_sample():
-        notes.append(f"neither the fitted classes (p = {null.p_residual:.2g}) nor the held-out ones "
-                     f"(p = {null.p_holdout:.2g}) show a gap alone; all classes together do (p = {null.p_all:.2g})")
+    if null.fits_in_sample():
+        if not null.passes_holdout():
+            notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
+        else:  # only the one test over every class fails
+            notes.append(f"neither the fitted classes (p = {null.p_residual:.2g}) nor the held-out ones "
+                         f"(p = {null.p_holdout:.2g}) show a gap alone; all classes together do (p = {null.p_all:.2g})")
     singles = sorted(cands, key=lambda c: c.aicc)
     in_sample = [c for c in singles if c.fits_in_sample() and c.aicc < null.aicc]
     fitting = [c for c in in_sample if c.passes_holdout()]

@@ -14,7 +14,7 @@ from pathlib import Path
 import pandas as pd
 
 from .. import __version__
-from ..store import Sweep, read_json, write_csv, write_json
+from ..store import Sweep, finite_or_none, read_json, write_csv, write_json
 from .confirm import confirm
 from .data import StrengthData, from_sweep, load_data
 from .effects import get_effects
@@ -103,7 +103,7 @@ def run_explain(sim_dir: str | Path, real_spec: str, out: str | Path, effects: l
                          "share": sp.share, "grains_factor": sp.grains_factor} for sp in result.separations],
         "unmeasurable": result.unmeasurable,
         "free_level": free_level, "null_level": result.null.level,
-        "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "null_p_all": result.null.p_all_or_none,
+        "null_chi2": result.null.chi2, "null_p": result.null.p_residual, "null_p_all": finite_or_none(result.null.p_all),
         "statistics": [list(k) for k in result.keys],
         "signature_grains": grains, "probes": probes, "further_probes": further,
         "provenance": {**origin, "signatures": str(out / "signatures")},

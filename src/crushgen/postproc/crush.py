@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
-                     SUMMARY_VERSION, RunDir, was_crushed)
+                     SUMMARY_VERSION, RunDir, finite_or_none, was_crushed)
 from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
@@ -65,10 +65,6 @@ def damage_ratios(breaks: pd.DataFrame, bonds: pd.DataFrame, threshold: float) -
         "weak_fraction_broken": weak / weak_total if weak_total else math.nan,
         "strong_fraction_broken": strong / (total - weak_total) if total > weak_total else math.nan,
     }
-
-
-def _finite_or_none(x: float) -> float | None:
-    return float(x) if math.isfinite(x) else None
 
 
 def lost_spheres(log_text: str, spheres: int) -> int:
@@ -201,8 +197,8 @@ def summarise(run_dir: str | Path) -> dict:
         "lammps_wall_time": log_value(log_text, "Total wall time:"),
     }
     row["speedup_step"], row["slowdowns"] = speed_changes(log_text)
-    row.update({f"{k}_peak": _finite_or_none(v) for k, v in at_peak.items()})
-    row.update({f"{k}_end": _finite_or_none(v) for k, v in at_end.items()})
+    row.update({f"{k}_peak": finite_or_none(v) for k, v in at_peak.items()})
+    row.update({f"{k}_end": finite_or_none(v) for k, v in at_end.items()})
     row["broken_peak"] = int(at_peak["broken"])
     row["broken_end"] = int(at_end["broken"])
     row["crushed"] = was_crushed(row["broken_end"], manifest["config"]["loading"]["stop_broken"], len(bonds))

@@ -5,7 +5,7 @@ Every other floor reads and writes run directories and sweeps through
 """
 
 from .archive import archive
-from .io import (read_json, read_json_object, read_parquet, read_text, replace_dir, replace_file, write_csv,
+from .io import (finite_or_none, read_json, read_json_object, read_parquet, read_text, replace_dir, replace_file, write_csv,
                  write_json, write_parquet, write_png, write_text)
 from .rundir import (ATOM_DUMP, BOND_DUMP, BOND_TABLE, BOND_TYPES, BREAKS, DATA, DECK, DONE, INPUTS, LOAD_CELL, LOG,
                      MANIFEST, MANIFEST_KEYS, OUTPUTS, PARSE_KEYS, PEAK_FORCE_MEANING, PLATEN_TABLE, RESULT, SCHEMA, SCREEN, SLOWDOWN, SPEEDUP, SPHERES,
@@ -17,6 +17,6 @@ __all__ = [
     "ATOM_DUMP", "BOND_DUMP", "BOND_TABLE", "BOND_TYPES", "BREAKS", "DATA", "DECK", "DONE", "FAILURES", "INPUTS",
     "LOAD_CELL", "LOCK", "LOG", "MANIFEST", "MANIFEST_KEYS", "OUTPUTS", "PARSE_KEYS", "PEAK_FORCE_MEANING", "PLATEN_TABLE", "RESULT", "RESULTS",
     "RUNS", "SCHEMA", "SCREEN", "SLOWDOWN", "SPEC", "SPEEDUP", "SPHERES", "SUMMARY_VERSION", "RunDir", "StaleResult", "Sweep", "SweepLocked",
-    "archive", "check_result", "check_same_measure", "failure_bonds", "was_crushed", "read_json", "read_manifest", "read_json_object", "read_parquet", "read_text", "replace_dir",
+    "archive", "check_result", "check_same_measure", "failure_bonds", "finite_or_none", "was_crushed", "read_json", "read_manifest", "read_json_object", "read_parquet", "read_text", "replace_dir",
     "replace_file", "summary_version", "write_csv", "write_json", "write_parquet", "write_png", "write_text",
 ]

@@ -10,6 +10,7 @@ temporary file behind.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import uuid
@@ -55,6 +56,11 @@ def replace_dir(path: str | Path, fill: Callable[[Path], Any]) -> Path:
 
 def write_text(path: str | Path, text: str) -> Path:
     return replace_file(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def finite_or_none(x: float) -> float | None:
+    """A number for a JSON record: None (null) where it is NaN or infinite, which JSON cannot hold."""
+    return float(x) if math.isfinite(x) else None
 
 
 def write_json(path: str | Path, value: Any) -> Path:
