@@ -838,3 +838,40 @@ def test_the_null_model_is_tested_once_on_every_class():
     # without held-out classes the null model's one test is its residual, as before
     alone = explain(g, known_signatures(keys), effects=["flaws", "cohesion"])
     assert np.isnan(alone.null.p_all) and alone.null.fits() == (alone.null.p_residual >= 0.05)
+
+
+def _held_out_rejections(gap_se: dict, signature_se: float, draws: int, seed: int) -> float:
+    """Share of draws in which the true model (cohesion at θ = 1, a uniform shift of ln σ0) fails its
+    held-out check: fitted on SIZES[:2], held out SIZES[2:], the gap and (when ``signature_se`` > 0)
+    a pooled signature measured anew in every draw."""
+    rng = np.random.default_rng(seed)
+    g, keys = gap_with({})
+    table = g.table.set_index(["statistic", "size_class"])
+    truth = {k: (-0.2 if k[0] == "ln_sigma0" else 0.0) for k in keys}  # sim − real = −Δ_cohesion(1)
+    per_class = signature_se * np.sqrt(len(SIZES))  # pooled over the classes: se of the mean = signature_se
+    failed = 0
+    for _ in range(draws):
+        for k in keys:
+            table.loc[k, ["gap", "se"]] = truth[k] + gap_se[k[1]] * rng.standard_normal(), gap_se[k[1]]
+        g.table = table.reset_index()
+        rows = [{"effect": "cohesion", "theta": t, "statistic": s, "size_class": c, "scale_free": True,
+                 "delta": -truth[(s, c)] * t + per_class * rng.standard_normal(), "se": max(per_class, 1e-4)}
+                for t in EFFECTS["cohesion"].probes for s, c in keys]
+        result = explain(g, pd.DataFrame(rows), effects=["cohesion"], sizes=SIZES[:2], holdout=SIZES[2:],
+                         pairs=False)
+        failed += not result.candidates[0].passes_holdout()
+    return failed / draws
+
+
+@pytest.mark.parametrize("gap_se, signature_se", [
+    # a precise held-out class: taking θ̂ as exact rejects the true model in 29 % of these draws
+    ({"6-9": 0.06, "12-15": 0.06, "18-21": 0.02}, 0.0),
+    # a noisy pooled signature: its error is shared by the held-out class and cancels in θ̂·Δ (counted
+    # as independent noise it rejects none of these draws)
+    ({c: 0.02 for c in SIZES}, 0.03),
+])
+def test_the_held_out_check_rejects_the_true_model_at_its_nominal_rate(gap_se, signature_se):
+    """The held-out classes are predicted with θ fitted on the others: their residual carries the error
+    of θ̂ (and of a shared signature) besides their own noise, so the true model fails its 2.5 % check
+    in about 2.5 % of the draws."""
+    assert 0.01 <= _held_out_rejections(gap_se, signature_se, draws=300, seed=3) <= 0.05

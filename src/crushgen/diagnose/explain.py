@@ -16,7 +16,8 @@ classes and not on the level a calibration sets.  The verdict is one of:
 * ``no significant gap``: the null model's χ² is consistent with sampling noise;
 * an effect (or a pair): the best model by AICc that also leaves no significant
   residual (χ² test at 5 %; with held-out classes the residual of the fitted classes and the
-  prediction of the held-out ones are two tests at 2.5 % each, a family-wise 5 %);
+  prediction of the held-out ones, against its prediction error (:func:`prediction_covariance`),
+  are two tests at 2.5 % each, a family-wise 5 %);
 * a set, ``a or b``: several effects fit and their AICc differ by less than
   ``SET_DAICC``, so the data cannot tell them apart.  The Akaike weights of the
   members are given, with what would separate them: the statistic and class
@@ -134,6 +135,20 @@ class Signature:
     def se(self, theta: float) -> np.ndarray:
         return np.abs(self._interp(self.ses, theta))
 
+    def slope(self, theta: float) -> np.ndarray:
+        """dΔ/dθ at ``theta`` (at a probe, the mean of the two segments that meet there)."""
+        h = 1e-6 * float(self.thetas.max() - self.thetas.min())
+        return (self.delta(theta + h) - self.delta(theta - h)) / (2 * h)
+
+    def error_covariance(self, theta: float, other: "Signature") -> np.ndarray:
+        """Covariance of this signature's errors at ``theta`` on its keys with those of ``other`` (the same
+        effect on other keys): a pooled shift is one measurement copied to every class, so its errors
+        are shared by every entry of its statistic; unpooled classes were measured on their own grains."""
+        mine = [key[0] if self.pooled else tuple(key) for key in self.keys]
+        theirs = [key[0] if other.pooled else tuple(key) for key in other.keys]
+        shared = np.array([[x == y for y in theirs] for x in mine], dtype=float).reshape(len(mine), len(theirs))
+        return shared * np.outer(self.se(theta), other.se(theta))
+
     def p_value(self) -> float:
         """p of "this effect changes nothing at its probes": χ² of Δ/se over every probe and statistic."""
         probe = self.thetas != 0.0
@@ -177,6 +192,39 @@ class Gap:
     @property
     def nuisance(self) -> int:
         return 0 if self.level is None else 1
+
+
+def prediction_covariance(fitted: Gap, sigs: list[Signature], held: Gap, held_sigs: list[Signature],
+                          thetas) -> np.ndarray:
+    """Covariance of the held-out residual g_h + Δ_h(θ̂) (+ the level): the held-out gap's noise, its
+    signatures' errors, and the error of θ̂ (and the level) fitted on the other classes, propagated to
+    first order (the delta method).
+
+    θ̂ is the weighted least-squares fit with the weights the fit used, θ̂ − θ ≈ −A (ε_g + ε_Δ) with
+    A = (JᵀWJ)⁻¹JᵀW; the fitted and the held-out classes were crushed on different grains, so only a
+    pooled signature's shared error ties their errors together (the cross term).  Without it a held-out
+    check takes the fitted θ as exact and rejects the true model too often wherever θ̂ is less precise
+    than the held-out gap."""
+    _, var_f, _ = fitted.residual(sigs, thetas)
+    cov = np.diag(held.se**2)
+    for s, t in zip(held_sigs, thetas):
+        cov += s.error_covariance(t, s)
+    if not sigs and fitted.level is None:  # nothing fitted: nothing to propagate
+        return cov
+    jac_f = np.column_stack([s.slope(t) for s, t in zip(sigs, thetas)] +
+                            ([fitted.level] if fitted.level is not None else []))
+    jac_h = np.column_stack([s.slope(t) for s, t in zip(held_sigs, thetas)] +
+                            ([held.level] if held.level is not None else []))
+    w = 1.0 / var_f
+    gain = np.linalg.pinv(jac_f.T @ (w[:, None] * jac_f)) @ (jac_f.T * w)  # A: fitted errors -> parameter error
+    err_f = np.diag(fitted.se**2)  # the fitted entries' true error covariance (pooled errors shared)
+    cross = np.zeros((len(fitted.gap), len(held.gap)))
+    for s, hs, t in zip(sigs, held_sigs, thetas):
+        err_f += s.error_covariance(t, s)
+        cross += s.error_covariance(t, hs)
+    spread = jac_h @ gain
+    cov += spread @ err_f @ spread.T - spread @ cross - (spread @ cross).T
+    return cov
 
 
 def aicc(chi2: float, params: int, k: int) -> float:
@@ -418,10 +466,14 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
         hlevel = _level_mask(hkeys)
 
     def held_out(effects_, theta, lvl) -> tuple[float, float]:
-        """χ² and p of the held-out gap at the fitted θ, shifted by the fitted level (not refitted)."""
+        """χ² and p of the held-out gap at the fitted θ, shifted by the fitted level (not refitted),
+        against its prediction error (:func:`prediction_covariance`)."""
         if not holdout:
             return float("nan"), float("nan")
-        chi = Gap(hg + (lvl or 0.0) * hlevel, hse).chi2([hsigs[e] for e in effects_], theta)
+        fitted, held = [sigs[e] for e in effects_], [hsigs[e] for e in effects_]
+        r, _, _ = Gap(hg + (lvl or 0.0) * hlevel, hse).residual(held, theta)
+        cov = prediction_covariance(problem, fitted, Gap(hg, hse, None if lvl is None else hlevel), held, theta)
+        chi = float(r @ np.linalg.solve(cov, r))
         return chi, float(sps.chi2.sf(chi, len(hg)))
     unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
     notes: list[str] = []
