@@ -205,23 +205,21 @@ def prediction_covariance(fitted: Gap, sigs: list[Signature], held: Gap, held_si
     pooled signature's shared error ties their errors together (the cross term).  Without it a held-out
     check takes the fitted θ as exact and rejects the true model too often wherever θ̂ is less precise
     than the held-out gap."""
-    _, var_f, _ = fitted.residual(sigs, thetas)
     cov = np.diag(held.se**2)
-    for s, t in zip(held_sigs, thetas):
-        cov += s.error_covariance(t, s)
+    err_f = np.diag(fitted.se**2)  # the fitted entries' true error covariance (pooled errors shared)
+    cross = np.zeros((len(fitted.gap), len(held.gap)))
+    for s, hs, t in zip(sigs, held_sigs, thetas):
+        cov += hs.error_covariance(t, hs)
+        err_f += s.error_covariance(t, s)
+        cross += s.error_covariance(t, hs)
     if not sigs and fitted.level is None:  # nothing fitted: nothing to propagate
         return cov
     jac_f = np.column_stack([s.slope(t) for s, t in zip(sigs, thetas)] +
                             ([fitted.level] if fitted.level is not None else []))
     jac_h = np.column_stack([s.slope(t) for s, t in zip(held_sigs, thetas)] +
                             ([held.level] if held.level is not None else []))
-    w = 1.0 / var_f
+    w = 1.0 / np.diag(err_f)  # the fit's weights: its variances are this covariance's diagonal
     gain = np.linalg.pinv(jac_f.T @ (w[:, None] * jac_f)) @ (jac_f.T * w)  # A: fitted errors -> parameter error
-    err_f = np.diag(fitted.se**2)  # the fitted entries' true error covariance (pooled errors shared)
-    cross = np.zeros((len(fitted.gap), len(held.gap)))
-    for s, hs, t in zip(sigs, held_sigs, thetas):
-        err_f += s.error_covariance(t, s)
-        cross += s.error_covariance(t, hs)
     spread = jac_h @ gain
     cov += spread @ err_f @ spread.T - spread @ cross - (spread @ cross).T
     return cov
