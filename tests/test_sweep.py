@@ -256,15 +256,17 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
 
     from crushgen.cli import app
     from crushgen.postproc.crush import force_displacement
-    from crushgen.store import MANIFEST, PLATEN_TABLE, RESULT, archive
+    from crushgen.store import FAILURE_MODE, MANIFEST, PLATEN_TABLE, RESULT, archive
 
     root, table, _ = finished_sweep
     copy = tmp_path / "copy"
     out = CliRunner().invoke(app, ["archive", str(root), str(copy)])
     assert out.exit_code == 0, out.output
     assert "4 run directories" in " ".join(out.output.split())
+    assert "failure modes kept: 4" in " ".join(out.output.split())
+    light = sorted([MANIFEST, RESULT, FAILURE_MODE])
     runs = sorted((copy / "runs").iterdir())
-    assert len(runs) == 4 and all(sorted(p.name for p in d.iterdir()) == sorted([MANIFEST, RESULT]) for d in runs)
+    assert len(runs) == 4 and all(sorted(p.name for p in d.iterdir()) == light for d in runs)
     assert not (copy / LOCK).exists()
     assert (copy / RESULTS).read_bytes() == (root / RESULTS).read_bytes()
     assert Sweep(copy).results()["digest"].tolist() == table["digest"].tolist()
@@ -272,7 +274,7 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
     again = run_sweep(copy, tiny_spec(), workers=1)
     assert result_times(copy) == before  # nothing crushed again
     assert sorted(again["digest"]) == sorted(table["digest"])
-    assert all(sorted(p.name for p in d.iterdir()) == sorted([MANIFEST, RESULT]) for d in (copy / "runs").iterdir())
+    assert all(sorted(p.name for p in d.iterdir()) == light for d in (copy / "runs").iterdir())
     # refused: a destination in use, one inside the campaign, a sweep that is running
     with pytest.raises(DataError, match="not empty"):
         archive(root, copy)
@@ -292,6 +294,56 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
     kept_runs = sorted((tmp_path / "curves" / "runs").iterdir())
     assert len(kept_runs) == 4
     for kept in kept_runs:
-        assert sorted(p.name for p in kept.iterdir()) == sorted([MANIFEST, RESULT, PLATEN_TABLE])
+        assert sorted(p.name for p in kept.iterdir()) == sorted([*light, PLATEN_TABLE])
         original = root / "runs" / kept.name
         pd.testing.assert_frame_equal(force_displacement(kept), force_displacement(original))
+
+
+def test_a_light_copy_keeps_each_runs_failure_mode_for_report_and_diagnose(finished_sweep, tmp_path):
+    """A failure mode is classified from the curve and the fragments, which a light copy leaves behind:
+    `archive` classifies each run from the original and keeps the mode in its copy, so the report and
+    `diagnose --modes` of the copy (and of a copy of the copy) give the original's modes and post-peak
+    drops; without the record the copy names what is missing, and a record of other thresholds or of
+    another run is refused rather than read as this run's."""
+    from crushgen.analysis.modes import ModeCriteria, classify_for_record, classify_run, failure_mode
+    from crushgen.analysis.sweep_stats import classify_modes, load_sweep
+    from crushgen.diagnose.data import from_sweep
+    from crushgen.errors import MissingData
+    from crushgen.store import FAILURE_MODE, RunDir, archive
+
+    root, table, _ = finished_sweep
+    copy = tmp_path / "copy"
+    counts = archive(root, copy, classify=classify_for_record)
+    assert counts["classified"] == 4 and counts["not_classified"] == []
+    original, light = classify_modes(load_sweep(root)), classify_modes(load_sweep(copy))
+    assert original["mode"].isin(["I", "II", "III"]).all()
+    assert light["mode"].tolist() == original["mode"].tolist()
+    assert set(original["mode_source"]) == {"outputs"} and set(light["mode_source"]) == {"record"}
+    a, b = from_sweep(root, modes=True).grains, from_sweep(copy, modes=True).grains
+    assert b["mode"].tolist() == a["mode"].tolist()
+    assert b["post_peak_drop"].tolist() == pytest.approx(a["post_peak_drop"].tolist())
+    assert (a["post_peak_drop"] > 0).all()  # every grain lost force after its peak: a real drop was kept
+    # a copy of the copy keeps the records it cannot make
+    again = archive(copy, tmp_path / "copy2", classify=classify_for_record)
+    assert again["classified"] == 4
+    assert classify_modes(load_sweep(tmp_path / "copy2"))["mode"].tolist() == original["mode"].tolist()
+
+    run = RunDir(next((copy / "runs").iterdir()))
+    mode, features = classify_run(root / "runs" / run.name)
+    assert failure_mode(run.path)[:2] == (mode, pytest.approx(features, nan_ok=True))
+    with pytest.raises(DataError, match="other thresholds.*sharp_drop"):
+        failure_mode(run.path, ModeCriteria(sharp_drop=0.9))
+    record = json.loads((run / FAILURE_MODE).read_text())
+    (run / FAILURE_MODE).write_text(json.dumps({**record, "digest": "0" * 64}))
+    with pytest.raises(DataError, match="another run"):
+        failure_mode(run.path)
+    run.clear_outputs()  # a run made again loses its old mode with its old outputs
+    assert not (run / FAILURE_MODE).exists()
+
+    # a copy made without modes says what is missing instead of guessing
+    bare = tmp_path / "bare"
+    assert archive(root, bare)["classified"] == 0
+    notes = classify_modes(load_sweep(bare))
+    assert notes["mode"].isna().all() and notes["mode_note"].str.contains(FAILURE_MODE).all()
+    with pytest.raises(MissingData, match=FAILURE_MODE):
+        from_sweep(bare, modes=True)

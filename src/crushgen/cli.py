@@ -363,18 +363,29 @@ def archive(
                                  "stands (its crushes in flight are run again when the copy resumes)"),
     curves: bool = typer.Option(False, "--curves", help="keep each run's platen table too (its force-displacement "
                                 "curve, for the report's force figure; a few hundred kB a crush)"),
+    modes: bool = typer.Option(True, "--modes/--no-modes", help="classify each finished run's failure mode from "
+                               "its outputs and keep it in the copy (the copy cannot classify it later)"),
 ) -> None:
-    """A light copy to share or commit: tables and definitions whole, each run's manifest and result only.
+    """A light copy to share or commit: tables and definitions whole, each run's manifest, result and
+    failure mode only.
 
-    `report` and `diagnose` read the copy as they read the original, and `sweep` resumes on it without
-    crushing a finished grain again; LAMMPS's other outputs (logs, break records, dumps) stay with the
-    original.
+    `report` and `diagnose` (also `--modes`) read the copy as they read the original, and `sweep` resumes
+    on it without crushing a finished grain again; LAMMPS's other outputs (logs, break records, dumps)
+    stay with the original.
     """
+    from .analysis.modes import classify_for_record
     from .store import archive as archive_tree
 
-    counts = archive_tree(source, dest, running=running, curves=curves)
+    counts = archive_tree(source, dest, running=running, curves=curves, classify=classify_for_record if modes else None)
     console.print(f"{dest}: {counts['run_dirs']} run directories, {counts['files']} files, "
                   f"{counts['bytes_after'] / 1e6:.1f} MB of {counts['bytes_before'] / 1e6:.1f} MB")
+    if modes:
+        missing = counts["not_classified"]
+        console.print(f"failure modes kept: {counts['classified']}" + (f"; not classified: {len(missing)}" if missing else ""))
+        for line in missing[:10]:
+            console.print(f"  {line}", markup=False)
+        if len(missing) > 10:
+            console.print(f"  … and {len(missing) - 10} more")
 
 
 @app.command()

@@ -38,7 +38,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..store import LOAD_CELL
+from ..errors import DataError, MissingData
+from ..store import FAILURE_MODE, LOAD_CELL, RunDir
 from ..postproc.crush import force_displacement
 from ..postproc.fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
 
@@ -322,3 +323,51 @@ def classify_run(run_dir: str | Path, criteria: ModeCriteria | None = None) -> t
 def criteria_dict(criteria: ModeCriteria | None = None) -> dict:
     """The thresholds as a plain dict (to store next to results)."""
     return asdict(criteria or ModeCriteria())
+
+
+def classify_for_record(run_dir: str | Path, criteria: ModeCriteria | None = None) -> tuple[str, dict, dict]:
+    """The mode, features and thresholds of a crush, as ``crushgen archive`` stores them with its copy."""
+    mode, features = classify_run(run_dir, criteria)
+    return mode, features, criteria_dict(criteria)
+
+
+#: features whose null in a stored record means "none", not a number that could not be computed
+_NULLABLE = ("fragment_step", "vote_drop", "vote_fluctuation", "vote_fragments")
+
+
+def failure_mode(run_dir: str | Path, criteria: ModeCriteria | None = None) -> tuple[str, dict, str]:
+    """Failure mode of a crush: classified from its outputs when they are at hand, else read from the
+    record a light copy keeps (``crushgen archive`` classified it from the original).
+
+    Returns
+    -------
+    tuple of (str, dict, str)
+        The mode, its features (as :func:`classify_run` gives them) and where it came from:
+        ``"outputs"`` or ``"record"``.
+
+    Raises
+    ------
+    MissingData
+        When the run has neither its outputs nor a record.
+    DataError
+        When the record was classified with other thresholds than ``criteria`` (its features cannot be
+        judged again without the outputs), or is damaged.
+    """
+    run = RunDir(run_dir)
+    if run.has_outputs():
+        return (*classify_run(run.path, criteria), "outputs")
+    record = run.stored_failure_mode()
+    if record is None:
+        raise MissingData(f"{run.path}: neither LAMMPS's outputs nor a {FAILURE_MODE}: its failure mode needs the "
+                          "original run directory (a light copy made with `crushgen archive` keeps the mode)", run.path)
+    wanted = criteria_dict(criteria)
+    if record["criteria"] != wanted:
+        changed = sorted(k for k in wanted.keys() | record["criteria"].keys()
+                         if record["criteria"].get(k) != wanted.get(k))
+        raise DataError(f"{run.path / FAILURE_MODE}: classified with other thresholds ({', '.join(changed)}); "
+                        "classifying again needs the original run directory", run.path / FAILURE_MODE)
+    if record["mode"] not in MODES:
+        raise DataError(f"{run.path / FAILURE_MODE}: damaged failure-mode record: mode {record['mode']!r} "
+                        f"is not one of {', '.join(MODES)}", run.path / FAILURE_MODE)
+    features = {k: math.nan if v is None and k not in _NULLABLE else v for k, v in record["features"].items()}
+    return record["mode"], features, "record"

@@ -220,6 +220,11 @@ def mode_blocks(data: SweepData, modes: pd.DataFrame) -> list[dict]:
              "(crushgen.analysis.modes.classify_run, default thresholds): I brittle, II quasi-brittle, III ductile."),
         table("Crushes per mode", ["class (mm)", "I", "II", "III", "unclassified", "total"], rows),
     ]
+    recorded = int((modes["mode_source"] == "record").sum())
+    if recorded:
+        blocks.append(para(f"{recorded} of these modes were read from the failure-mode records of a light copy "
+                           "(classified from the original runs by `crushgen archive`, with the same thresholds; "
+                           f"column mode_source of {GRAINS_CSV})."))
     if skipped:
         blocks.append(para(f"{len(skipped)} crush(es) were not classified and have no curve here"
                            f" (all listed in {GRAINS_CSV}, column mode_note):"))
@@ -366,7 +371,8 @@ def render_markdown(title: str, blocks: list[dict]) -> str:
 def _write_grains(data: SweepData, modes: pd.DataFrame, path: Path) -> None:
     keep = [c for c in ("size_class", "grain_index", "seed", "digest", "run_dir") if c in data.results.columns]
     grains = data.results[keep].assign(sigma_mpa=data.results["sigma"] / MPA, psi_peak=data.results["psi_peak"],
-                                       mode=modes["mode"], mode_note=modes["mode_note"])
+                                       mode=modes["mode"], mode_note=modes["mode_note"],
+                                       mode_source=modes["mode_source"])
     write_csv(path, grains)
 
 

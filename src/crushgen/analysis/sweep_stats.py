@@ -20,7 +20,7 @@ from ..config import SIZE_CLASSES
 from ..errors import DataError
 from ..store import FAILURES, RESULTS, SPEC, Sweep
 from ..studies import load_study, weibull_table
-from .modes import classify_run
+from .modes import failure_mode
 from .weibull import DroppedValues, MPA, class_table, eq23_fit, size_effect
 
 
@@ -216,23 +216,24 @@ def fit_size_effects(stats: pd.DataFrame, ref: pd.DataFrame, n_boot: int, seed: 
     return SizeEffectSummary(ours, exp, sim, list(ok.index))
 
 
-def _mode_of(root: Path, run_dir) -> tuple[str | None, str, Path | None]:
+def _mode_of(root: Path, run_dir) -> tuple[str | None, str, Path | None, str | None]:
     path = resolve_run_dir(root, run_dir)
     if path is None:
-        return None, f"run directory {run_dir} no longer exists", None
+        return None, f"run directory {run_dir} no longer exists", None, None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # truncated tables are reported by the sweep, not here
-            mode, _ = classify_run(path)
+            mode, _, source = failure_mode(path)
     except (OSError, ValueError, KeyError, IndexError) as exc:
-        return None, f"{path.name}: not classified ({exc})", path
-    return mode, "", path
+        return None, f"{path.name}: not classified ({exc})", path, None
+    return mode, "", path, source
 
 
 def classify_modes(data: SweepData) -> pd.DataFrame:
-    """Failure mode of every result row (None, with a note, where the run directory is gone or unreadable)."""
+    """Failure mode of every result row (None, with a note, where the run directory is gone or unreadable),
+    and where it came from (``mode_source``: the run's outputs, or the record a light copy keeps)."""
     rows = [_mode_of(data.root, r) for r in data.results["run_dir"]]
-    return pd.DataFrame(rows, columns=["mode", "mode_note", "run_path"], index=data.results.index)
+    return pd.DataFrame(rows, columns=["mode", "mode_note", "run_path", "mode_source"], index=data.results.index)
 
 
 def _psi_kind(p_w: float, p_h: float, psi: float) -> str:

@@ -148,11 +148,11 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     if "grain_index" in table:
         grains["grain_index"] = table["grain_index"].to_numpy()
     if modes:
-        from ..analysis.modes import classify_run
+        from ..analysis.modes import failure_mode
 
-        classified = [classify_run(_run_path(sweep, d)) for d in table["run_dir"]]
-        grains["mode"] = [mode for mode, _ in classified]
-        grains[DROP_COLUMN] = [float(features["post_peak_drop"]) for _, features in classified]
+        classified = [failure_mode(_run_path(sweep, d)) for d in table["run_dir"]]
+        grains["mode"] = [mode for mode, _, _ in classified]
+        grains[DROP_COLUMN] = [float(features["post_peak_drop"]) for _, features, _ in classified]
     source = f"crushgen sweep {root}"
     if len(left_out):
         source += f" ({len(left_out)} crushes left out: the grain was not crushed)"
@@ -163,7 +163,8 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
 def _run_path(sweep: Sweep, recorded) -> Path:
     run = sweep.run_dir(recorded)
     if run is None:
-        raise DataError(f"{sweep.results_path}: run directory {recorded!r} is not at hand; failure modes need it")
+        raise DataError(f"{sweep.results_path}: run directory {recorded!r} is not at hand; failure modes need it "
+                        "(or its light copy's failure-mode record)")
     return run.path
 
 

@@ -4,23 +4,31 @@ That is what a shared or committed campaign needs: ``crushgen report`` and ``cru
 the copy as they read the original, and ``crushgen sweep`` on it resumes without crushing a finished
 grain again (each row's run directory, with its manifest and result, is still there).  LAMMPS's
 outputs are left behind (log, platen table, break records, dumps; the deck and the grain's tables can
-be rendered again from the manifest), so whatever reads them (failure modes from fragments, ``inspect``,
-``export``) needs the original.  Asked for, the platen table stays too: the force-displacement curve,
-which the report's force figure and the step benchmarks read, at a few hundred kB a crush.
+be rendered again from the manifest), so whatever reads them (``inspect``, ``export``) needs the original.
+A failure mode is classified from those outputs (curve and fragments), so the copy is the last chance to
+keep it: given a classifier, each finished run's mode is classified from the original and stored in its
+copy (:data:`FAILURE_MODE`), where ``report`` and ``diagnose --modes`` read it.  Asked for, the platen
+table stays too: the force-displacement curve, which the report's force figure and the step benchmarks
+read, at a few hundred kB a crush.
 """
 
 from __future__ import annotations
 
 import shutil
 from pathlib import Path
+from typing import Callable
 
 from ..errors import DataError, MissingData
 from .io import replace_dir
-from .rundir import MANIFEST, PLATEN_TABLE, RESULT
+from .rundir import FAILURE_MODE, MANIFEST, PLATEN_TABLE, RESULT, RunDir
 from .sweep import LOCK, Sweep, SweepLocked
 
 #: what is kept of each run directory
-KEPT = (MANIFEST, RESULT)
+KEPT = (MANIFEST, RESULT, FAILURE_MODE)
+
+#: a failure-mode classifier: a run directory's path to its mode, the features it was classified from
+#: and the thresholds used (``crushgen.analysis.modes.classify_for_record``)
+Classifier = Callable[[Path], tuple[str, dict, dict]]
 
 
 def copy_order(rel: Path) -> tuple:
@@ -38,10 +46,15 @@ def _check_idle(files: list[Path]) -> None:
                               lock.parent)
 
 
-def archive(source: str | Path, dest: str | Path, running: bool = False, curves: bool = False) -> dict:
+def archive(source: str | Path, dest: str | Path, running: bool = False, curves: bool = False,
+            classify: Classifier | None = None) -> dict:
     """Copy the campaign tree ``source`` (a sweep, a calibration, a diagnosis or benchmark directory) to
-    ``dest``, keeping of every run directory only its manifest and result (and with ``curves`` its
-    platen table).
+    ``dest``, keeping of every run directory only its manifest, result and failure-mode record (and with
+    ``curves`` its platen table).
+
+    With ``classify``, every run directory that has a result and LAMMPS's outputs gets its failure mode
+    classified and stored in its copy (replacing a record it had); a run without outputs keeps the record
+    it has.  A run the classifier cannot read is copied without a record and named in ``not_classified``.
 
     With ``running`` a campaign a sweep is still running on is copied as it stands: each directory's
     tables are copied before its run directories, and a sweep writes a row only after its run's result,
@@ -51,7 +64,9 @@ def archive(source: str | Path, dest: str | Path, running: bool = False, curves:
     Returns
     -------
     dict
-        ``run_dirs`` copied, ``files`` written, and ``bytes`` before and after.
+        ``run_dirs`` copied, ``files`` written, ``bytes`` before and after, ``classified`` (runs whose mode
+        the copy records, classified now or kept) and ``not_classified`` (names of the runs with a result
+        but no mode, each with the reason).
 
     Raises
     ------
@@ -75,7 +90,8 @@ def archive(source: str | Path, dest: str | Path, running: bool = False, curves:
         raise DataError(f"{source}: holds no run directory (no {MANIFEST}); nothing to archive", source)
     if not running:
         _check_idle(files)
-    counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0}
+    counts = {"run_dirs": len(run_dirs), "files": 0, "bytes_before": 0, "bytes_after": 0,
+              "classified": 0, "not_classified": []}
     kept = KEPT + ((PLATEN_TABLE,) if curves else ())
 
     def keep(path: Path) -> bool:
@@ -100,5 +116,30 @@ def archive(source: str | Path, dest: str | Path, running: bool = False, curves:
                     raise
                 # gone since the listing: a writer's file replaced, or a rerun clearing its outputs
 
-    replace_dir(dest, fill)
+    def record_modes(tmp: Path) -> None:
+        for run_dir in sorted(run_dirs):
+            copy = tmp / run_dir.relative_to(source)
+            if not (copy / RESULT).is_file():
+                continue  # in flight: it runs again when the copy resumes
+            run = RunDir(run_dir)
+            if run.has_outputs():
+                try:
+                    record = run.write_failure_mode(*classify(run_dir), target=copy)
+                except (OSError, ValueError, KeyError, IndexError) as exc:
+                    (copy / FAILURE_MODE).unlink(missing_ok=True)
+                    counts["not_classified"].append(f"{run_dir.name} ({exc})")
+                    continue
+                counts["files"] += not (run_dir / FAILURE_MODE).is_file()  # else its copy was counted
+                counts["bytes_after"] += record.stat().st_size
+            if (copy / FAILURE_MODE).is_file():
+                counts["classified"] += 1
+            else:
+                counts["not_classified"].append(f"{run_dir.name} (no outputs and no failure-mode record)")
+
+    def fill_and_classify(tmp: Path) -> None:
+        fill(tmp)
+        if classify is not None:
+            record_modes(tmp)
+
+    replace_dir(dest, fill_and_classify)
     return counts

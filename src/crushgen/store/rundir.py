@@ -29,6 +29,8 @@ SCREEN = "screen.txt"
 PLATEN_TABLE = "platen.txt"
 BREAKS = "breaks.txt"
 RESULT = "result.json"
+#: the crush's failure mode, classified while its outputs were at hand (a light copy keeps it)
+FAILURE_MODE = "failure_mode.json"
 ATOM_DUMP = "dump.atoms"
 BOND_DUMP = "dump.bonds"
 
@@ -215,7 +217,7 @@ class RunDir:
     # ------------------------------------------------------------------- outputs
 
     def clear_outputs(self) -> None:
-        for name in (*OUTPUTS, RESULT):
+        for name in (*OUTPUTS, RESULT, FAILURE_MODE):
             (self.path / name).unlink(missing_ok=True)
 
     def log_text(self) -> str:
@@ -307,6 +309,61 @@ class RunDir:
         keep = {k: old[k] for k in ("wall_time", "engine") if k in old}
         self.write_result({**fresh, **keep})
         return self.result()
+
+
+    # -------------------------------------------------------------- failure mode
+
+    def has_outputs(self) -> bool:
+        """Whether LAMMPS's outputs that a failure mode is classified from are here (a light copy has none)."""
+        return all((self.path / name).is_file() for name in (PLATEN_TABLE, BREAKS))
+
+    def stored_failure_mode(self) -> dict | None:
+        """The failure-mode record kept with the run (None when there is none).
+
+        A record holds ``mode`` (a string), ``features`` and ``criteria`` (objects: what the mode was
+        classified from, and with which thresholds) and the configuration ``digest`` of the run it
+        belongs to.
+
+        Raises
+        ------
+        DataError
+            When the record is damaged or belongs to another run.
+        """
+        path = self.path / FAILURE_MODE
+        if not path.exists():
+            return None
+        record = read_json_object(path, "failure-mode record", FAILURE_MODE_KEYS)
+        if not isinstance(record["mode"], str):
+            raise DataError(f"{path}: damaged failure-mode record: mode {record['mode']!r} is not a string", path)
+        for key in ("features", "criteria"):
+            if not isinstance(record[key], dict):
+                raise DataError(f"{path}: damaged failure-mode record: {key!r} is not an object", path)
+        digest = self.config_digest()
+        if digest is not None and record["digest"] != digest:
+            raise DataError(f"{path}: failure-mode record of another run (digest {record['digest']!r}, "
+                            f"the run's is {digest!r})", path)
+        return record
+
+    def write_failure_mode(self, mode: str, features: dict, criteria: dict, target: Path | None = None) -> Path:
+        """Store the run's failure mode with what it was classified from, in this directory or, with
+        ``target``, in that one (the run's copy).  Numbers that are NaN or infinite are stored as null."""
+        record = {"mode": mode, "features": {k: _json_value(v) for k, v in features.items()},
+                  "criteria": {k: _json_value(v) for k, v in criteria.items()},
+                  "digest": self.manifest("digest")["digest"]}
+        return write_json(Path(target or self.path) / FAILURE_MODE, record)
+
+
+#: what a failure-mode record holds
+FAILURE_MODE_KEYS = ("mode", "features", "criteria", "digest")
+
+
+def _json_value(value):
+    """A feature as JSON holds it: numpy scalars as Python numbers, NaN and infinities as null."""
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 class StaleResult(DataError):
