@@ -7,8 +7,11 @@ Both tables are sweep results (``results.parquet``) of the same classes, seeds a
 with different numerical settings.  Per class it reports σ0 and m (maximum likelihood, bootstrap
 95 % intervals, the study's Table 3 statistics) of both, their ratios, and the paired per-grain
 ratio of σ (same grain in both campaigns; a t interval).  The issue's test of a speed lever:
-σ0 within 3 % and σ0 and m each inside the other campaign's interval.  The cost side: steps and
-LAMMPS time per crush in each.  Writes ``<name>.md`` and ``.json`` to ``--results``.
+σ0 within 3 % and σ0 and m each inside the other campaign's interval.  Where the tables sit in
+their sweep directories, the failure modes too (from the runs' outputs, or the records a light copy
+keeps): counts per class, the share of grains whose mode is the same in both, and a paired
+permutation test of equal mode counts.  The cost side: steps and LAMMPS time per crush in each.
+Writes ``<name>.md`` and ``.json`` to ``--results``.
 """
 
 from __future__ import annotations
@@ -80,6 +83,47 @@ def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
     return rows
 
 
+MODES = ("I", "II", "III")
+
+
+def modes_of(table_path: str | Path, table: pd.DataFrame) -> pd.Series | None:
+    """The failure mode of each row of ``table`` (None where unclassified), read from the sweep directory
+    the table sits in; None when it sits in none."""
+    root = Path(table_path).parent
+    if not (root / "sweep.json").exists():
+        return None
+    from crushgen.analysis.sweep_stats import classify_modes, load_sweep
+
+    data = load_sweep(root)
+    keyed = data.results[KEYS].assign(mode=classify_modes(data)["mode"])
+    return table[KEYS].merge(keyed, on=KEYS, how="left")["mode"]
+
+
+def paired_mode_test(ref: np.ndarray, fast: np.ndarray, draws: int = 20000, seed: int = 0) -> float:
+    """p-value of equal mode counts in two campaigns of the same grains: under the null the two modes of
+    a grain are exchangeable, so each pair is swapped at random and the statistic (the sum over the modes
+    of |count in one − count in the other|) compared with the observed one."""
+    diff = np.stack([(ref == m).astype(float) - (fast == m) for m in MODES], axis=1)
+    observed = np.abs(diff.sum(axis=0)).sum()
+    if observed == 0:
+        return 1.0
+    signs = np.random.default_rng(seed).choice([-1.0, 1.0], size=(draws, len(ref)))
+    return float((np.abs(signs @ diff).sum(axis=1) >= observed - 1e-9).mean())
+
+
+def compare_modes(ref: pd.DataFrame, fast: pd.DataFrame, ref_modes: pd.Series, fast_modes: pd.Series) -> list[dict]:
+    """Per class: mode counts of both campaigns, the share of grains classified alike, the paired test."""
+    both = ref[KEYS].assign(ref=ref_modes.to_numpy()).merge(fast[KEYS].assign(fast=fast_modes.to_numpy()), on=KEYS)
+    both = both.dropna(subset=["ref", "fast"])
+    rows = []
+    for size, pair in both.groupby("size_class", sort=False):
+        a, b = pair["ref"].to_numpy(), pair["fast"].to_numpy()
+        rows.append({"size_class": size, "n": len(pair),
+                     "ref": [int((a == m).sum()) for m in MODES], "fast": [int((b == m).sum()) for m in MODES],
+                     "same_mode": float((a == b).mean()), "p_equal_counts": paired_mode_test(a, b)})
+    return rows
+
+
 def cost(t: pd.DataFrame) -> dict:
     wall = pd.to_numeric(t["wall_time"], errors="coerce")  # seconds per crush, launch to parse
     return {"crushes": len(t), "mean_steps": float(t["steps"].mean()), "mean_step_at_peak": float(t["step_at_peak"].mean()),
@@ -141,7 +185,9 @@ def main(argv: list[str] | None = None) -> dict:
         check_only_numerical(differences)
     ref, fast = shared_grains(read_parquet(a.reference), read_parquet(a.fast), a.min_grains)
     rows = compare(ref, fast)
-    report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows,
+    found = [modes_of(a.reference, ref), modes_of(a.fast, fast)]
+    modes = compare_modes(ref, fast, *found) if all(m is not None for m in found) else []
+    report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows, "modes": modes,
               "differences": {k: list(v) for k, v in differences.items()},
               "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},
               "passes": all(r["sigma0_within_tolerance"] and r["inside_each_other"] for r in rows)}
@@ -162,7 +208,15 @@ def main(argv: list[str] | None = None) -> dict:
                  f"| {r['paired_sigma_ratio']:.3f} ({r['paired_sigma_ratio_ci'][0]:.3f}-{r['paired_sigma_ratio_ci'][1]:.3f}) "
                  f"| {'yes' if r['sigma0_within_tolerance'] else 'no'} | {'yes' if r['inside_each_other'] else 'no'} |")
     L += ["", (f"**{'Equivalent' if report['passes'] else 'Not equivalent'}** by the test (every class within 3 % and "
-              "inside each other's intervals)."), "",
+              "inside each other's intervals)."), ""]
+    if modes:
+        L += [(f"Failure modes (I / II / III; the same grains, classified alike in both: share; p: paired permutation "
+               "test of equal counts, the two modes of a grain swapped at random):"), "",
+              f"| class | n | {a.labels[0]} | {a.labels[1]} | same mode | p |", "|---|---|---|---|---|---|"]
+        L += [f"| {m['size_class']} | {m['n']} | {' / '.join(map(str, m['ref']))} | {' / '.join(map(str, m['fast']))} "
+              f"| {m['same_mode']:.2f} | {m['p_equal_counts']:.2f} |" for m in modes]
+        L += [""]
+    L += [
           "| campaign | crushes | mean steps | mean steps to peak | steps / steps to peak | crush wall time (h, summed) |",
           "|---|---|---|---|---|---|"]
     for label, c in report["cost"].items():

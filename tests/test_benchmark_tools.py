@@ -62,6 +62,25 @@ def test_campaigns_summarised_on_different_platens_are_not_compared():
 
 
 
+def test_the_paired_mode_test_sees_a_shift_of_modes_and_not_a_reshuffle():
+    """Equal counts give p = 1 whatever the pairs; grains that all turn from Mode II to III are a shift
+    the test must see; a few grains changing mode both ways are not."""
+    import numpy as np
+    from campaign_equivalence import paired_mode_test
+
+    ref = np.array(["II"] * 20 + ["I"] * 5 + ["III"] * 10)
+    assert paired_mode_test(ref, ref) == 1.0
+    swapped = ref.copy()
+    swapped[[0, 20]] = ["I", "II"]  # one grain I -> II, another II -> I: the same counts
+    assert paired_mode_test(ref, swapped) == 1.0
+    shifted = ref.copy()
+    shifted[:12] = "III"  # 12 of the 20 Mode II grains ductile now
+    assert paired_mode_test(ref, shifted) < 0.001
+    one = ref.copy()
+    one[0] = "III"
+    assert paired_mode_test(ref, one) == pytest.approx(1.0)  # one grain of 35 changing mode proves nothing
+
+
 def test_campaigns_that_differ_in_physics_are_not_compared(tmp_path):
     """The equivalence test judges speed levers: two shipped campaigns of the same grains that differ
     only in the post-peak speed-up are compared and the difference named; a campaign whose bond
