@@ -149,3 +149,36 @@ def test_the_phases_of_a_crush_come_in_order_and_the_report_skips_unfinished_cru
     report = approach_report([tmp_path / "sweep"], tmp_path / "results")
     assert report["crushes"].tolist() == [1]
     assert (tmp_path / "results" / "approach.md").read_text().count("| sweep |") == 1
+
+
+def test_the_lever_accounting_reads_each_phase_and_predicts_the_reference_to_the_peak(tmp_path):
+    """benchmarks/lever_steps.py on two real sweeps of the same grains, with the three levers and without:
+    every lever saved steps, the time step exactly its ratio, and the steps to the peak it predicts for
+    the reference are those the reference ran (within the scatter of a changed path); a light copy,
+    which keeps no logs, is refused."""
+    from crushgen.runs.sweep import SweepSpec, run_sweep
+    from crushgen.store import archive
+    from lever_steps import main, phase_steps
+
+    log = "\n".join(["CRUSHGEN_INTACT_END step 100 travel_m 1e-5", "CRUSHGEN_SPEEDUP step 900 travel_m 2e-4",
+                     "CRUSHGEN_SLOWDOWN step 1000 travel_m 3e-4", "CRUSHGEN_SPEEDUP step 1200 travel_m 3.5e-4"])
+    assert phase_steps(log, 1500) == {"steps_intact": 100, "steps_fast": 100 + 300}
+    assert phase_steps("", 1500) == {"steps_intact": 1500, "steps_fast": 0}  # never left the intact phase
+
+    tiny = ["packing.spheres=150", "bonds.strength_scale=20"]
+    levers = ["loading.timestep_factor=0.3", "loading.intact_speedup=4", "loading.post_peak_speedup=4"]
+    spec = dict(sizes=["6-9"], grains=3, seed=2)
+    run_sweep(tmp_path / "ref", SweepSpec(**spec, overrides=tiny), workers=2)
+    run_sweep(tmp_path / "fast", SweepSpec(**spec, overrides=[*tiny, *levers]), workers=2)
+    report = main([str(tmp_path / "fast"), "--reference", str(tmp_path / "ref"), "--results", str(tmp_path / "out")])
+    every = report["classes"][-1]
+    assert report["reference_factor"] == 0.2 and every["crushes"] == every["reference_crushes"] == 3
+    assert every["dt_factor"] == pytest.approx(1.5)
+    assert every["intact_factor"] > 1 and every["post_peak_factor"] > 1
+    assert 0 < every["share_intact"] < 1 and 0 < every["share_fast"] < 1
+    assert 0.8 < every["predicted_over_measured_peak"] < 1.25
+    assert every["measured_saving"] < 1  # the levers together ran fewer steps than the reference
+    assert (tmp_path / "out" / "lever_steps.md").read_text().count("| 6-9 |") == 1
+    archive(tmp_path / "fast", tmp_path / "light")
+    with pytest.raises(SystemExit, match="no log"):
+        main([str(tmp_path / "light"), "--reference-factor", "0.2", "--results", str(tmp_path / "out2")])

@@ -121,17 +121,21 @@ def archive(source: str | Path, dest: str | Path, running: bool = False, curves:
             copy = tmp / run_dir.relative_to(source)
             if not (copy / RESULT).is_file():
                 continue  # in flight: it runs again when the copy resumes
-            run = RunDir(run_dir)
+            run, kept_record = RunDir(run_dir), copy / FAILURE_MODE
             if run.has_outputs():
+                old = kept_record.stat().st_size if kept_record.is_file() else None  # copied from the source
                 try:
-                    record = run.write_failure_mode(*classify(run_dir), target=copy)
+                    run.write_failure_mode(*classify(run_dir), target=copy)
                 except (OSError, ValueError, KeyError, IndexError) as exc:
-                    (copy / FAILURE_MODE).unlink(missing_ok=True)
+                    if old is not None:  # a record the outputs no longer confirm is not kept
+                        kept_record.unlink()
+                        counts["files"] -= 1
+                        counts["bytes_after"] -= old
                     counts["not_classified"].append(f"{run_dir.name} ({exc})")
                     continue
-                counts["files"] += not (run_dir / FAILURE_MODE).is_file()  # else its copy was counted
-                counts["bytes_after"] += record.stat().st_size
-            if (copy / FAILURE_MODE).is_file():
+                counts["files"] += old is None
+                counts["bytes_after"] += kept_record.stat().st_size - (old or 0)
+            if kept_record.is_file():
                 counts["classified"] += 1
             else:
                 counts["not_classified"].append(f"{run_dir.name} (no outputs and no failure-mode record)")
