@@ -1,11 +1,11 @@
 """Performance of a crush (issue 8): cost vs resolution, overhead, step economy, parallel split, tuning, peer.
 
     benchmarks/run --quick          # 250/500/1000 spheres, under 15 min on a 2-core machine -> performance-quick.md
-    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (33 min) -> performance.md
+    benchmarks/run                  # full: 500-10,000 spheres, 2,500-sphere overhead and parallel tests (about an hour) -> performance.md
     benchmarks/run --replay DIR     # stop rules replayed on every crush under DIR -> stop_rules.md
 
-Every crush is a 9-12 mm grain of the shipped profile (``qiu2023-basalt-quick``, I = 0.01; its
-strength scale is recorded with each result) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
+Every crush is a 9-12 mm grain of the default profile (``qiu2023-basalt``, the study's campaign's,
+I = 0.01; its strength scale is recorded in the report) with ``packing.spheres`` set, seed 1 unless said otherwise.  Each measured crush
 runs in a fresh Python process (spawned), so ``getrusage(RUSAGE_CHILDREN)`` there is that one
 LAMMPS's peak memory and CPU time.  CPU time of a serial LAMMPS is the contention-robust cost:
 on a machine shared with other jobs, wall times are inflated but their *ratios* within one run,
@@ -50,7 +50,7 @@ from convergence import early_breaks
 from stop_replay import replay_campaign, replay_stop_rules, replay_table
 
 HERE = Path(__file__).resolve().parent
-PROFILE = "qiu2023-basalt-quick"
+PROFILE = "qiu2023-basalt"
 SIZE = "9-12"
 INPUTS = (*store.INPUTS, store.MANIFEST)
 CAMPAIGN = 5 * 35  # crushes in a full campaign
@@ -312,6 +312,7 @@ def main(argv: list[str] | None = None) -> dict:
     report: dict = {
         "mode": "quick" if quick else "full",
         "profile": PROFILE,
+        "strength_scale": _config(2500, 1).bonds.strength_scale,
         "size_class": SIZE,
         "engine": engine.describe(),
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform(), "python": sys.version.split()[0]},
@@ -614,7 +615,7 @@ def markdown(r: dict) -> str:
     c = r["contention"]
     L += [f"# Performance ({r['mode']} mode)", "",
           (f"Engine: LAMMPS {r['engine']['version']} ({r['engine']['origin']}), {r['machine']['cpus']} CPUs, "
-          f"profile `{r['profile']}` (strength scale 14.5, I = 0.01), {r['size_class']} mm grains. "
+          f"profile `{r['profile']}` (strength scale {_f(r.get('strength_scale'))}, I = 0.01), {r['size_class']} mm grains. "
           f"Run time {r['elapsed'] / 60:.1f} min. Code: crushgen from `{r.get('code', {}).get('crushgen')}` (repository HEAD "
           f"{r.get('code', {}).get('git_head', '')[:7]})."), "",
           (f"**Contention**: load average {c.get('load_average_start')} at the start and {c.get('load_average_end')} at "
@@ -788,6 +789,36 @@ def _knob_row(results: Path, name: str, reference: float, value: float, lever: s
              f"peak {b['ratio_to_reference']['mean']:.3f}× ({len(conv['seeds'])} grains); {note}", name.replace(".json", ".md"))]
 
 
+#: the steps each lever saved on the 2,500-sphere campaign (benchmarks/lever_steps.py --name)
+LEVER_STEPS_2500 = "lever_steps_2500.json"
+
+
+def lever_steps_rows(results: Path) -> list[tuple]:
+    """The levers of the 2,500-sphere fast campaign, each with the steps it saved on the campaign's own
+    crushes, and the reference's steps that accounting predicts against those it ran."""
+    ls = _load(results, LEVER_STEPS_2500)
+    if not ls:
+        return []
+    every, lv = ls["classes"][-1], ls["levers"]
+    check = ""
+    if "reference_steps" in every:
+        check = (f"; all three predict {every['predicted_reference_steps']:.0f} steps a crush without them, the "
+                 f"reference ran {every['reference_steps']:.0f} (×{every['predicted_over_measured']:.2f}; to the peak "
+                 f"×{every['predicted_over_measured_peak']:.2f}); together ×{every['measured_saving']:.2f} the steps")
+    where = LEVER_STEPS_2500.replace(".json", ".md")
+    effect = "on the campaign's σ0, m and modes: `campaign_equivalence_2500.md`"
+    return [
+        (f"time step factor {ls['reference_factor']:g} → {lv['loading.timestep_factor']:g} (campaign at 2,500 spheres)",
+         f"steps ×{1 / every['dt_factor']:.2f} ({every['crushes']} crushes)", effect, where),
+        (f"intact speed-up {lv['loading.intact_speedup']:g} (campaign at 2,500 spheres)",
+         f"steps ×{1 / every['intact_factor']:.2f} ({every['share_intact']:.1%} of the steps run fast while intact)",
+         effect, where),
+        (f"post-peak speed-up {lv['loading.post_peak_speedup']:g} (campaign at 2,500 spheres)",
+         f"steps ×{1 / every['post_peak_factor']:.2f} ({every['share_fast']:.1%} of the steps run fast after the peak)"
+         + check, effect, where),
+    ]
+
+
 def levers_section(r: dict, results: Path) -> list[str]:
     """How each speed lever contributes: its cost factor and what it does to the peak, from the benchmarks'
     own result files (each names its run)."""
@@ -852,6 +883,7 @@ def levers_section(r: dict, results: Path) -> list[str]:
     rows += _knob_row(results, "convergence-intact_speedup.json", 1.0, 4.0,
                       "intact speed-up 4 (the platen 4× faster until 0.5 % of the bonds are broken)",
                       "bonds broken before 10 % of the peak {early}", early=True)
+    rows += lever_steps_rows(results)
     if "parallel" in r:
         p = r["parallel"]
         rows.append(("2 serial crushes at once instead of one 2-rank crush", f"throughput ×{p['throughput_ratio_serial_over_mpi']:.2f}",
