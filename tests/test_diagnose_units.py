@@ -875,3 +875,29 @@ def test_the_held_out_check_rejects_the_true_model_at_its_nominal_rate(gap_se, s
     of θ̂ (and of a shared signature) besides their own noise, so the true model fails its 2.5 % check
     in about 2.5 % of the draws."""
     assert 0.01 <= _held_out_rejections(gap_se, signature_se, draws=300, seed=3) <= 0.05
+
+
+def test_a_benchmark_resumes_only_with_its_own_plan(tmp_path):
+    """A resume with other grains, classes or seeds would mix two benchmarks in one table of scores: it is
+    refused before anything is crushed, naming each changed field; more cases are the one change allowed
+    (the earlier cases are drawn the same)."""
+    import dataclasses
+    import json
+
+    from crushgen.diagnose.benchmark import BenchmarkPlan, check_resumed_plan, run_benchmark
+    from crushgen.errors import ConfigError
+
+    plan = BenchmarkPlan(sizes=["6-9", "12-15"], grains=8, cases=4, seed=2, overrides=["packing.spheres=150"])
+    saved = dataclasses.asdict(plan)
+    saved.pop("further_rounds")  # a plan written before a field existed holds its default
+    (tmp_path / "plan.json").write_text(json.dumps(saved))
+    check_resumed_plan(tmp_path, plan)
+    check_resumed_plan(tmp_path, dataclasses.replace(plan, cases=9))
+    with pytest.raises(ConfigError, match=r"grains: 8 → 20; seed: 2 → 3"):
+        run_benchmark(tmp_path, dataclasses.replace(plan, grains=20, seed=3))
+    with pytest.raises(ConfigError, match=r"cases: 4 → 3"):
+        run_benchmark(tmp_path, dataclasses.replace(plan, cases=3))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["plan.json"]  # refused before anything ran
+    (tmp_path / "plan.json").write_text(json.dumps({**saved, "from_the_future": 1}))
+    with pytest.raises(ConfigError, match="not a plan this crushgen reads"):
+        check_resumed_plan(tmp_path, plan)

@@ -35,8 +35,9 @@ import pandas as pd
 from scipy import stats as sps
 
 from ..analysis.lab import DROP_COLUMN
+from ..errors import ConfigError
 from ..runs.sweep import SweepSpec, read_results, run_sweep
-from ..store import Sweep, finite_or_none, read_json, read_parquet, write_csv, write_json, write_text
+from ..store import Sweep, finite_or_none, read_json, read_json_object, read_parquet, write_csv, write_json, write_text
 from .data import from_csv, from_sweep
 from .effects import EFFECTS, get_effects
 from .explain import NULL, REACH, UNEXPLAINED, Signature, explain, signed_fit_vector
@@ -269,9 +270,38 @@ def diagnose_case(lab_csv: str | Path, baseline_dir: str | Path, signatures: str
             "null_chi2": result.null.chi2, "statistics": len(result.keys), "holdout": holdout or []}
 
 
+def check_resumed_plan(root: str | Path, plan: BenchmarkPlan) -> None:
+    """Refuse to resume a benchmark directory with another plan than it was run with: only ``cases`` may
+    grow (a plan's cases are drawn in order, so more cases keep every earlier one).  Another number of
+    grains, other classes or seeds would mix two benchmarks in one table of scores.
+
+    Raises
+    ------
+    ConfigError
+        Naming every field that differs, with both values.
+    """
+    path = Path(root) / "plan.json"
+    if not path.exists():
+        return
+    saved = read_json_object(path, "benchmark plan")
+    try:
+        old = asdict(BenchmarkPlan(**saved))  # a plan saved before a field existed holds its default
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a plan this crushgen reads ({exc}); start the benchmark in a new --out") from None
+    new = asdict(plan)
+    changed = [f"{k}: {old[k]!r} → {new[k]!r}" for k in new if k != "cases" and old[k] != new[k]]
+    if new["cases"] < old["cases"]:
+        changed.append(f"cases: {old['cases']} → {new['cases']} (a resume may add cases, not drop them)")
+    if changed:
+        raise ConfigError(f"{path}: this benchmark was run with another plan ({'; '.join(changed)}); resume it with "
+                          "the same options (only --cases may grow) or start a new --out")
+
+
 def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **sweep_kw) -> pd.DataFrame:
-    """Baseline, signatures, cases and their diagnoses (resumable); returns the scored cases."""
+    """Baseline, signatures, cases and their diagnoses (resumable with the same plan, or more cases);
+    returns the scored cases."""
     root = Path(root)
+    check_resumed_plan(root, plan)
     root.mkdir(parents=True, exist_ok=True)
     t0 = time.monotonic()
     spec = _baseline_spec(plan)
