@@ -40,8 +40,9 @@ LEVERS = ("loading.timestep_factor", "loading.intact_speedup", "loading.post_pea
 
 def phase_steps(log_text: str, steps: int) -> dict:
     """Steps of a crush run in its fast intact phase and fast after its peak, from its log's markers (a
-    crush whose intact phase never ended ran all its ``steps`` in it)."""
-    intact, fast, since = None, 0, None
+    crush whose intact phase never ended ran all its ``steps`` in it), and the platen travel (m) at which
+    the intact phase ended (NaN if it never did)."""
+    intact, intact_travel, fast, since = None, float("nan"), 0, None
     for line in log_text.splitlines():
         words = line.split()
         if len(words) < 3 or words[1] != "step":
@@ -49,13 +50,15 @@ def phase_steps(log_text: str, steps: int) -> dict:
         step = int(words[2])
         if words[0] == INTACT_END and intact is None:
             intact = step
+            intact_travel = float(words[4]) if len(words) > 4 and words[3] == "travel_m" else float("nan")
         elif words[0] == SPEEDUP and since is None:
             since = step
         elif words[0] == SLOWDOWN and since is not None:
             fast, since = fast + step - since, None
     if since is not None:
         fast += steps - since
-    return {"steps_intact": steps if intact is None else intact, "steps_fast": fast}
+    return {"steps_intact": steps if intact is None else intact, "steps_fast": fast,
+            "intact_end_travel": intact_travel}
 
 
 def lever_values(loading: dict) -> dict:
@@ -75,6 +78,7 @@ def crush_rows(root: Path) -> pd.DataFrame:
                              "campaign (a light copy keeps no logs)")
         levers = lever_values(run.manifest("config")["config"]["loading"])
         rows.append({**{k: r[k] for k in KEYS}, "steps": int(r["steps"]), "step_at_peak": int(r["step_at_peak"]),
+                     "travel_at_peak": float(r["travel_at_peak"]),
                      **phase_steps(run.log_text(), int(r["steps"])), **levers})
     return pd.DataFrame(rows)
 
@@ -108,6 +112,8 @@ def summarise(acc: pd.DataFrame, reference: pd.DataFrame | None) -> list[dict]:
                "mean_step_at_peak": float(g["step_at_peak"].mean()),
                "share_intact": float(g["steps_intact"].sum() / g["steps"].sum()),
                "share_fast": float(g["steps_fast"].sum() / g["steps"].sum()),
+               # where the first damage ends the fast intact phase, as a share of the travel to the peak
+               "intact_end_of_peak_travel": float((g["intact_end_travel"] / g["travel_at_peak"]).median()),
                "intact_factor": float(g["without_intact"].mean() / mean),
                "post_peak_factor": float(g["without_post_peak"].mean() / mean),
                "dt_factor": float(g["dt_factor"].mean()),
@@ -150,18 +156,21 @@ def markdown(report: dict) -> str:
              if report["reference"] else "No reference campaign given.")), "",
          ("| class | crushes | mean steps | steps fast while intact | steps fast after the peak | × intact speed-up "
           "| × post-peak speed-up | × time step | predicted reference steps | measured | predicted / measured "
-          "| to the peak: predicted / measured | steps / reference's |"),
-         "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+          "| to the peak: predicted / measured | steps / reference's | intact phase ends at (travel / travel at peak, median) |"),
+         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in report["classes"]:
         measured = ([f"{r['reference_steps']:.0f} ({r['reference_crushes']})", f"{r['predicted_over_measured']:.3f}",
                      f"{r['predicted_over_measured_peak']:.3f}", f"{r['measured_saving']:.3f}"]
                     if "reference_steps" in r else ["—"] * 4)
         L.append(f"| {r['size_class']} | {r['crushes']} | {r['mean_steps']:.0f} | {r['share_intact']:.1%} "
                  f"| {r['share_fast']:.1%} | {r['intact_factor']:.3f} | {r['post_peak_factor']:.3f} "
-                 f"| {r['dt_factor']:.3f} | {r['predicted_reference_steps']:.0f} | " + " | ".join(measured) + " |")
+                 f"| {r['dt_factor']:.3f} | {r['predicted_reference_steps']:.0f} | " + " | ".join(measured)
+                 + f" | {r['intact_end_of_peak_travel']:.2f} |")
     L += ["", ("× lever: the factor by which the campaign's mean steps would grow without that lever alone "
                "(the inverse of the steps it saved); their product, applied crush by crush, is the predicted "
-               "reference. Steps / reference's: what the levers together saved, measured on the same grains.")]
+               "reference. Steps / reference's: what the levers together saved, measured on the same grains. "
+               "The intact phase ends at the first damage (`loading.intact_broken` of the bonds broken), which "
+               "at the platen contacts comes early in the climb: the last column says how early.")]
     return "\n".join(L) + "\n"
 
 

@@ -156,14 +156,17 @@ def test_the_lever_accounting_reads_each_phase_and_predicts_the_reference_to_the
     every lever saved steps, the time step exactly its ratio, and the steps to the peak it predicts for
     the reference are those the reference ran (within the scatter of a changed path); a light copy,
     which keeps no logs, is refused."""
+    import numpy as np
+
     from crushgen.runs.sweep import SweepSpec, run_sweep
     from crushgen.store import archive
     from lever_steps import main, phase_steps
 
     log = "\n".join(["CRUSHGEN_INTACT_END step 100 travel_m 1e-5", "CRUSHGEN_SPEEDUP step 900 travel_m 2e-4",
                      "CRUSHGEN_SLOWDOWN step 1000 travel_m 3e-4", "CRUSHGEN_SPEEDUP step 1200 travel_m 3.5e-4"])
-    assert phase_steps(log, 1500) == {"steps_intact": 100, "steps_fast": 100 + 300}
-    assert phase_steps("", 1500) == {"steps_intact": 1500, "steps_fast": 0}  # never left the intact phase
+    assert phase_steps(log, 1500) == {"steps_intact": 100, "steps_fast": 100 + 300, "intact_end_travel": 1e-5}
+    never = phase_steps("", 1500)  # never left the intact phase
+    assert never["steps_intact"] == 1500 and never["steps_fast"] == 0 and np.isnan(never["intact_end_travel"])
 
     tiny = ["packing.spheres=150", "bonds.strength_scale=20"]
     levers = ["loading.timestep_factor=0.3", "loading.intact_speedup=4", "loading.post_peak_speedup=4"]
@@ -178,6 +181,7 @@ def test_the_lever_accounting_reads_each_phase_and_predicts_the_reference_to_the
     assert 0 < every["share_intact"] < 1 and 0 < every["share_fast"] < 1
     assert 0.8 < every["predicted_over_measured_peak"] < 1.25
     assert every["measured_saving"] < 1  # the levers together ran fewer steps than the reference
+    assert 0 < every["intact_end_of_peak_travel"] < 1  # the first damage comes before the peak
     assert (tmp_path / "out" / "lever_steps.md").read_text().count("| 6-9 |") == 1
     archive(tmp_path / "fast", tmp_path / "light")
     with pytest.raises(SystemExit, match="no log"):
