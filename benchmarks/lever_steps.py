@@ -31,9 +31,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from crushgen.store import SLOWDOWN, SPEEDUP, Sweep, read_parquet
+from crushgen.store import INTACT_END, SLOWDOWN, SPEEDUP, RunDir, Sweep
 
-INTACT_END = "CRUSHGEN_INTACT_END"
 KEYS = ["size_class", "grain_index"]
 LEVERS = ("loading.timestep_factor", "loading.intact_speedup", "loading.post_peak_speedup")
 
@@ -61,25 +60,26 @@ def phase_steps(log_text: str, steps: int) -> dict:
             "intact_end_travel": intact_travel}
 
 
-def lever_values(loading: dict) -> dict:
+def levers_of(run: RunDir) -> dict:
+    """The lever values a crush was rendered with (its manifest's configuration)."""
+    loading = run.manifest("config")["config"]["loading"]
     return {"timestep_factor": float(loading["timestep_factor"]),
             "intact_speedup": float(loading.get("intact_speedup", 1.0)),
             "post_peak_speedup": float(loading.get("post_peak_speedup", 1.0))}
 
 
-def crush_rows(root: Path) -> pd.DataFrame:
+def crush_rows(sweep: Sweep) -> pd.DataFrame:
     """One row per finished crush of the campaign: its steps, steps to the peak, phases and lever values."""
-    sweep = Sweep(root).require()
     rows = []
     for _, r in sweep.results().iterrows():
         run = sweep.run_dir(r["run_dir"])
-        if run is None or not run.log_text():
+        log = run.log_text() if run is not None else ""
+        if not log:
             raise SystemExit(f"error: {r['run_dir']}: no log at hand; the lever accounting needs the original "
                              "campaign (a light copy keeps no logs)")
-        levers = lever_values(run.manifest("config")["config"]["loading"])
         rows.append({**{k: r[k] for k in KEYS}, "steps": int(r["steps"]), "step_at_peak": int(r["step_at_peak"]),
                      "travel_at_peak": float(r["travel_at_peak"]),
-                     **phase_steps(run.log_text(), int(r["steps"])), **levers})
+                     **phase_steps(log, int(r["steps"])), **levers_of(run)})
     return pd.DataFrame(rows)
 
 
@@ -131,20 +131,21 @@ def summarise(acc: pd.DataFrame, reference: pd.DataFrame | None) -> list[dict]:
     return out
 
 
-def reference_factor_of(reference: Path | None, given: float | None) -> float:
+def reference_factor_of(reference: Sweep | None, given: float | None) -> float:
+    """The reference's time step factor: ``given``, else that of its first crush whose run directory is at
+    hand (a reference with speed-ups is refused)."""
     if given is not None:
         return given
     if reference is None:
         raise SystemExit("error: give --reference (a sweep without the levers) or --reference-factor")
-    sweep = Sweep(reference).require()
-    for _, r in sweep.results().head(1).iterrows():
-        run = sweep.run_dir(r["run_dir"])
-        if run is not None:
-            levers = lever_values(run.manifest("config")["config"]["loading"])
-            if levers["intact_speedup"] != 1.0 or levers["post_peak_speedup"] != 1.0:
-                raise SystemExit(f"error: {reference}: the reference runs with speed-ups ({levers}); it must run without")
-            return levers["timestep_factor"]
-    raise SystemExit(f"error: {reference}: no finished crush with its manifest at hand")
+    runs = (reference.run_dir(d) for d in reference.results()["run_dir"])
+    run = next((r for r in runs if r is not None), None)
+    if run is None:
+        raise SystemExit(f"error: {reference.root}: no finished crush with its manifest at hand")
+    levers = levers_of(run)
+    if levers["intact_speedup"] != 1.0 or levers["post_peak_speedup"] != 1.0:
+        raise SystemExit(f"error: {reference.root}: the reference runs with speed-ups ({levers}); it must run without")
+    return levers["timestep_factor"]
 
 
 def markdown(report: dict) -> str:
@@ -183,14 +184,14 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--name", default="lever_steps")
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
     a = ap.parse_args(argv)
-    rows = crush_rows(a.campaign)
+    rows = crush_rows(Sweep(a.campaign).require())
     if rows.empty:
         raise SystemExit(f"error: {a.campaign}: no finished crush")
-    factor = reference_factor_of(a.reference, a.reference_factor)
-    reference = read_parquet(Sweep(a.reference).require().results_path) if a.reference else None
+    reference = Sweep(a.reference).require() if a.reference else None
+    factor = reference_factor_of(reference, a.reference_factor)
     levers = {k: float(rows[k.split(".")[1]].iloc[0]) for k in LEVERS}
     report = {"campaign": str(a.campaign), "reference": str(a.reference) if a.reference else None,
-              "reference_factor": factor, "levers": levers, "classes": summarise(account(rows, factor), reference)}
+              "reference_factor": factor, "levers": levers, "classes": summarise(account(rows, factor), reference.results() if reference else None)}
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
     (out / f"{a.name}.json").write_text(json.dumps(report, indent=2))

@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Callable
 
 from ..errors import DataError, MissingData
-from .io import read_json_object, replace_dir, write_json
+from .io import finite_or_none, read_json_object, replace_dir, write_json
 
 MANIFEST = "crushgen.json"
 DECK = "in.crush"
@@ -45,6 +45,8 @@ DONE = "CRUSHGEN_DONE"
 SPEEDUP = "CRUSHGEN_SPEEDUP"
 #: ... and when it slows down again, for a second peak
 SLOWDOWN = "CRUSHGEN_SLOWDOWN"
+#: the line a deck prints when the first damage ends its fast intact phase (loading.intact_speedup)
+INTACT_END = "CRUSHGEN_INTACT_END"
 
 #: the platen table's column that is the crushing force (the deck's stop rule watches the other): the
 #: fixed (bottom) platen's, the load the grain transmits to its support.  The moving platen also
@@ -310,7 +312,6 @@ class RunDir:
         self.write_result({**fresh, **keep})
         return self.result()
 
-
     # -------------------------------------------------------------- failure mode
 
     def has_outputs(self) -> bool:
@@ -361,9 +362,7 @@ def _json_value(value):
     """A feature as JSON holds it: numpy scalars as Python numbers, NaN and infinities as null."""
     if hasattr(value, "item") and not isinstance(value, (str, bytes)):
         value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+    return finite_or_none(value) if isinstance(value, float) else value
 
 
 class StaleResult(DataError):
