@@ -195,7 +195,11 @@ def test_a_benchmark_committed_without_its_run_directories_resumes_with_nothing_
         shutil.move(hidden, root)
     assert not any(any(d.iterdir()) for d in clone.glob("**/runs"))  # nothing crushed
     assert again["call"].to_dict() == scored["call"].to_dict()
-    assert json.loads((clone / "benchmark.json").read_text())["crushes"] == rows
+    resumed = json.loads((clone / "benchmark.json").read_text())
+    assert resumed["crushes"] == rows
+    # the resume's time is added to the first run's, which the running record kept
+    assert json.loads((root / "wall_time.json").read_text())["wall_time_s"] == meta["wall_time_s"]
+    assert resumed["wall_time_s"] > meta["wall_time_s"] > 0
 
 
 def test_an_interim_score_diagnoses_only_the_finished_cases(bench, tmp_path):

@@ -901,3 +901,27 @@ def test_a_benchmark_resumes_only_with_its_own_plan(tmp_path):
     (tmp_path / "plan.json").write_text(json.dumps({**saved, "from_the_future": 1}))
     with pytest.raises(ConfigError, match="not a plan this crushgen reads"):
         check_resumed_plan(tmp_path, plan)
+
+
+def test_a_benchmarks_wall_time_adds_every_run_of_it_stopped_or_resumed_with_more_cases(tmp_path):
+    """A benchmark of hours runs in parts: each part's time is saved as it goes (a part stopped by hand
+    keeps what it spent), a resume with more cases adds to it, and another plan starts a count of its own."""
+    import dataclasses
+    import json
+
+    from crushgen.diagnose.benchmark import WALL_TIME, BenchmarkPlan, _WallClock
+
+    plan = BenchmarkPlan(sizes=["6-9", "12-15"], grains=8, cases=4, seed=2)
+    (tmp_path / WALL_TIME).write_text(json.dumps({"plan": dataclasses.asdict(plan), "wall_time_s": 600.0}))
+    more = _WallClock(tmp_path, dataclasses.replace(plan, cases=9))
+    spent = more.save()
+    assert 600.0 <= spent < 660.0
+    saved = json.loads((tmp_path / WALL_TIME).read_text())
+    assert saved["wall_time_s"] == spent and saved["plan"]["cases"] == 9
+    # the part after it adds to what the resumed part saved, not to the first part alone
+    assert _WallClock(tmp_path, dataclasses.replace(plan, cases=9)).save() >= spent
+    assert _WallClock(tmp_path, dataclasses.replace(plan, seed=3)).save() < 60.0
+    # a benchmark finished before the running record existed kept its time in benchmark.json
+    (tmp_path / WALL_TIME).unlink()
+    (tmp_path / "benchmark.json").write_text(json.dumps({"plan": dataclasses.asdict(plan), "wall_time_s": 300.0}))
+    assert 300.0 <= _WallClock(tmp_path, plan).save() < 360.0

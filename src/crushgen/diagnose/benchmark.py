@@ -46,6 +46,8 @@ from .report import markdown_table
 from .signatures import SIGNATURE_RECORD, SIGNATURES, effect_spec, load_spec, measure_signatures, signature_markdown
 
 OUTSIDE = "outside"
+#: a benchmark's wall time over all its runs, kept while it runs
+WALL_TIME = "wall_time.json"
 LAB_COLUMNS = ["size_class", "sigma_mpa"]
 #: the optional column a laboratory may also record (BenchmarkPlan.lab_travel)
 TRAVEL_COLUMN = "travel_at_peak_mm"
@@ -303,7 +305,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     root = Path(root)
     check_resumed_plan(root, plan)
     root.mkdir(parents=True, exist_ok=True)
-    t0 = time.monotonic()
+    clock = _WallClock(root, plan)
     spec = _baseline_spec(plan)
     baseline = root / "baseline"
     run_sweep(baseline, spec, workers=workers, **sweep_kw)
@@ -317,6 +319,7 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
                                   **sweep_kw)
 
     signatures()
+    clock.save()
     cases = plan_cases(plan)
     truth = root / "truth"
     truth.mkdir(exist_ok=True)
@@ -332,14 +335,36 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
         calls[case["case"]] = _diagnose(root, plan, case, signatures)
         # after every case, so that an interim score reads the cases diagnosed so far
         write_json(root / "diagnoses.json", calls)
+        clock.save()
     scored = score(root)
-    # a resumed benchmark adds its time to the earlier runs' (a resume alone costs no crushes)
-    old = read_json(root / "benchmark.json") if (root / "benchmark.json").exists() else {}
-    # the same plan: a plan saved before a field existed holds that field's default
-    same = old.get("plan") is not None and asdict(BenchmarkPlan(**old["plan"])) == asdict(plan)
-    spent = time.monotonic() - t0 + (old.get("wall_time_s", 0.0) if same else 0.0)
-    write_json(root / "benchmark.json", {**_cost(root), "plan": asdict(plan), "wall_time_s": spent})
+    write_json(root / "benchmark.json", {**_cost(root), "plan": asdict(plan), "wall_time_s": clock.save()})
     return scored
+
+
+def _same_benchmark(saved: dict | None, plan: BenchmarkPlan) -> bool:
+    """Whether a saved plan is ``plan`` or the same plan with fewer cases (a plan saved before a field
+    existed holds that field's default)."""
+    if saved is None:
+        return False
+    old, new = asdict(BenchmarkPlan(**saved)), asdict(plan)
+    return all(old[k] == new[k] for k in new if k != "cases")
+
+
+class _WallClock:
+    """A benchmark's wall time summed over every run of it, saved after each case (``wall_time.json``)
+    so that a run stopped part-way keeps the time it spent and a resume, with more cases or without,
+    adds to it."""
+
+    def __init__(self, root: Path, plan: BenchmarkPlan) -> None:
+        self.path, self.plan, self.t0 = root / WALL_TIME, plan, time.monotonic()
+        # a benchmark finished before this record existed kept its time in benchmark.json
+        old = next((read_json(p) for p in (self.path, root / "benchmark.json") if p.exists()), {})
+        self.earlier = float(old.get("wall_time_s") or 0.0) if _same_benchmark(old.get("plan"), plan) else 0.0
+
+    def save(self) -> float:
+        spent = self.earlier + time.monotonic() - self.t0
+        write_json(self.path, {"plan": asdict(self.plan), "wall_time_s": spent})
+        return spent
 
 
 def _baseline_spec(plan: BenchmarkPlan) -> SweepSpec:
@@ -612,7 +637,8 @@ def write_benchmark_report(root: str | Path) -> Path:
     planned = plan["cases"] if plan["fixed"] is None else len(plan["fixed"])
     # a finished benchmark's record; an interim one (still running) counts its tables so far
     finished = len(scored) == planned and (root / "benchmark.json").exists()
-    meta = read_json(root / "benchmark.json") if finished else {**_cost(root), "wall_time_s": None}
+    running = read_json(root / WALL_TIME) if (root / WALL_TIME).exists() else {}
+    meta = read_json(root / "benchmark.json") if finished else {**_cost(root), **running}
     m = metrics(scored)
     conf = confusion(scored)
     figures = pd.DataFrame(list(m.items()), columns=["figure", "value"], dtype=object).map(_na)
@@ -630,7 +656,8 @@ def write_benchmark_report(root: str | Path) -> Path:
            "Every case is compared with the one shared baseline `baseline/` (cases not independent). ")
         + f"Cost: {meta['crushes']} crushes"
         + (f", {meta['crush_hours']:.2f} crush-hours" if meta.get("crush_hours") is not None else "")
-        + (f", {meta['wall_time_s'] / 60:.0f} min wall time (the last uninterrupted run)" if meta.get("wall_time_s")
+        + (f", {meta['wall_time_s'] / 60:.0f} min wall time (every run of it, stopped or not"
+           + (")" if finished else ", so far)") if meta.get("wall_time_s")
            else "")
         + f". Engine: {', '.join(meta.get('engine', ['?']))}.", "",
         *_rescore_note(root),
