@@ -764,7 +764,9 @@ def measured_campaign_lines(results: Path, workers: int = 2) -> list[str]:
     return [(f"* Measured ({CAMPAIGN_2500.replace('.json', '.md')}): {eq['labels'][1]}, {fast['crushes']} crushes, "
              f"{fast['crush_hours']:.2f} crush-hours → **{fast['crush_hours'] / workers:.2f} h** on {workers} cores, "
              f"{fast['mean_steps']:.0f} steps per crush; {eq['labels'][0]}: {ref['crush_hours']:.2f} crush-hours → "
-             f"{ref['crush_hours'] / workers:.2f} h, {ref['mean_steps']:.0f} steps; {verdict} by the 3 % test.")]
+             f"{ref['crush_hours'] / workers:.2f} h, {ref['mean_steps']:.0f} steps; {verdict} by the 3 % test. "
+             f"Hours on {workers} cores are the crush-hours shared by the cores: a campaign's wall time adds its tail "
+             "(fewer grains left than cores) and any part stopped by hand; each campaign's README gives it as run.")]
 
 
 def _load(results: Path, name: str) -> dict | None:
