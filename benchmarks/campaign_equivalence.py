@@ -26,7 +26,7 @@ import pandas as pd
 from scipy import stats
 
 from crushgen.store import check_same_measure, read_parquet, summary_version
-from crushgen.analysis.weibull import class_table
+from crushgen.analysis.weibull import class_table, mle_rows
 
 TOLERANCE = 0.03
 KEYS = ["size_class", "grain_index"]
@@ -83,7 +83,40 @@ def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
     return rows
 
 
+def pooled(ref: pd.DataFrame, fast: pd.DataFrame) -> dict:
+    """The paired σ ratio over every grain of every class: a lever's bias averaged over the classes,
+    with the power of all the pairs (a class's own row has a 35th of it at 35 grains per class)."""
+    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    mean, lo, hi = _paired(joined["sigma_ref"], joined["sigma_fast"])
+    log_ratio = np.log(joined["sigma_fast"] / joined["sigma_ref"])
+    # the same σ for every grain (a campaign against itself) is no evidence of a bias
+    p = float(stats.wilcoxon(log_ratio).pvalue) if log_ratio.any() else 1.0
+    return {"n": len(joined), "paired_sigma_ratio": mean, "paired_sigma_ratio_ci": [lo, hi], "wilcoxon_p": p}
+
+
+def null_failure_rate(ref: pd.DataFrame, fast: pd.DataFrame, draws: int = 4000, seed: int = 0) -> dict:
+    """How often the σ0-within-3 % criterion fails when a lever has no bias at all, at these grains and
+    this path noise: each class's paired log ratios are centred (no bias) and their signs drawn at random
+    (a grain's two paths are exchangeable), each draw's fast σ0 is the MLE of the reference σ times them.
+    Returns the share of draws that fail in each class and in at least one class."""
+    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    rng = np.random.default_rng(seed)
+    fails = {}
+    for size, pair in joined.groupby("size_class", sort=False):
+        sigma = pair["sigma_ref"].to_numpy(float)
+        noise = np.log(pair["sigma_fast"].to_numpy(float) / sigma)
+        noise -= noise.mean()
+        flips = rng.choice([-1.0, 1.0], size=(draws, len(sigma)))
+        _, s0_fast = mle_rows(sigma * np.exp(flips * noise))
+        _, s0_ref = mle_rows(sigma[None, :])
+        fails[size] = np.abs(s0_fast / s0_ref[0] - 1) > TOLERANCE
+    any_class = np.any(np.stack(list(fails.values())), axis=0)
+    return {"draws": draws, "per_class": {k: float(v.mean()) for k, v in fails.items()}, "any_class": float(any_class.mean())}
+
+
 MODES = ("I", "II", "III")
+#: the label of the row that pools every class
+ALL = "all classes"
 
 
 def modes_of(table_path: str | Path, table: pd.DataFrame) -> pd.Series | None:
@@ -115,8 +148,11 @@ def compare_modes(ref: pd.DataFrame, fast: pd.DataFrame, ref_modes: pd.Series, f
     """Per class: mode counts of both campaigns, the share of grains classified alike, the paired test."""
     both = ref[KEYS].assign(ref=ref_modes.to_numpy()).merge(fast[KEYS].assign(fast=fast_modes.to_numpy()), on=KEYS)
     both = both.dropna(subset=["ref", "fast"])
+    groups = [*both.groupby("size_class", sort=False)]
+    if len(groups) > 1:  # the same test on every pair: a shift too small for one class may show here
+        groups.append((ALL, both))
     rows = []
-    for size, pair in both.groupby("size_class", sort=False):
+    for size, pair in groups:
         a, b = pair["ref"].to_numpy(), pair["fast"].to_numpy()
         rows.append({"size_class": size, "n": len(pair),
                      "ref": [int((a == m).sum()) for m in MODES], "fast": [int((b == m).sum()) for m in MODES],
@@ -188,6 +224,7 @@ def main(argv: list[str] | None = None) -> dict:
     found = [modes_of(a.reference, ref), modes_of(a.fast, fast)]
     modes = compare_modes(ref, fast, *found) if all(m is not None for m in found) else []
     report = {"reference": a.reference, "fast": a.fast, "labels": a.labels, "tolerance": TOLERANCE, "classes": rows, "modes": modes,
+              "pooled": pooled(ref, fast), "null_failure_rate": null_failure_rate(ref, fast),
               "differences": {k: list(v) for k, v in differences.items()},
               "cost": {a.labels[0]: cost(ref), a.labels[1]: cost(fast)},
               "passes": all(r["sigma0_within_tolerance"] and r["inside_each_other"] for r in rows)}
@@ -207,8 +244,15 @@ def main(argv: list[str] | None = None) -> dict:
                  f"| {r['m_fast']:.2f} ({r['m_fast_ci'][0]:.2f}-{r['m_fast_ci'][1]:.2f}) | {r['m_ratio']:.3f} "
                  f"| {r['paired_sigma_ratio']:.3f} ({r['paired_sigma_ratio_ci'][0]:.3f}-{r['paired_sigma_ratio_ci'][1]:.3f}) "
                  f"| {'yes' if r['sigma0_within_tolerance'] else 'no'} | {'yes' if r['inside_each_other'] else 'no'} |")
+    pool, null = report["pooled"], report["null_failure_rate"]
     L += ["", (f"**{'Equivalent' if report['passes'] else 'Not equivalent'}** by the test (every class within 3 % and "
-              "inside each other's intervals)."), ""]
+              "inside each other's intervals)."), "",
+          (f"All classes pooled ({pool['n']} grains): paired σ ratio {pool['paired_sigma_ratio']:.3f} "
+           f"({pool['paired_sigma_ratio_ci'][0]:.3f}-{pool['paired_sigma_ratio_ci'][1]:.3f}), Wilcoxon signed-rank "
+           f"p {pool['wilcoxon_p']:.2g}. Without any bias, at these grains and this path noise (each class's paired "
+           f"log ratios centred, signs drawn at random, {null['draws']} draws), σ0 would miss 3 % in "
+           + ", ".join(f"{k} {v:.1%}" for k, v in null["per_class"].items())
+           + f" of draws, and in at least one class in **{null['any_class']:.1%}**: the test's false-failure rate."), ""]
     if modes:
         L += [(f"Failure modes (I / II / III; the same grains, classified alike in both: share; p: paired permutation "
                "test of equal counts, the two modes of a grain swapped at random):"), "",

@@ -186,3 +186,28 @@ def test_the_lever_accounting_reads_each_phase_and_predicts_the_reference_to_the
     archive(tmp_path / "fast", tmp_path / "light")
     with pytest.raises(SystemExit, match="no log"):
         main([str(tmp_path / "light"), "--reference-factor", "0.2", "--results", str(tmp_path / "out2")])
+
+
+def test_the_equivalence_tests_false_failure_rate_grows_with_the_path_noise_and_ignores_the_bias():
+    """Without a bias the 3 % criterion still fails by chance, the more often the more two paths of a
+    grain differ: none at no noise, rarely at 2 %, often at 15 %; a bias moves the pooled ratio but not
+    the null rate (each class's ratios are centred first)."""
+    import numpy as np
+    import pandas as pd
+    from campaign_equivalence import null_failure_rate, pooled
+
+    ref = pd.read_parquet(Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-2500-fast" / "results.parquet")
+    noise = np.random.default_rng(3).standard_normal(len(ref))
+
+    def fast(sd: float, bias: float = 1.0) -> pd.DataFrame:
+        return ref.assign(sigma=ref["sigma"] * bias * np.exp(sd * noise))
+
+    assert null_failure_rate(ref, ref, draws=500)["any_class"] == 0.0
+    assert pooled(ref, ref)["paired_sigma_ratio"] == pytest.approx(1.0) and pooled(ref, ref)["wilcoxon_p"] == 1.0
+    rates = [null_failure_rate(ref, fast(sd), draws=1000)["any_class"] for sd in (0.02, 0.08, 0.15)]
+    assert rates[0] < 0.02 < rates[1] < rates[2] and rates[2] > 0.5
+    biased = null_failure_rate(ref, fast(0.08, bias=1.05), draws=1000)
+    assert biased["any_class"] == pytest.approx(rates[1])
+    assert set(biased["per_class"]) == set(ref["size_class"])
+    shifted = pooled(ref, fast(0.08, bias=1.05))
+    assert shifted["paired_sigma_ratio_ci"][0] > 1.02 and shifted["wilcoxon_p"] < 1e-6
