@@ -284,7 +284,8 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--replay-name", default="stop_rules", help="file stem of the replay's report")
     ap.add_argument("--replay-modes", action="store_true", help="also classify each crush's failure mode under each rule")
     ap.add_argument("--report-only", action="store_true",
-                    help="rewrite performance.md from performance.json (replaying stop rules on its run directories; "
+                    help="rewrite performance.md from performance.json (replaying stop rules on its run directories where they "
+                    "still exist; "
                     "with --quick, performance-quick.*)")
     a = ap.parse_args(argv)
     if a.replay:
@@ -564,10 +565,16 @@ def rewrite(results: Path, stem: str = "performance") -> dict:
     qs = quasi_static_summary(results)
     if qs:
         report["step_economy"]["quasi_static_benchmark"] = qs
-    report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
-    for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
-        x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
-        x["early_breaks"] = early_breaks(run["run_dir"])
+    gone = [d for d in crush_dirs(report) if not Path(d).is_dir()]
+    if gone:
+        # the scratch directory of the run is gone: what was measured from its crushes stays as recorded
+        print(f"{len(gone)} run directories of this benchmark are gone (the first: {gone[0]}); the stop-rule replay, "
+              f"floors and early breaks are kept from {stem}.json", file=sys.stderr)
+    else:
+        report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
+        for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
+            x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
+            x["early_breaks"] = early_breaks(run["run_dir"])
     report["estimates"] = estimates(report)
     (results / f"{stem}.json").write_text(json.dumps(report, indent=2, default=str))
     md = markdown(report)

@@ -211,3 +211,27 @@ def test_the_equivalence_tests_false_failure_rate_grows_with_the_path_noise_and_
     assert set(biased["per_class"]) == set(ref["size_class"])
     shifted = pooled(ref, fast(0.08, bias=1.05))
     assert shifted["paired_sigma_ratio_ci"][0] > 1.02 and shifted["wilcoxon_p"] < 1e-6
+
+
+def test_the_performance_report_is_rewritten_from_its_record_when_its_run_directories_are_gone(tmp_path):
+    """`benchmarks/run --report-only` after the benchmark's scratch directory was cleared: what was
+    measured on its crushes (the stop-rule replay) is kept from performance.json, and the report gains
+    the campaign results measured since."""
+    import json
+    import os
+    import shutil
+
+    from performance import crush_dirs, rewrite
+
+    results = tmp_path / "results"
+    shutil.copytree(Path(__file__).resolve().parents[1] / "benchmarks" / "results", results)
+    record = results / "performance.json"
+    dirs = crush_dirs(json.loads(record.read_text()))
+    scratch = os.path.commonpath(dirs)
+    record.write_text(record.read_text().replace(scratch, str(tmp_path / "cleared")))
+    before = json.loads(record.read_text())
+    assert len(crush_dirs(before)) == len(dirs) and not any(Path(d).is_dir() for d in crush_dirs(before))
+    after = rewrite(results)
+    assert after["step_economy"]["replay"] == before["step_economy"]["replay"]
+    text = (results / "performance.md").read_text()
+    assert "## Goals" in text and "campaign_equivalence_2500.md" in text
