@@ -42,6 +42,11 @@ def _paired(ref: pd.Series, fast: pd.Series) -> tuple[float, float, float]:
     return float(r.mean()), float(r.mean() - half), float(r.mean() + half)
 
 
+def _pairs(ref: pd.DataFrame, fast: pd.DataFrame) -> pd.DataFrame:
+    """One row per grain in both campaigns, their columns suffixed ``_ref`` and ``_fast``."""
+    return ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+
+
 def shared_grains(ref: pd.DataFrame, fast: pd.DataFrame, min_grains: int) -> tuple[pd.DataFrame, pd.DataFrame]:
     """Both tables cut to the grains both hold (a campaign still running), without classes of fewer
     than ``min_grains`` such grains; the classes left out are printed."""
@@ -57,7 +62,7 @@ def shared_grains(ref: pd.DataFrame, fast: pd.DataFrame, min_grains: int) -> tup
 def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
     # a moving-platen table against a support table would "find" a 15-20 % difference
     check_same_measure(summary_version(ref), summary_version(fast), "the reference", "the fast campaign")
-    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    joined = _pairs(ref, fast)
     if (joined["seed_ref"] != joined["seed_fast"]).any():
         raise ValueError("the campaigns crushed different grains (seeds differ for the same class and index)")
     tab = {"ref": class_table(ref).set_index("size_class"), "fast": class_table(fast).set_index("size_class")}
@@ -86,7 +91,7 @@ def compare(ref: pd.DataFrame, fast: pd.DataFrame) -> list[dict]:
 def pooled(ref: pd.DataFrame, fast: pd.DataFrame) -> dict:
     """The paired σ ratio over every grain of every class: a lever's bias averaged over the classes,
     with the power of all the pairs (a class's own row has a 35th of it at 35 grains per class)."""
-    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    joined = _pairs(ref, fast)
     mean, lo, hi = _paired(joined["sigma_ref"], joined["sigma_fast"])
     log_ratio = np.log(joined["sigma_fast"] / joined["sigma_ref"])
     # the same σ for every grain (a campaign against itself) is no evidence of a bias
@@ -99,7 +104,7 @@ def null_failure_rate(ref: pd.DataFrame, fast: pd.DataFrame, draws: int = 4000, 
     this path noise: each class's paired log ratios are centred (no bias) and their signs drawn at random
     (a grain's two paths are exchangeable), each draw's fast σ0 is the MLE of the reference σ times them.
     Returns the share of draws that fail in each class and in at least one class."""
-    joined = ref.merge(fast, on=KEYS, suffixes=("_ref", "_fast"))
+    joined = _pairs(ref, fast)
     rng = np.random.default_rng(seed)
     fails = {}
     for size, pair in joined.groupby("size_class", sort=False):

@@ -565,13 +565,14 @@ def rewrite(results: Path, stem: str = "performance") -> dict:
     qs = quasi_static_summary(results)
     if qs:
         report["step_economy"]["quasi_static_benchmark"] = qs
-    gone = [d for d in crush_dirs(report) if not Path(d).is_dir()]
+    dirs = crush_dirs(report)
+    gone = [d for d in dirs if not Path(d).is_dir()]
     if gone:
         # the scratch directory of the run is gone: what was measured from its crushes stays as recorded
         print(f"{len(gone)} run directories of this benchmark are gone (the first: {gone[0]}); the stop-rule replay, "
               f"floors and early breaks are kept from {stem}.json", file=sys.stderr)
     else:
-        report["step_economy"]["replay"] = replay_stop_rules(crush_dirs(report))
+        report["step_economy"]["replay"] = replay_stop_rules(dirs)
         for x, run in zip(report["step_economy"]["per_run"], report["scaling"]["runs"]):
             x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
             x["early_breaks"] = early_breaks(run["run_dir"])

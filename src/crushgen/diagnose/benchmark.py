@@ -287,13 +287,11 @@ def check_resumed_plan(root: str | Path, plan: BenchmarkPlan) -> None:
         return
     saved = read_json_object(path, "benchmark plan")
     try:
-        old = asdict(BenchmarkPlan(**saved))  # a plan saved before a field existed holds its default
+        changed, old_cases = _changed_fields(saved, plan), BenchmarkPlan(**saved).cases
     except (TypeError, ValueError) as exc:
         raise ConfigError(f"{path}: not a plan this crushgen reads ({exc}); start the benchmark in a new --out") from None
-    new = asdict(plan)
-    changed = [f"{k}: {old[k]!r} → {new[k]!r}" for k in new if k != "cases" and old[k] != new[k]]
-    if new["cases"] < old["cases"]:
-        changed.append(f"cases: {old['cases']} → {new['cases']} (a resume may add cases, not drop them)")
+    if plan.cases < old_cases:
+        changed.append(f"cases: {old_cases} → {plan.cases} (a resume may add cases, not drop them)")
     if changed:
         raise ConfigError(f"{path}: this benchmark was run with another plan ({'; '.join(changed)}); resume it with "
                           "the same options (only --cases may grow) or start a new --out")
@@ -341,13 +339,11 @@ def run_benchmark(root: str | Path, plan: BenchmarkPlan, workers: int = 2, **swe
     return scored
 
 
-def _same_benchmark(saved: dict | None, plan: BenchmarkPlan) -> bool:
-    """Whether a saved plan is ``plan`` or the same plan with fewer cases (a plan saved before a field
-    existed holds that field's default)."""
-    if saved is None:
-        return False
+def _changed_fields(saved: dict, plan: BenchmarkPlan) -> list[str]:
+    """The fields other than ``cases`` in which ``plan`` differs from a saved plan, each with both values
+    (a plan saved before a field existed holds that field's default)."""
     old, new = asdict(BenchmarkPlan(**saved)), asdict(plan)
-    return all(old[k] == new[k] for k in new if k != "cases")
+    return [f"{k}: {old[k]!r} → {new[k]!r}" for k in new if k != "cases" and old[k] != new[k]]
 
 
 class _WallClock:
@@ -359,7 +355,8 @@ class _WallClock:
         self.path, self.plan, self.t0 = root / WALL_TIME, plan, time.monotonic()
         # a benchmark finished before this record existed kept its time in benchmark.json
         old = next((read_json(p) for p in (self.path, root / "benchmark.json") if p.exists()), {})
-        self.earlier = float(old.get("wall_time_s") or 0.0) if _same_benchmark(old.get("plan"), plan) else 0.0
+        same = old.get("plan") is not None and not _changed_fields(old["plan"], plan)
+        self.earlier = float(old.get("wall_time_s") or 0.0) if same else 0.0
 
     def save(self) -> float:
         spent = self.earlier + time.monotonic() - self.t0
