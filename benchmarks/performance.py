@@ -461,13 +461,17 @@ def main(argv: list[str] | None = None) -> dict:
                           [r"^(dump\s+breaks all local )(\d+)", lambda m: f"{m.group(1)}{int(m.group(2)) * 5}"],
                           [r"^(bond_style\s+bpm/rotational store/local brk )(\d+)",
                            lambda m: f"{m.group(1)}{int(m.group(2)) * 5}"]],
+            # the same deck again, last so it runs at another moment than the first: the run-to-run
+            # noise every other variant is judged against
+            REPEAT: [],
         }
         log(f"tuning: rendering seeds {tuning_seeds} at {tuning_n} spheres")
         src = {s: one(generate, {"spheres": tuning_n, "seed": s, "out": str(out / "tuning-src")}) for s in tuning_seeds}
         specs = []
         for s in tuning_seeds:  # grain-major: every variant of a grain runs close in time
             for name, edits in variants.items():
-                dst = out / "tuning" / f"seed{s}-{name.replace(' ', '_')}"
+                slug = re.sub(r"\W+", "_", name).strip("_")
+                dst = out / "tuning" / f"seed{s}-{slug}"
                 dst.mkdir(parents=True)
                 for f in INPUTS:
                     shutil.copy2(Path(src[s]["run_dir"]) / f, dst / f)
@@ -476,29 +480,8 @@ def main(argv: list[str] | None = None) -> dict:
         log(f"tuning: {len(specs)} crushes, 2 at a time")
         with _pool(2) as pool:
             runs = list(pool.map(crush, specs))
-        table = {}
-        for name in variants:
-            rs = [r for r in runs if r["label"] == name]
-            table[name] = {
-                "peak_force_mean": float(np.mean([r["peak_force"] for r in rs])),
-                "s_per_1000_steps_mean": float(np.mean([r["s_per_1000_steps"] for r in rs])),
-                "cpu_per_1000_steps_mean": float(np.mean([1000 * r["cpu_lammps"] / r["steps"] for r in rs])),
-                "wall_mean": float(np.mean([r["t_lammps"] for r in rs])),
-                "steps_mean": float(np.mean([r["steps"] for r in rs])),
-            }
-        d = table["default"]
-        ref = {r["seed"]: r for r in runs if r["label"] == "default"}
-        for name, row in table.items():
-            rs = [r for r in runs if r["label"] == name]
-            per_grain = [(1000 * r["cpu_lammps"] / r["steps"]) / (1000 * ref[r["seed"]]["cpu_lammps"] / ref[r["seed"]]["steps"])
-                         for r in rs]
-            force = [r["peak_force"] / ref[r["seed"]]["peak_force"] for r in rs]
-            row["cost_per_step_ratio"] = float(np.mean(per_grain))
-            row["cost_per_step_ratio_per_grain"] = per_grain
-            row["wall_per_step_ratio"] = row["s_per_1000_steps_mean"] / d["s_per_1000_steps_mean"]
-            row["peak_force_ratio"] = row["peak_force_mean"] / d["peak_force_mean"]
-            row["peak_force_ratio_per_grain"] = force
-        report["tuning"] = {"spheres": tuning_n, "seeds": tuning_seeds, "variants": table, "runs": runs}
+        table, noise = tuning_table(runs, list(variants))
+        report["tuning"] = {"spheres": tuning_n, "seeds": tuning_seeds, "variants": table, "noise": noise, "runs": runs}
 
     # 6. peer ------------------------------------------------------------------------------------
     if "yade" not in skip and not a.no_yade:
@@ -722,16 +705,27 @@ def markdown(r: dict) -> str:
               "busy when one crush ends early."), ""]
     if "tuning" in r:
         t = r["tuning"]
+        noise = t.get("noise")
         L += [f"## 5. LAMMPS tuning ({t['spheres']} spheres, seeds {t['seeds']}, complete crushes, 2 at a time)", "",
-              ("| variant | CPU per step vs default (mean of per-grain ratios) | per grain | wall per step vs default | "
-              "mean peak F (N) | peak F vs default |"), "|---|---|---|---|---|---|"]
+              ("| variant | CPU per step vs default (geometric mean of per-grain ratios) | per grain | beyond the noise | "
+               "wall per step vs default | mean peak F (N) | peak F vs default |"), "|---|---|---|---|---|---|---|"]
         for name, x in t["variants"].items():
+            beyond = {True: "yes", False: "no"}.get(x.get("beyond_noise"), "not measured")
             L.append(f"| {name} | {x['cost_per_step_ratio']:.3f} | {', '.join(f'{v:.2f}' for v in x['cost_per_step_ratio_per_grain'])} "
-                     f"| {x['wall_per_step_ratio']:.3f} | {x['peak_force_mean']:.0f} | {x['peak_force_ratio']:.3f} |")
+                     f"| {beyond} | {x['wall_per_step_ratio']:.3f} | {x['peak_force_mean']:.0f} | {x['peak_force_ratio']:.3f} |")
         L += ["", ("Default deck: `neighbor 0.3·r_mean bin`, `neigh_modify every 1 delay 0 check yes`, LAMMPS's default "
               "atom sorting (every 1000 steps), platen table/break dump every 2 µm of travel, thermo once per chunk "
               "(0.25 % of the gap). 'output x5' writes the platen table 5× less often, which also samples the peak "
-              "more coarsely."), ""]
+              "more coarsely.")]
+        if noise:
+            lo, hi = noise["mean_ratio_band"]
+            L.append(f"The default deck ran twice on every grain (the second time last, at another moment); the ratios "
+                     f"are against the geometric mean of the two. Their spread gives one run's noise, "
+                     f"{noise['run_sd']:.1%} (SD of the log CPU per step), so a variant's mean ratio between {lo:.3f} and "
+                     f"{hi:.3f} is within the noise.")
+        else:
+            L.append("This record has no repeated default run, so the run-to-run noise was not measured.")
+        L.append("")
     if "yade" in r:
         y = r["yade"]
         L += ["## 6. Peer: YADE JCFpm on the same aggregate", ""]
@@ -763,18 +757,104 @@ CAMPAIGN_2500 = "campaign_equivalence_2500.json"
 
 def measured_campaign_lines(results: Path, workers: int = 2) -> list[str]:
     """The 2,500-sphere campaigns as run (fast settings against the slow reference): each one's wall
-    time on ``workers`` cores from its crushes' summed wall times, and the equivalence verdict."""
+    time on ``workers`` cores from its crushes' summed wall times, the equivalence verdict with what it
+    rests on (class by class, pooled, the test's own false-failure rate), and any replicate draws of
+    single classes (``campaign_equivalence_2500_*.json``)."""
     eq = _load(results, CAMPAIGN_2500)
     if not eq:
         return [f"* Not yet measured on whole campaigns ({CAMPAIGN_2500} is missing)."]
     ref, fast = (eq["cost"][k] for k in eq["labels"])
     verdict = "equivalent" if eq["passes"] else "**not** equivalent"
-    return [(f"* Measured ({CAMPAIGN_2500.replace('.json', '.md')}): {eq['labels'][1]}, {fast['crushes']} crushes, "
-             f"{fast['crush_hours']:.2f} crush-hours → **{fast['crush_hours'] / workers:.2f} h** on {workers} cores, "
-             f"{fast['mean_steps']:.0f} steps per crush; {eq['labels'][0]}: {ref['crush_hours']:.2f} crush-hours → "
-             f"{ref['crush_hours'] / workers:.2f} h, {ref['mean_steps']:.0f} steps; {verdict} by the 3 % test. "
-             f"Hours on {workers} cores are the crush-hours shared by the cores: a campaign's wall time adds its tail "
-             "(fewer grains left than cores) and any part stopped by hand; each campaign's README gives it as run.")]
+    lines = [(f"* Measured ({CAMPAIGN_2500.replace('.json', '.md')}): {eq['labels'][1]}, {fast['crushes']} crushes, "
+              f"{fast['crush_hours']:.2f} crush-hours → **{fast['crush_hours'] / workers:.2f} h** on {workers} cores, "
+              f"{fast['mean_steps']:.0f} steps per crush; {eq['labels'][0]}: {ref['crush_hours']:.2f} crush-hours → "
+              f"{ref['crush_hours'] / workers:.2f} h, {ref['mean_steps']:.0f} steps; {verdict} by the 3 % test. "
+              f"Hours on {workers} cores are the crush-hours shared by the cores: a campaign's wall time adds its tail "
+              "(fewer grains left than cores) and any part stopped by hand; each campaign's README gives it as run.")]
+    lines.append(_verdict_detail(eq))
+    for f in sorted(results.glob(CAMPAIGN_2500.replace(".json", "_*.json"))):
+        rep = json.loads(f.read_text())
+        c = rep["classes"]
+        ratios = ", ".join(f"{x['size_class']} σ0 ×{x['sigma0_ratio']:.3f}, paired ×{x['paired_sigma_ratio']:.3f} "
+                           f"({x['paired_sigma_ratio_ci'][0]:.3f}-{x['paired_sigma_ratio_ci'][1]:.3f})" for x in c)
+        lines.append(f"* Replicate draw ({f.with_suffix('.md').name}, {sum(x['n'] for x in c)} grains of other seeds): "
+                     f"{ratios}: {'equivalent' if rep['passes'] else '**not** equivalent'} by the 3 % test.")
+    return lines
+
+
+def _verdict_detail(eq: dict) -> str:
+    """What a campaign comparison's verdict rests on: per class the 3 % test and the interval test, pooled
+    the paired ratio, and how often the per-class test fails with no bias at all."""
+    c = eq["classes"]
+    within = [x["size_class"] for x in c if not x["sigma0_within_tolerance"]]
+    inside = sum(x["inside_each_other"] for x in c)
+    text = (f"  Class by class: σ0 within 3 % in {len(c) - len(within)} of {len(c)} classes"
+            + (f" (not in {', '.join(within)})" if within else "")
+            + f"; σ0 and m inside each other's 95 % intervals in {inside} of {len(c)}.")
+    if eq.get("pooled"):
+        p = eq["pooled"]
+        text += (f" Pooled over {p['n']} grains the paired σ ratio is {p['paired_sigma_ratio']:.3f} "
+                 f"({p['paired_sigma_ratio_ci'][0]:.3f}-{p['paired_sigma_ratio_ci'][1]:.3f}, Wilcoxon p {p['wilcoxon_p']:.2f}).")
+    if eq.get("null_failure_rate"):
+        text += (f" With no bias at all the per-class test fails in {eq['null_failure_rate']['any_class']:.1%} of "
+                 "campaigns like these (its false-failure rate).")
+    return text
+
+
+def tuning_lever_row(t: dict) -> tuple:
+    """The levers-table row of the LAMMPS tuning: the cheapest variant, and whether it is beyond the
+    run-to-run noise the repeated default measured."""
+    name, best = min(((n, x) for n, x in t["variants"].items() if n not in ("default", REPEAT)),
+                     key=lambda nx: nx[1]["cost_per_step_ratio"])
+    if "noise" not in t:
+        verdict = "not kept (the run-to-run noise was not measured in this record)"
+    elif best["beyond_noise"]:
+        verdict = (f"beyond the run-to-run noise ({t['noise']['run_sd']:.0%} a run): a candidate, not adopted before a "
+                   "campaign comparison")
+    else:
+        verdict = f"not kept: within the run-to-run noise ({t['noise']['run_sd']:.0%} a run)"
+    return ("neighbour skin, sorting, output interval", f"best ({name}) ×{best['cost_per_step_ratio']:.2f} per step: {verdict}",
+            f"peak {best['peak_force_ratio']:.3f}×", "section 5")
+
+
+#: the tuning's control: the default deck run a second time on each grain
+REPEAT = "default (repeat)"
+
+
+def tuning_table(runs: list[dict], names: list[str]) -> tuple[dict, dict]:
+    """Each tuning variant's CPU per step against the default deck, grain by grain, and whether it lies
+    beyond the run-to-run noise.
+
+    The default runs twice on every grain; its reference cost is the geometric mean of the two, and the
+    spread of their ratio gives the noise of one run (a shared machine moves a serial crush's CPU time
+    per step by tens of percent).  Returns the table by variant and that noise.  A variant differs from the default beyond that noise when its mean
+    log ratio exceeds twice its standard error under that noise."""
+    per_step = {(r["seed"], r["label"]): r["cpu_lammps"] / r["steps"] for r in runs}
+    seeds = sorted({r["seed"] for r in runs})
+    ref = {s: math.sqrt(per_step[s, "default"] * per_step[s, REPEAT]) for s in seeds}
+    twin = np.log([per_step[s, "default"] / per_step[s, REPEAT] for s in seeds])
+    noise = float(np.std(twin, ddof=1) / math.sqrt(2)) if len(seeds) > 1 else float("nan")
+    # a variant's log ratio to the two-run reference carries one run's noise plus half of one
+    se = noise * math.sqrt(1.5 / len(seeds))
+    table = {}
+    for name in names:
+        rs = [r for r in runs if r["label"] == name]
+        log_ratio = np.log([per_step[r["seed"], name] / ref[r["seed"]] for r in rs])
+        table[name] = {
+            "peak_force_mean": float(np.mean([r["peak_force"] for r in rs])),
+            "s_per_1000_steps_mean": float(np.mean([r["s_per_1000_steps"] for r in rs])),
+            "cpu_per_1000_steps_mean": float(np.mean([1000 * r["cpu_lammps"] / r["steps"] for r in rs])),
+            "wall_mean": float(np.mean([r["t_lammps"] for r in rs])),
+            "steps_mean": float(np.mean([r["steps"] for r in rs])),
+            "cost_per_step_ratio": float(np.exp(log_ratio.mean())),
+            "cost_per_step_ratio_per_grain": np.exp(log_ratio).tolist(),
+            "beyond_noise": bool(abs(log_ratio.mean()) > 2 * se),
+        }
+    d = {k: np.mean([table[n][k] for n in ("default", REPEAT)]) for k in ("s_per_1000_steps_mean", "peak_force_mean")}
+    for name, row in table.items():
+        row["wall_per_step_ratio"] = float(row["s_per_1000_steps_mean"] / d["s_per_1000_steps_mean"])
+        row["peak_force_ratio"] = float(row["peak_force_mean"] / d["peak_force_mean"])
+    return table, {"run_sd": noise, "mean_ratio_band": [float(np.exp(-2 * se)), float(np.exp(2 * se))]}
 
 
 def _load(results: Path, name: str) -> dict | None:
@@ -901,9 +981,7 @@ def levers_section(r: dict, results: Path) -> list[str]:
     rows.append(("fixed box boundaries instead of shrink-wrapped", ("×3.3 at 987 spheres (cost per step no longer grows "
                  "when fragments fly off)"), "none", "`../shared/notes/lammps-bpm-facts.md`"))
     if "tuning" in r:
-        best = min(r["tuning"]["variants"].values(), key=lambda x: x["cost_per_step_ratio"])
-        rows.append(("neighbour skin, sorting, output interval", (f"best ×{best['cost_per_step_ratio']:.2f} per step: "
-                     "not kept (within noise)"), "—", "section 5"))
+        rows.append(tuning_lever_row(r["tuning"]))
     L = ["## Speed levers and what each contributes", "",
          "| lever | cost | effect on the result | measured in |", "|---|---|---|---|",
          *[f"| {a} | {b} | {c} | {d} |" for a, b, c, d in rows], ""]

@@ -235,3 +235,28 @@ def test_the_performance_report_is_rewritten_from_its_record_when_its_run_direct
     assert after["step_economy"]["replay"] == before["step_economy"]["replay"]
     text = (results / "performance.md").read_text()
     assert "## Goals" in text and "campaign_equivalence_2500.md" in text
+    # the verdict says what it rests on, and a replicate draw of a class is reported beside it
+    assert "inside each other's 95 % intervals in 5 of 5" in text and "false-failure rate" in text
+    assert "Replicate draw (campaign_equivalence_2500_912seed2.md, 35 grains" in text
+
+
+def test_a_tuning_variant_is_judged_against_the_repeated_default_runs_noise():
+    """The tuning repeats the default deck on every grain: a variant 25 % cheaper per step is beyond that
+    run-to-run noise (about 3 % here), one 1 % cheaper is not, and the levers row says which."""
+    import numpy as np
+
+    from performance import REPEAT, tuning_lever_row, tuning_table
+
+    noise = np.random.default_rng(5).normal(0.0, 0.03, size=(5, 4))
+    cost = {"default": 1.0, REPEAT: 1.0, "cheap": 0.75, "same": 0.99}
+    runs = [{"seed": s, "label": name, "steps": 1000, "cpu_lammps": c * np.exp(noise[s, j]),
+             "peak_force": 100.0, "s_per_1000_steps": c, "t_lammps": c}
+            for s in range(5) for j, (name, c) in enumerate(cost.items())]
+    table, spread = tuning_table(runs, list(cost))
+    assert 0.01 < spread["run_sd"] < 0.06 and spread["mean_ratio_band"][0] < 1 < spread["mean_ratio_band"][1]
+    assert table["cheap"]["beyond_noise"] and table["cheap"]["cost_per_step_ratio"] == pytest.approx(0.75, rel=0.05)
+    assert not table["same"]["beyond_noise"]
+    row = tuning_lever_row({"variants": table, "noise": spread})
+    assert "best (cheap)" in row[1] and "beyond the run-to-run noise" in row[1]
+    del table["cheap"]
+    assert "within the run-to-run noise" in tuning_lever_row({"variants": table, "noise": spread})[1]
