@@ -745,10 +745,24 @@ def markdown(r: dict) -> str:
           *measured_campaign_lines(HERE / "results"),
           (f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
           f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law)."),
-          (f"* The rest on a cluster: the campaign at 2,500 spheres is {es['cores_for_1h_2500']:.1f} core-hours of "
-          f"independent serial crushes, so `crushgen sweep --slurm --workers {math.ceil(es['cores_for_1h_2500'])}` "
-          "(or `--scheduler` with as many single-core workers) finishes it in about an hour."), ""]
+          cluster_line(es["cores_for_1h_2500"], HERE / "results"), ""]
     return "\n".join(L) + "\n"
+
+
+def cluster_line(projected_core_hours: float, results: Path) -> str:
+    """The campaign at 2,500 spheres on a cluster: its core-hours as measured on the slow reference when
+    that campaign was run (its grains' strengths set the steps, one benchmark grain does not), else the
+    projection, and the single-core workers that finish it in about an hour."""
+    eq = _load(results, CAMPAIGN_2500)
+    if eq:
+        hours = eq["cost"][eq["labels"][0]]["crush_hours"]
+        source = (f"measured on the {eq['labels'][0]} campaign, {CAMPAIGN_2500.replace('.json', '.md')}; "
+                  f"the one-grain projection above gives {projected_core_hours:.1f}")
+    else:
+        hours, source = projected_core_hours, "projected"
+    return (f"* The rest on a cluster: the campaign at 2,500 spheres is {hours:.1f} core-hours of independent serial "
+            f"crushes ({source}), so `crushgen sweep --slurm --workers {math.ceil(hours)}` (or `--scheduler` with as "
+            "many single-core workers) finishes it in about an hour.")
 
 
 #: the campaign comparison at the default resolution (benchmarks/campaign_equivalence.py --name)
