@@ -735,25 +735,25 @@ def markdown(r: dict) -> str:
             L += y.get("markdown", [])
             L.append("")
     L += levers_section(r, HERE / "results")
-    es = r["estimates"]
+    es, campaign = r["estimates"], _load(HERE / "results", CAMPAIGN_2500)
     L += ["## Goals", "",
           (f"* Full campaign (5 classes × 35 grains) at 2,500 spheres: per crush ≈ {es['per_crush_2500_s']:.0f} s "
           f"({es['per_crush_2500_source']}; CPU s of LAMMPS + Python phases, i.e. idle-machine wall time), "
           f"{es['concurrent_crushes']} at a time → **≈ {es['campaign_2500_h']:.2f} h** at I = 0.01 "
           f"(≈ {es['campaign_2500_h_at_I_0.0025']:.1f} h at I = 0.0025, 4× the steps): a projection from one "
           "grain of the benchmark's profile, whose strength sets the steps; the campaign as run is below. Goal ≤ 1.5 h."),
-          *measured_campaign_lines(HERE / "results"),
+          *measured_campaign_lines(HERE / "results", campaign),
           (f"* One hour on this machine allows {es['per_crush_budget_for_1h_s']:.0f} s per crush: "
           f"≈ **{es['spheres_for_1h']:.0f} spheres** per grain at I = 0.01 (from the fitted power law)."),
-          cluster_line(es["cores_for_1h_2500"], HERE / "results"), ""]
+          cluster_line(es["cores_for_1h_2500"], campaign), ""]
     return "\n".join(L) + "\n"
 
 
-def cluster_line(projected_core_hours: float, results: Path) -> str:
+def cluster_line(projected_core_hours: float, eq: dict | None) -> str:
     """The campaign at 2,500 spheres on a cluster: its core-hours as measured on the slow reference when
     that campaign was run (its grains' strengths set the steps, one benchmark grain does not), else the
-    projection, and the single-core workers that finish it in about an hour."""
-    eq = _load(results, CAMPAIGN_2500)
+    projection, and the single-core workers that finish it in about an hour. ``eq``: the campaign
+    comparison's record (``CAMPAIGN_2500``), or None where it was not run."""
     if eq:
         hours = eq["cost"][eq["labels"][0]]["crush_hours"]
         source = (f"measured on the {eq['labels'][0]} campaign, {CAMPAIGN_2500.replace('.json', '.md')}; "
@@ -769,12 +769,12 @@ def cluster_line(projected_core_hours: float, results: Path) -> str:
 CAMPAIGN_2500 = "campaign_equivalence_2500.json"
 
 
-def measured_campaign_lines(results: Path, workers: int = 2) -> list[str]:
+def measured_campaign_lines(results: Path, eq: dict | None, workers: int = 2) -> list[str]:
     """The 2,500-sphere campaigns as run (fast settings against the slow reference): each one's wall
     time on ``workers`` cores from its crushes' summed wall times, the equivalence verdict with what it
     rests on (class by class, pooled, the test's own false-failure rate), and any replicate draws of
-    single classes (``campaign_equivalence_2500_*.json``)."""
-    eq = _load(results, CAMPAIGN_2500)
+    single classes (``campaign_equivalence_2500_*.json`` in ``results``). ``eq``: the record of
+    ``CAMPAIGN_2500``, or None where it was not run."""
     if not eq:
         return [f"* Not yet measured on whole campaigns ({CAMPAIGN_2500} is missing)."]
     ref, fast = (eq["cost"][k] for k in eq["labels"])
@@ -841,9 +841,11 @@ def tuning_table(runs: list[dict], names: list[str]) -> tuple[dict, dict]:
 
     The default runs twice on every grain; its reference cost is the geometric mean of the two, and the
     spread of their ratio gives the noise of one run (a shared machine moves a serial crush's CPU time
-    per step by tens of percent).  Returns the table by variant and that noise.  A variant differs from the default beyond that noise when its mean
-    log ratio exceeds twice its standard error under that noise."""
+    per step by tens of percent).  A variant differs from the default beyond that noise when its mean
+    log ratio exceeds twice its standard error under that noise.  Returns the table by variant and that
+    noise."""
     per_step = {(r["seed"], r["label"]): r["cpu_lammps"] / r["steps"] for r in runs}
+    peak = {r["seed"]: r["peak_force"] for r in runs if r["label"] == "default"}
     seeds = sorted({r["seed"] for r in runs})
     ref = {s: math.sqrt(per_step[s, "default"] * per_step[s, REPEAT]) for s in seeds}
     twin = np.log([per_step[s, "default"] / per_step[s, REPEAT] for s in seeds])
@@ -857,12 +859,14 @@ def tuning_table(runs: list[dict], names: list[str]) -> tuple[dict, dict]:
         table[name] = {
             "peak_force_mean": float(np.mean([r["peak_force"] for r in rs])),
             "s_per_1000_steps_mean": float(np.mean([r["s_per_1000_steps"] for r in rs])),
-            "cpu_per_1000_steps_mean": float(np.mean([1000 * r["cpu_lammps"] / r["steps"] for r in rs])),
+            "cpu_per_1000_steps_mean": float(1000 * np.mean([per_step[r["seed"], name] for r in rs])),
             "wall_mean": float(np.mean([r["t_lammps"] for r in rs])),
             "steps_mean": float(np.mean([r["steps"] for r in rs])),
             "cost_per_step_ratio": float(np.exp(log_ratio.mean())),
             "cost_per_step_ratio_per_grain": np.exp(log_ratio).tolist(),
             "beyond_noise": bool(abs(log_ratio.mean()) > 2 * se),
+            # the default's two runs share one trajectory, so either one's peak is the reference
+            "peak_force_ratio_per_grain": [r["peak_force"] / peak[r["seed"]] for r in rs],
         }
     d = {k: np.mean([table[n][k] for n in ("default", REPEAT)]) for k in ("s_per_1000_steps_mean", "peak_force_mean")}
     for name, row in table.items():
