@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import os
 import signal
 import subprocess
@@ -249,32 +250,50 @@ def _as_summary_version_1_table(root: Path) -> None:
     table.to_parquet(root / RESULTS, index=False)
 
 
-def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crushing(finished_sweep, tmp_path):
-    """`crushgen archive` copies the tables whole and of each run its manifest and result: the copy
-    reads as the original, a sweep on it crushes nothing, and a busy sweep or a used destination is refused."""
+def test_an_archived_sweep_is_a_few_tables_that_read_and_resume_as_the_original(finished_sweep, tmp_path):
+    """`crushgen archive` copies the tables whole and packs the run directories into one table of their
+    manifests and results: the copy reads as the original (each packed run's manifest and result are
+    the original's), a sweep on it crushes nothing, a resumed copy with more grains crushes only those and
+    packs again into one table, and a busy sweep or a used destination is refused."""
     from typer.testing import CliRunner
 
     from crushgen.cli import app
     from crushgen.postproc.crush import force_displacement
-    from crushgen.store import FAILURE_MODE, MANIFEST, PLATEN_TABLE, RESULT, archive
+    from crushgen.store import CURVES_TABLE, RUNS_TABLE, PackedRun, RunDir, archive
 
     root, table, _ = finished_sweep
     copy = tmp_path / "copy"
     out = CliRunner().invoke(app, ["archive", str(root), str(copy)])
     assert out.exit_code == 0, out.output
-    assert "4 run directories" in " ".join(out.output.split())
+    assert "4 run directories packed" in " ".join(out.output.split())
     assert "failure modes kept: 4" in " ".join(out.output.split())
-    light = sorted([MANIFEST, RESULT, FAILURE_MODE])
-    runs = sorted((copy / "runs").iterdir())
-    assert len(runs) == 4 and all(sorted(p.name for p in d.iterdir()) == light for d in runs)
-    assert not (copy / LOCK).exists()
+    assert sorted(p.name for p in copy.iterdir()) == sorted([RESULTS, RUNS_TABLE, "sweep.json"])
     assert (copy / RESULTS).read_bytes() == (root / RESULTS).read_bytes()
-    assert Sweep(copy).results()["digest"].tolist() == table["digest"].tolist()
-    before = result_times(copy)
+    sweep = Sweep(copy)
+    assert sweep.results()["digest"].tolist() == table["digest"].tolist()
+    for row in table.to_dict("records"):
+        packed, original = sweep.run_dir(row["run_dir"]), RunDir(root / "runs" / Path(row["run_dir"]).name)
+        assert isinstance(packed, PackedRun) and packed.path == copy / "runs" / original.name
+        assert packed.manifest() == original.manifest()
+        assert packed.result() == {**original.result(), "run_dir": str(packed.path)}
+        assert packed.stored_failure_mode()["mode"] in ("I", "II", "III")
+        with pytest.raises(DataError, match="packed run"):
+            packed.write_result(original.result())
     again = run_sweep(copy, tiny_spec(), workers=1)
-    assert result_times(copy) == before  # nothing crushed again
     assert sorted(again["digest"]) == sorted(table["digest"])
-    assert all(sorted(p.name for p in d.iterdir()) == light for d in (copy / "runs").iterdir())
+    assert not any((copy / "runs").iterdir())  # nothing crushed again
+    # a grain lost from both tables: only it is crushed, into runs/, and packing again merges it in
+    lost = Path(table["run_dir"].iloc[-1]).name
+    sweep.write_results(read_parquet(copy / RESULTS).iloc[:-1].to_dict("records"))
+    runs = read_parquet(copy / RUNS_TABLE)
+    runs[runs["name"] != lost].to_parquet(copy / RUNS_TABLE)
+    resumed = run_sweep(copy, tiny_spec(), workers=1)
+    assert len(resumed) == 4 and [p.name for p in (copy / "runs").iterdir()] == [lost]
+    repacked = archive(copy, tmp_path / "repacked")
+    assert repacked["run_dirs"] == 4 and not (tmp_path / "repacked" / "runs").exists()
+    assert sorted(r.name for r in Sweep(tmp_path / "repacked").packed_runs()) == sorted(
+        Path(d).name for d in table["run_dir"])
+    assert sorted(run_sweep(tmp_path / "repacked", tiny_spec(), workers=1)["digest"]) == sorted(table["digest"])
     # refused: a destination in use, one inside the campaign, a sweep that is running
     with pytest.raises(DataError, match="not empty"):
         archive(root, copy)
@@ -288,15 +307,43 @@ def test_an_archived_sweep_keeps_manifests_and_results_and_resumes_without_crush
         snapshot = archive(root, tmp_path / "snapshot", running=True)
     assert snapshot["run_dirs"] == 4 and not (tmp_path / "snapshot" / LOCK).exists()
     assert Sweep(tmp_path / "snapshot").results()["digest"].tolist() == table["digest"].tolist()
-    # with --curves each run keeps its platen table: the copy's curve is the original's
+    # with --curves the platen tables are kept as one more table: each copy's curve is the original's
     out = CliRunner().invoke(app, ["archive", str(root), str(tmp_path / "curves"), "--curves"])
     assert out.exit_code == 0, out.output
-    kept_runs = sorted((tmp_path / "curves" / "runs").iterdir())
+    assert (tmp_path / "curves" / CURVES_TABLE).is_file()
+    kept_runs = Sweep(tmp_path / "curves").packed_runs()
     assert len(kept_runs) == 4
     for kept in kept_runs:
-        assert sorted(p.name for p in kept.iterdir()) == sorted([*light, PLATEN_TABLE])
-        original = root / "runs" / kept.name
-        pd.testing.assert_frame_equal(force_displacement(kept), force_displacement(original))
+        pd.testing.assert_frame_equal(force_displacement(kept), force_displacement(root / "runs" / kept.name))
+    assert all(r.kept_curve() is None for r in Sweep(copy).packed_runs())  # not asked: not kept
+
+
+def test_a_damaged_runs_table_is_refused_naming_the_table_and_the_run(finished_sweep, tmp_path):
+    """A runs table is read as strictly as the files it replaces: a table without the record columns, a
+    run with two rows, and a damaged record inside a row are each a DataError naming the table (and the
+    run); the sweep rebuilds a grain whose packed result is damaged rather than trust it."""
+    from crushgen.store import RUNS_TABLE, archive
+
+    root, table, _ = finished_sweep
+    copy = tmp_path / "copy"
+    archive(root, copy)
+    runs = pd.read_parquet(copy / RUNS_TABLE)
+    name = runs["name"][0]
+    runs.drop(columns=["manifest"]).to_parquet(copy / RUNS_TABLE)
+    with pytest.raises(DataError, match=r"runs.parquet: no column 'manifest'"):
+        Sweep(copy).find_run(name)
+    pd.concat([runs, runs.iloc[:1]]).to_parquet(copy / RUNS_TABLE)
+    with pytest.raises(DataError, match="several rows"):
+        Sweep(copy).find_run(name)
+    damaged = runs.copy()
+    damaged.loc[0, "manifest"] = "{" * 10 + "not json"
+    damaged.loc[0, "result"] = "[" * 100000
+    damaged.to_parquet(copy / RUNS_TABLE)
+    run = Sweep(copy).find_run(name)
+    with pytest.raises(DataError, match=rf"runs.parquet\[{name}\]/crushgen.json: damaged manifest"):
+        run.manifest()
+    with pytest.raises(DataError, match="nested too deeply"):
+        run.stored_result()
 
 
 def test_a_light_copy_keeps_each_runs_failure_mode_for_report_and_diagnose(finished_sweep, tmp_path):
@@ -328,17 +375,23 @@ def test_a_light_copy_keeps_each_runs_failure_mode_for_report_and_diagnose(finis
     assert again["classified"] == 4
     assert classify_modes(load_sweep(tmp_path / "copy2"))["mode"].tolist() == original["mode"].tolist()
 
-    run = RunDir(next((copy / "runs").iterdir()))
+    run = Sweep(copy).packed_runs()[0]
     mode, features = classify_run(root / "runs" / run.name)
-    assert failure_mode(run.path)[:2] == (mode, pytest.approx(features, nan_ok=True))
+    assert failure_mode(run)[:2] == (mode, pytest.approx(features, nan_ok=True))
     with pytest.raises(DataError, match="other thresholds.*sharp_drop"):
-        failure_mode(run.path, ModeCriteria(sharp_drop=0.9))
-    record = json.loads((run / FAILURE_MODE).read_text())
-    (run / FAILURE_MODE).write_text(json.dumps({**record, "digest": "0" * 64}))
+        failure_mode(run, ModeCriteria(sharp_drop=0.9))
+    # a record of another run is refused; a run made again loses its old mode with its old outputs
+    loose = tmp_path / "loose"
+    shutil.copytree(root / "runs" / run.name, loose)
+    original = RunDir(loose)
+    record = json.loads(run.document_text(FAILURE_MODE))
+    (original / FAILURE_MODE).write_text(json.dumps({**record, "digest": "0" * 64}))
+    for name in ("platen.txt", "breaks.txt"):
+        (original / name).unlink()
     with pytest.raises(DataError, match="another run"):
-        failure_mode(run.path)
-    run.clear_outputs()  # a run made again loses its old mode with its old outputs
-    assert not (run / FAILURE_MODE).exists()
+        failure_mode(original)
+    original.clear_outputs()
+    assert not (original / FAILURE_MODE).exists()
 
     # a copy made without modes says what is missing instead of guessing
     bare = tmp_path / "bare"

@@ -361,24 +361,28 @@ def archive(
     dest: Path = typer.Argument(..., help="a new directory for the copy"),
     running: bool = typer.Option(False, "--running", help="copy a campaign a sweep is still running on, as it "
                                  "stands (its crushes in flight are run again when the copy resumes)"),
-    curves: bool = typer.Option(False, "--curves", help="keep each run's platen table too (its force-displacement "
-                                "curve, for the report's force figure; a few hundred kB a crush)"),
+    curves: bool = typer.Option(False, "--curves", help="keep each run's platen table too, as one curves table "
+                                "(its force-displacement curve, for the report's force figure)"),
     modes: bool = typer.Option(True, "--modes/--no-modes", help="classify each finished run's failure mode from "
                                "its outputs and keep it in the copy (the copy cannot classify it later)"),
 ) -> None:
-    """A light copy to share or commit: tables and definitions whole, each run's manifest, result and
-    failure mode only.
+    """A light copy to share or commit: tables and definitions whole, each campaign's run directories
+    packed into one table of their manifests, results and failure modes (runs.parquet).
 
     `report` and `diagnose` (also `--modes`) read the copy as they read the original, and `sweep` resumes
     on it without crushing a finished grain again; LAMMPS's other outputs (logs, break records, dumps)
     stay with the original.
     """
     from .analysis.modes import classify_for_record
+    from .postproc.crush import force_displacement
     from .store import archive as archive_tree
 
-    counts = archive_tree(source, dest, running=running, curves=curves, classify=classify_for_record if modes else None)
-    console.print(f"{dest}: {counts['run_dirs']} run directories, {counts['files']} files, "
+    counts = archive_tree(source, dest, running=running, curves=curves, classify=classify_for_record if modes else None,
+                          read_curve=force_displacement)
+    console.print(f"{dest}: {counts['run_dirs']} run directories packed, {counts['files']} files, "
                   f"{counts['bytes_after'] / 1e6:.1f} MB of {counts['bytes_before'] / 1e6:.1f} MB")
+    if counts["no_curve"]:
+        console.print(f"curves not kept: {len(counts['no_curve'])} (first: {counts['no_curve'][0]})", markup=False)
     if modes:
         missing = counts["not_classified"]
         console.print(f"failure modes kept: {counts['classified']}" + (f"; not classified: {len(missing)}" if missing else ""))

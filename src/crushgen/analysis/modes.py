@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, MissingData
-from ..store import FAILURE_MODE, LOAD_CELL, RunDir
+from ..store import FAILURE_MODE, LOAD_CELL, RunDir, as_run
 from ..postproc.crush import force_displacement
 from ..postproc.fragments import MIN_MASS, MIN_SPHERES, fragment_summary, fragments_at
 
@@ -335,7 +335,7 @@ def classify_for_record(run_dir: str | Path, criteria: ModeCriteria | None = Non
 _NULLABLE = ("fragment_step", "vote_drop", "vote_fluctuation", "vote_fragments")
 
 
-def failure_mode(run_dir: str | Path, criteria: ModeCriteria | None = None) -> tuple[str, dict, str]:
+def failure_mode(run_dir: "str | Path | RunDir", criteria: ModeCriteria | None = None) -> tuple[str, dict, str]:
     """Failure mode of a crush: classified from its outputs when they are at hand, else read from the
     record a light copy keeps (``crushgen archive`` classified it from the original).
 
@@ -353,7 +353,7 @@ def failure_mode(run_dir: str | Path, criteria: ModeCriteria | None = None) -> t
         When the record was classified with other thresholds than ``criteria`` (its features cannot be
         judged again without the outputs), or is damaged.
     """
-    run = RunDir(run_dir)
+    run = as_run(run_dir)
     if run.has_outputs():
         return (*classify_run(run.path, criteria), "outputs")
     record = run.stored_failure_mode()
@@ -364,10 +364,10 @@ def failure_mode(run_dir: str | Path, criteria: ModeCriteria | None = None) -> t
     if record["criteria"] != wanted:
         changed = sorted(k for k in wanted.keys() | record["criteria"].keys()
                          if record["criteria"].get(k) != wanted.get(k))
-        raise DataError(f"{run.path / FAILURE_MODE}: classified with other thresholds ({', '.join(changed)}); "
-                        "classifying again needs the original run directory", run.path / FAILURE_MODE)
+        raise DataError(f"{run / FAILURE_MODE}: classified with other thresholds ({', '.join(changed)}); "
+                        "classifying again needs the original run directory", run / FAILURE_MODE)
     if record["mode"] not in MODES:
-        raise DataError(f"{run.path / FAILURE_MODE}: damaged failure-mode record: mode {record['mode']!r} "
-                        f"is not one of {', '.join(MODES)}", run.path / FAILURE_MODE)
+        raise DataError(f"{run / FAILURE_MODE}: damaged failure-mode record: mode {record['mode']!r} "
+                        f"is not one of {', '.join(MODES)}", run / FAILURE_MODE)
     features = {k: math.nan if v is None and k not in _NULLABLE else v for k, v in record["features"].items()}
     return record["mode"], features, "record"

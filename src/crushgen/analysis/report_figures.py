@@ -228,7 +228,7 @@ def plot_eq23(data: SweepData, eq23: Eq23Summary, path: Path) -> None:
 
 def example_runs(data: SweepData, modes: pd.DataFrame) -> dict[str, pd.Series]:
     """One crush per mode, the one whose strength is the median of its mode (reproducible)."""
-    res = data.results.assign(mode=modes["mode"], run_path=modes["run_path"]).dropna(subset=["mode", "run_path"])
+    res = data.results.assign(mode=modes["mode"], run=modes["run"]).dropna(subset=["mode", "run"])
     picks = {}
     for mode, rows in res.groupby("mode"):
         rows = rows.sort_values(["sigma", "seed"])
@@ -238,7 +238,7 @@ def example_runs(data: SweepData, modes: pd.DataFrame) -> dict[str, pd.Series]:
 
 def _plot_curve(ax, row: pd.Series) -> None:
     try:
-        curve = force_displacement(row["run_path"])
+        curve = force_displacement(row["run"])
     except (OSError, ValueError) as exc:
         _empty_note(ax, f"curve unreadable: {exc}")
         return

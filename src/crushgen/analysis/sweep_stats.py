@@ -18,7 +18,7 @@ import pandas as pd
 
 from ..config import SIZE_CLASSES
 from ..errors import DataError
-from ..store import FAILURES, RESULTS, SPEC, Sweep
+from ..store import FAILURES, RESULTS, SPEC, RunDir, Sweep
 from ..studies import load_study, weibull_table
 from .modes import failure_mode
 from .weibull import DroppedValues, MPA, class_table, eq23_fit, size_effect
@@ -96,10 +96,10 @@ def load_sweep(sweep_dir: str | Path) -> SweepData:
     return SweepData(sweep.root, spec, results, failures, order_classes(*labels), notes, not_crushed)
 
 
-def resolve_run_dir(root: Path, run_dir) -> Path | None:
-    """The run directory of a result row (the store's rule: this sweep's ``runs/<name>``, else as recorded)."""
-    run = Sweep(root).run_dir(run_dir)
-    return None if run is None else run.path
+def resolve_run_dir(root: Path, run_dir) -> RunDir | None:
+    """The run of a result row (the store's rule: this sweep's ``runs/<name>`` or its row in a packed
+    campaign's runs table, else the directory as recorded)."""
+    return Sweep(root).run_dir(run_dir)
 
 
 # ----------------------------------------------------------------------- numbers
@@ -216,24 +216,25 @@ def fit_size_effects(stats: pd.DataFrame, ref: pd.DataFrame, n_boot: int, seed: 
     return SizeEffectSummary(ours, exp, sim, list(ok.index))
 
 
-def _mode_of(root: Path, run_dir) -> tuple[str | None, str, Path | None, str | None]:
-    path = resolve_run_dir(root, run_dir)
-    if path is None:
+def _mode_of(root: Path, run_dir) -> tuple[str | None, str, RunDir | None, str | None]:
+    run = resolve_run_dir(root, run_dir)
+    if run is None:
         return None, f"run directory {run_dir} no longer exists", None, None
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # truncated tables are reported by the sweep, not here
-            mode, _, source = failure_mode(path)
+            mode, _, source = failure_mode(run)
     except (OSError, ValueError, KeyError, IndexError) as exc:
-        return None, f"{path.name}: not classified ({exc})", path, None
-    return mode, "", path, source
+        return None, f"{run.name}: not classified ({exc})", run, None
+    return mode, "", run, source
 
 
 def classify_modes(data: SweepData) -> pd.DataFrame:
     """Failure mode of every result row (None, with a note, where the run directory is gone or unreadable),
-    and where it came from (``mode_source``: the run's outputs, or the record a light copy keeps)."""
+    where it came from (``mode_source``: the run's outputs, or the record a light copy keeps) and the run
+    it was read from (``run``: a :class:`~crushgen.store.RunDir`)."""
     rows = [_mode_of(data.root, r) for r in data.results["run_dir"]]
-    return pd.DataFrame(rows, columns=["mode", "mode_note", "run_path", "mode_source"], index=data.results.index)
+    return pd.DataFrame(rows, columns=["mode", "mode_note", "run", "mode_source"], index=data.results.index)
 
 
 def _psi_kind(p_w: float, p_h: float, psi: float) -> str:

@@ -27,7 +27,7 @@ import pandas as pd
 from ..analysis.lab import DROP_COLUMN, MPA, grains_from_frame, read_grains_csv
 from ..config import SIZE_CLASSES
 from ..errors import DataError, MissingData
-from ..store import RESULTS, Sweep, summary_version
+from ..store import RESULTS, RunDir, Sweep, summary_version
 from ..studies import STUDIES, weibull_rows
 
 SUMMARY_COLUMNS = ("size_class", "sigma0_mpa", "m", "n")
@@ -160,12 +160,12 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
                         not_crushed=len(left_out))
 
 
-def _run_path(sweep: Sweep, recorded) -> Path:
+def _run_path(sweep: Sweep, recorded) -> RunDir:
     run = sweep.run_dir(recorded)
     if run is None:
         raise DataError(f"{sweep.results_path}: run directory {recorded!r} is not at hand; failure modes need it "
                         "(or its light copy's failure-mode record)")
-    return run.path
+    return run
 
 
 def load_data(spec: str | Path, modes: bool = False) -> StrengthData:

@@ -25,13 +25,17 @@ import numpy as np
 import pandas as pd
 
 from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
-                     SUMMARY_VERSION, RunDir, finite_or_none, was_crushed)
+                     SUMMARY_VERSION, RunDir, as_run, finite_or_none, was_crushed)
 from .structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
 
-def force_displacement(run_dir: str | Path) -> pd.DataFrame:
-    """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke."""
-    return read_platen_table(Path(run_dir) / PLATEN_TABLE)
+def force_displacement(run_dir: "str | Path | RunDir") -> pd.DataFrame:
+    """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke.
+
+    A packed run's curve comes from its campaign's curves table (when the light copy kept one)."""
+    run = as_run(run_dir)
+    kept = run.kept_curve()
+    return kept if kept is not None else read_platen_table(run.path / PLATEN_TABLE)
 
 
 def bond_breaks(run_dir: str | Path, manifest: dict | None = None) -> pd.DataFrame:

@@ -23,7 +23,7 @@ from pathlib import Path
 from ..config import RunConfig
 from ..errors import DataError, EngineError
 from ..postproc.crush import summarise
-from ..store import DECK, DONE, LOG, MANIFEST_KEYS, OUTPUTS, RESULT, SCREEN, SUMMARY_VERSION, RunDir
+from ..store import DECK, DONE, LOG, MANIFEST_KEYS, OUTPUTS, RESULT, SCREEN, SUMMARY_VERSION, RunDir, as_run
 from ..postproc.tables import TruncatedOutput
 from .engine import Engine, find_engine, mpiexec
 
@@ -130,7 +130,7 @@ def _kill_group(proc: subprocess.Popen) -> None:
     proc.wait()
 
 
-def read_result(run_dir: str | Path) -> dict | None:
+def read_result(run_dir: "str | Path | RunDir") -> dict | None:
     """The current result of a finished run (None: not finished); reading never writes.
 
     Raises
@@ -138,18 +138,19 @@ def read_result(run_dir: str | Path) -> dict | None:
     DataError
         When ``result.json`` is damaged, or older (``crushgen upgrade`` re-summarises it).
     """
-    return RunDir(run_dir).result()
+    return as_run(run_dir).result()
 
 
-def upgrade_run(run_dir: str | Path) -> dict | None:
+def upgrade_run(run_dir: "str | Path | RunDir") -> dict | None:
     """Re-summarise a result written by an older crushgen from the run's own outputs (an explicit step)."""
-    return RunDir(run_dir).upgrade(summarise)
+    return as_run(run_dir).upgrade(summarise)
 
 
-def finished_result(run_dir: str | Path) -> dict | None:
-    """The result a run already has, upgraded when an older crushgen wrote it; None when the crush must
-    be run (again): there is no result, or a damaged one (with a warning)."""
-    run = RunDir(run_dir)
+def finished_result(run_dir: "str | Path | RunDir") -> dict | None:
+    """The result a run already has (a run directory or a packed run), upgraded when an older crushgen
+    wrote it; None when the crush must be run (again): there is no result, or a damaged one (with a
+    warning)."""
+    run = as_run(run_dir)
     try:
         if run.result_version() not in (None, SUMMARY_VERSION):
             return run.upgrade(summarise)

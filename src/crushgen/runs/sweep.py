@@ -24,7 +24,7 @@ import pandas as pd
 from ..config import GENERATION, SIZE_CLASSES, ConfigError, CrushConfig, load_config, merge, profile_path, read_toml
 from ..errors import DataError, EngineError
 from ..generator.deck import render, run_dir_name
-from ..store import SUMMARY_VERSION, RunDir, Sweep, SweepLocked
+from ..store import MANIFEST, SUMMARY_VERSION, RunDir, Sweep, SweepLocked
 from .launch import finished_result, run_lammps, upgrade_run
 
 __all__ = ["QUICK", "Progress", "SweepLocked", "SweepSpec", "make_client", "read_results", "run_sweep", "upgrade_sweep"]
@@ -151,14 +151,14 @@ def crush_task(config_json: str, runs_root: str) -> dict:
     return _flatten(run_lammps(render(cfg, runs_root)))
 
 
-def _finished_row(run: RunDir) -> dict | None:
+def _finished_row(run: RunDir | None) -> dict | None:
     """The row of a grain that finished but is not in the table yet (upgraded when older); None to run it."""
-    if not run.path.is_dir():
+    if run is None:
         return None
     try:
-        done = finished_result(run.path)
+        done = finished_result(run)
     except DataError as exc:
-        if exc.path is None or Path(exc.path).parent != run.path:
+        if exc.path is None or Path(exc.path).parent != (run / MANIFEST).parent:
             raise
         return None  # a damaged manifest: the grain is rendered and crushed again
     return _flatten(done) if done is not None else None
@@ -173,7 +173,7 @@ def _current_rows(sweep: Sweep, rows: list[dict]) -> tuple[list[dict], int]:
             fresh.append(row)
             continue
         run = sweep.run_dir(row["run_dir"])
-        done = upgrade_run(run.path) if run is not None else None
+        done = upgrade_run(run) if run is not None else None
         if done is None:
             raise DataError(
                 f"{sweep.results_path}: the row of {Path(str(row['run_dir'])).name} was summarised by an older "
@@ -308,7 +308,7 @@ def run_sweep(
             if digest in have:
                 progress.skipped += 1
                 continue
-            row = _finished_row(sweep.own_run_dir(expected[digest]))  # finished but not yet in the table
+            row = _finished_row(sweep.find_run(expected[digest]))  # finished but not yet in the table
             if row is not None:
                 rows.append({**row, "grain_index": index})
                 have.add(digest)

@@ -67,8 +67,8 @@ def write_json(path: str | Path, value: Any) -> Path:
     return write_text(path, json.dumps(value, indent=2, default=str))
 
 
-def write_parquet(path: str | Path, frame) -> Path:
-    return replace_file(path, lambda tmp: frame.to_parquet(tmp, index=False))
+def write_parquet(path: str | Path, frame, **options) -> Path:
+    return replace_file(path, lambda tmp: frame.to_parquet(tmp, index=False, **options))
 
 
 def write_csv(path: str | Path, frame, **options) -> Path:
@@ -101,18 +101,38 @@ def read_text(path: str | Path, what: str = "file") -> str:
         raise DataError(f"{path}: cannot read the {what} ({exc.strerror or exc})", path) from None
 
 
+def _reason(exc: Exception) -> str:
+    return "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+
+
 def read_json(path: str | Path, what: str = "JSON file") -> Any:
     """A JSON document; a :class:`DataError` naming the file when it is unreadable or not JSON."""
     text = read_text(path, what)
     try:
         return json.loads(text)
-    except (json.JSONDecodeError, ValueError) as exc:
-        raise DataError(f"{path}: damaged {what}, not valid JSON ({exc})", Path(path)) from None
+    except (json.JSONDecodeError, ValueError, RecursionError) as exc:
+        raise DataError(f"{path}: damaged {what}, not valid JSON ({_reason(exc)})", Path(path)) from None
 
 
 def read_json_object(path: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:
     """A JSON object holding at least the ``required`` keys; a :class:`DataError` naming the file otherwise."""
-    value = read_json(path, what)
+    return check_json_object(read_json(path, what), path, what, required)
+
+
+def parse_json_object(text: str, where: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:
+    """A JSON object from ``text`` (a document kept in a table), checked as :func:`read_json_object`
+    checks a file; ``where`` names it in the errors."""
+    if not isinstance(text, str):
+        raise DataError(f"{where}: damaged {what}: JSON text was expected, found {type(text).__name__}", Path(where))
+    try:
+        value = json.loads(text)
+    except (json.JSONDecodeError, ValueError, RecursionError) as exc:
+        raise DataError(f"{where}: damaged {what}, not valid JSON ({_reason(exc)})", Path(where)) from None
+    return check_json_object(value, where, what, required)
+
+
+def check_json_object(value: Any, path: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:
+    """``value`` when it is a JSON object holding the ``required`` keys; a :class:`DataError` naming ``path``."""
     if not isinstance(value, dict):
         raise DataError(f"{path}: damaged {what}: a JSON object was expected, found {type(value).__name__}", Path(path))
     missing = [k for k in required if k not in value]

@@ -114,6 +114,7 @@ class RunDir:
         return f"RunDir({str(self.path)!r})"
 
     def __truediv__(self, name: str) -> Path:
+        """Where the run keeps the file ``name`` (what its errors name)."""
         return self.path / name
 
     @property
@@ -123,17 +124,26 @@ class RunDir:
     def is_run_dir(self) -> bool:
         return (self.path / MANIFEST).is_file()
 
+    def _exists(self) -> bool:
+        return self.path.is_dir()
+
+    def _document(self, name: str, what: str, required: tuple[str, ...] = ()) -> dict | None:
+        """The JSON object the run keeps as ``name`` (None when it has none), validated as a JSON object
+        holding the ``required`` keys: the one read of a manifest, result or failure-mode record."""
+        path = self / name
+        return read_json_object(path, what, required) if path.exists() else None
+
     # ------------------------------------------------------------------ manifest
 
     def manifest(self, *required: str) -> dict:
         """The validated manifest; a :class:`DataError` naming the file when missing, damaged, newer, or
         without one of the ``required`` keys (a hand-made manifest need only hold what its reader uses)."""
-        path = self.path / MANIFEST
-        if not self.path.is_dir():
+        path = self / MANIFEST
+        if not self._exists():
             raise MissingData(f"{self.path}: no such run directory", self.path)
-        if not path.exists():
+        manifest = self._document(MANIFEST, "manifest", required)
+        if manifest is None:
             raise MissingData(f"{self.path}: no {MANIFEST}; not a crushgen run directory", self.path)
-        manifest = read_json_object(path, "manifest", required)
         schema = manifest.get("schema", 1)
         if not isinstance(schema, int) or isinstance(schema, bool):
             raise DataError(f"{path}: damaged manifest: schema {schema!r} is not an integer", path)
@@ -222,6 +232,11 @@ class RunDir:
         for name in (*OUTPUTS, RESULT, FAILURE_MODE):
             (self.path / name).unlink(missing_ok=True)
 
+    def kept_curve(self):
+        """The platen table a packed campaign keeps for the run; None for a run directory, whose curve
+        is its own platen table (read by ``crushgen.postproc``)."""
+        return None
+
     def log_text(self) -> str:
         path = self.path / LOG
         return path.read_text(errors="replace") if path.exists() else ""
@@ -240,10 +255,10 @@ class RunDir:
         DataError
             When the file is damaged: not JSON, not an object, an unknown summary version.
         """
-        path = self.path / RESULT
-        if not path.exists():
+        path = self / RESULT
+        result = self._document(RESULT, "result")
+        if result is None:
             return None
-        result = read_json_object(path, "result")
         version = result.get("summary_version", 1)
         if not isinstance(version, int) or isinstance(version, bool) or not 1 <= version <= SUMMARY_VERSION:
             raise DataError(f"{path}: damaged result: summary version {version!r} (this crushgen writes 1-{SUMMARY_VERSION})", path)
@@ -267,7 +282,7 @@ class RunDir:
         result = self.stored_result()
         if result is None:
             return None
-        path = self.path / RESULT
+        path = self / RESULT
         version = result.get("summary_version", 1)
         if version != SUMMARY_VERSION:
             raise StaleResult(
@@ -330,10 +345,10 @@ class RunDir:
         DataError
             When the record is damaged or belongs to another run.
         """
-        path = self.path / FAILURE_MODE
-        if not path.exists():
+        path = self / FAILURE_MODE
+        record = self._document(FAILURE_MODE, "failure-mode record", FAILURE_MODE_KEYS)
+        if record is None:
             return None
-        record = read_json_object(path, "failure-mode record", FAILURE_MODE_KEYS)
         if not isinstance(record["mode"], str):
             raise DataError(f"{path}: damaged failure-mode record: mode {record['mode']!r} is not a string", path)
         for key in ("features", "criteria"):
@@ -345,13 +360,17 @@ class RunDir:
                             f"the run's is {digest!r})", path)
         return record
 
+    def failure_mode_record(self, mode: str, features: dict, criteria: dict) -> dict:
+        """The run's failure mode with what it was classified from, as its record holds it (numbers that
+        are NaN or infinite as null)."""
+        return {"mode": mode, "features": {k: _json_value(v) for k, v in features.items()},
+                "criteria": {k: _json_value(v) for k, v in criteria.items()},
+                "digest": self.manifest("digest")["digest"]}
+
     def write_failure_mode(self, mode: str, features: dict, criteria: dict, target: Path | None = None) -> Path:
-        """Store the run's failure mode with what it was classified from, in this directory or, with
-        ``target``, in that one (the run's copy).  Numbers that are NaN or infinite are stored as null."""
-        record = {"mode": mode, "features": {k: _json_value(v) for k, v in features.items()},
-                  "criteria": {k: _json_value(v) for k, v in criteria.items()},
-                  "digest": self.manifest("digest")["digest"]}
-        return write_json(Path(target or self.path) / FAILURE_MODE, record)
+        """Store the run's failure mode (:meth:`failure_mode_record`) in this directory or, with
+        ``target``, in that one (the run's copy)."""
+        return write_json(Path(target or self.path) / FAILURE_MODE, self.failure_mode_record(mode, features, criteria))
 
 
 #: what a failure-mode record holds
@@ -383,6 +402,11 @@ def check_result(result: dict, path: Path) -> None:
         raise DataError(f"{path}: damaged result: {', '.join(f'{k} = {result[k]!r}' for k in bad)} (finite numbers expected)", path)
     if result["psi_peak"] is not None and not _is_number(result["psi_peak"]):
         raise DataError(f"{path}: damaged result: psi_peak = {result['psi_peak']!r}", path)
+
+
+def as_run(run: "RunDir | str | Path") -> RunDir:
+    """``run`` itself when it is a run (a directory or a packed one), else the run directory at that path."""
+    return run if isinstance(run, RunDir) else RunDir(run)
 
 
 def read_manifest(run_dir: str | Path, *required: str) -> dict:

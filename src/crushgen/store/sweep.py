@@ -4,6 +4,7 @@ Layout::
 
     SWEEP/sweep.json          the campaign's definition (classes, grains, seed, configuration content)
     SWEEP/runs/<run dir>/     one hash-named run directory per grain (see :class:`RunDir`)
+    SWEEP/runs.parquet        a packed campaign's run directories, one row each (see :mod:`.packed`)
     SWEEP/results.parquet     one row per finished crush (replaced atomically after each)
     SWEEP/failures.parquet    crushes that failed twice, with their error
     SWEEP/.lock               held while a sweep runs on the directory
@@ -29,7 +30,8 @@ import pandas as pd
 
 from ..errors import DataError, MissingData
 from .io import read_json_object, read_parquet, write_json, write_parquet
-from .rundir import MANIFEST, PEAK_FORCE_MEANING, RunDir, was_crushed
+from .packed import RUNS_TABLE, PackedRun, packed_rows
+from .rundir import PEAK_FORCE_MEANING, RunDir, was_crushed
 
 SPEC = "sweep.json"
 RESULTS = "results.parquet"
@@ -132,7 +134,7 @@ class Sweep:
                 flags.append(bool(flag))
                 continue
             run = self.run_dir(run_dir)
-            if run is None or broken is None or bonds is None or not (run.path / MANIFEST).exists():
+            if run is None or broken is None or bonds is None or not run.is_run_dir():
                 flags.append(True)
                 continue
             stop_broken = run.manifest("config")["config"]["loading"]["stop_broken"]
@@ -162,14 +164,29 @@ class Sweep:
     # ------------------------------------------------------------ run directories
 
     def run_dir(self, recorded) -> RunDir | None:
-        """The run directory of a result row: this sweep's ``runs/<name>`` (so a moved or copied sweep
-        finds its own), else the path as recorded, else None (a published table without its runs)."""
+        """The run directory of a result row: this sweep's own (:meth:`find_run`, so a moved or copied
+        sweep finds its own), else the path as recorded, else None (a published table without its runs)."""
         if not isinstance(recorded, str) or not recorded:
             return None
-        for candidate in (self.runs / Path(recorded).name, Path(recorded)):
-            if candidate.is_dir():
-                return RunDir(candidate)
-        return None
+        own = self.find_run(Path(recorded).name)
+        if own is not None:
+            return own
+        return RunDir(recorded) if Path(recorded).is_dir() else None
+
+    def find_run(self, name: str) -> RunDir | None:
+        """This sweep's run ``name``: its directory ``runs/<name>``, else its row in the runs table of a
+        packed campaign (a :class:`PackedRun`), else None.  A directory comes first: a packed campaign
+        resumed crushes its missing grains into ``runs/``."""
+        if not isinstance(name, str) or not name:
+            return None
+        if (self.runs / name).is_dir():
+            return RunDir(self.runs / name)
+        row = packed_rows(self.root).get(name)
+        return None if row is None else PackedRun(self.runs / name, self.root / RUNS_TABLE, row)
+
+    def packed_runs(self) -> list[PackedRun]:
+        """The runs of this campaign's runs table (none unless it is a packed campaign)."""
+        return [PackedRun(self.runs / name, self.root / RUNS_TABLE, row) for name, row in packed_rows(self.root).items()]
 
     def own_run_dir(self, name: str) -> RunDir:
         return RunDir(self.runs / name)
@@ -188,7 +205,7 @@ class Sweep:
         twice = sorted(str(d) for d, n in counts.items() if n > 1)
         foreign = [r for r in rows if r.get("digest") not in expected]
         outside = [r for r in rows if r.get("digest") in expected
-                   and not (self.runs / expected[r["digest"]]).is_dir() and self._elsewhere(r.get("run_dir"))]
+                   and self.find_run(expected[r["digest"]]) is None and self._elsewhere(r.get("run_dir"))]
         where = self.results_path
         if twice:
             raise DataError(f"{where}: {len(twice)} grain(s) have several rows (digest {twice[0]}): a damaged or "
