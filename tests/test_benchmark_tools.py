@@ -6,6 +6,7 @@ from pathlib import Path
 import pytest
 
 from crushgen.store import read_manifest
+from .data import CAMPAIGNS
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
 from stop_replay import replay_stop_rules
@@ -53,7 +54,7 @@ def test_campaigns_summarised_on_different_platens_are_not_compared():
     import pandas as pd
     from campaign_equivalence import compare
 
-    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    root = CAMPAIGNS
     top = pd.read_parquet(root / "campaign-400x35-gen2" / "results.parquet")  # summary version 1
     support = pd.read_parquet(root / "campaign-400x35-gen2" / "support" / "results.parquet")
     with pytest.raises(ValueError, match="not the same measure"):
@@ -90,7 +91,7 @@ def test_campaigns_that_differ_in_physics_are_not_compared(tmp_path):
 
     from campaign_equivalence import main, setting_differences
 
-    root = Path(__file__).resolve().parents[1] / "docs" / "results"
+    root = CAMPAIGNS
     ref, fast = (root / name / "results.parquet" for name in ("campaign-400x35-gen3", "campaign-400x35-speedup2"))
     assert setting_differences(ref, fast) == {"loading.post_peak_speedup": (1.0, 2.0)}
     other = tmp_path / "stronger"
@@ -196,7 +197,7 @@ def test_the_equivalence_tests_false_failure_rate_grows_with_the_path_noise_and_
     import pandas as pd
     from campaign_equivalence import null_failure_rate, pooled
 
-    ref = pd.read_parquet(Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-2500-fast" / "results.parquet")
+    ref = pd.read_parquet(CAMPAIGNS / "campaign-2500-fast" / "results.parquet")
     noise = np.random.default_rng(3).standard_normal(len(ref))
 
     def fast(sd: float, bias: float = 1.0) -> pd.DataFrame:

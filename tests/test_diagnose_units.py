@@ -19,6 +19,7 @@ from crushgen.diagnose.explain import NULL, UNEXPLAINED, explain
 from crushgen.diagnose.gap import gap_map, holm
 from crushgen.analysis.weibull import UnbiasedWeibull
 from crushgen.diagnose.stats import FIT_STATS, size_exponent
+from .data import CAMPAIGNS, DATA
 
 SIZES = ["6-9", "12-15", "18-21"]
 
@@ -354,7 +355,7 @@ def test_free_level_judges_the_shape_of_the_gap_not_its_level():
 
 # ------------------------------------------------------------------ the command line on the shipped campaign
 
-CAMPAIGN = Path(__file__).resolve().parents[1] / "docs" / "results" / "campaign-400x35"
+CAMPAIGN = CAMPAIGNS / "campaign-400x35"
 
 
 def test_gap_command_finds_the_missing_size_effect_of_the_fixed_count_campaign(tmp_path):
@@ -750,7 +751,7 @@ def test_both_members_of_a_set_verdict_confirmed_in_one_directory_are_reported(t
     from crushgen.diagnose.report import confirmation_records, write_diagnosis
     from crushgen.diagnose.stages import confirmation_stem
 
-    committed = Path(__file__).parents[1] / "docs" / "results" / "heldout-400x35"
+    committed = DATA / "diagnoses" / "heldout-400x35"
     diag = tmp_path / "sweep" / "diagnosis"
     diag.mkdir(parents=True)
     for name in ("gap.json", "gap.csv", "explanation.json", "explanation.csv", "confirmation.json", "confirmation.csv"):

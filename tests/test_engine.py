@@ -6,7 +6,7 @@ import pytest
 
 from crushgen.runs.engine import Engine, EngineNotFound, find_engine, inspect, parse_help
 
-FIXTURES = Path(__file__).parent / "fixtures"
+FIXTURES = Path(__file__).parent / "data"
 
 
 def test_default_engine_has_bpm_and_granular(engine):

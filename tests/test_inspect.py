@@ -29,7 +29,7 @@ from crushgen.postproc.inspect import (
 )
 from crushgen.postproc.pictures import curve_picture, grain_picture
 
-FIXTURES = Path(__file__).parent / "fixtures" / "inspect"
+FIXTURES = Path(__file__).parent / "data" / "inspect"
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 

@@ -7,8 +7,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from resolution_study import analyse, markdown
+from .data import CAMPAIGNS
 
-CAMPAIGN = ROOT / "docs" / "results" / "resolution-study-R0.8" / "R0.8mm"
+CAMPAIGN = CAMPAIGNS / "resolution-R0.8mm"
 
 
 def test_failed_grains_are_counted_and_alpha_is_also_given_without_their_class():

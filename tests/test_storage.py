@@ -28,6 +28,8 @@ from crushgen.runs.sweep import SweepSpec, run_sweep
 from crushgen.store import (DATA, DECK, MANIFEST, MANIFEST_KEYS, PLATEN_TABLE, RESULT, RESULTS, SPEC, SUMMARY_VERSION, RunDir,
                             Sweep, read_parquet)
 
+from .data import CAMPAIGNS
+
 #: a tiny strong grain (a few seconds of LAMMPS)
 TINY = ["packing.spheres=100", "bonds.strength_scale=20"]
 
@@ -375,3 +377,46 @@ def test_an_archive_copies_each_directorys_tables_before_its_run_directories():
     assert order.index("results.parquet") < order.index("runs/a/crushgen.json")
     assert order.index("campaigns/c1/results.parquet") < order.index("campaigns/c1/runs/x/result.json")
     assert order[:3] == ["calibration.json", "results.parquet", "sweep.json"]
+
+
+# ------------------------------------------------------------------ a packed campaign, as shipped
+
+PACKED = CAMPAIGNS / "campaign-2500-912-seed2-reference"
+
+
+def test_a_shipped_packed_campaign_is_read_reported_diagnosed_and_resumed_from_its_tables(tmp_path):
+    """A campaign converted to a light copy (35 crushes of 9-12 mm at 2,500 spheres, one runs table):
+    every row's run is found in the runs table with the row's own result, the failure modes come from
+    the records, the report and the gap map are written from it, and a sweep resumed on it with its
+    own definition crushes nothing (no run directory appears)."""
+    from crushgen.analysis.report import write_report
+    from crushgen.analysis.sweep_stats import classify_modes, load_sweep
+    from crushgen.diagnose.data import from_sweep
+    from crushgen.store import RUNS_TABLE, PackedRun, Sweep
+
+    campaign = tmp_path / "campaign"
+    shutil.copytree(PACKED, campaign)
+    assert sorted(p.name for p in campaign.iterdir()) == ["results.parquet", RUNS_TABLE, "sweep.json"]
+    sweep = Sweep(campaign)
+    table = sweep.results()
+    assert len(table) == 35 and set(table["size_class"]) == {"9-12"}
+    for row in table.to_dict("records"):
+        run = sweep.run_dir(row["run_dir"])
+        assert isinstance(run, PackedRun)
+        result = run.result()
+        assert result["digest"] == row["digest"] == run.manifest()["digest"]
+        assert result["sigma"] == row["sigma"] and 2400 <= result["spheres"] <= 2500
+    modes = classify_modes(load_sweep(campaign))
+    assert modes["mode"].isin(["I", "II", "III"]).all() and set(modes["mode_source"]) == {"record"}
+    assert from_sweep(campaign, modes=True).grains["mode"].tolist() == modes["mode"].tolist()
+    index = write_report(campaign, tmp_path / "report", n_boot=200)
+    text = index.with_name("report.md").read_text()
+    assert "9-12" in text and "35 / 35" in text  # every row's run found
+    out = CliRunner().invoke(app, ["diagnose", "gap", str(campaign), "qiu2023", "--sizes", "9-12",
+                                   "--out", str(tmp_path / "gap"), "--boot", "200"])
+    assert out.exit_code == 0, out.output
+    assert (tmp_path / "gap" / "gap.csv").is_file()
+    spec = SweepSpec.from_dict(json.loads((campaign / "sweep.json").read_text()))
+    again = run_sweep(campaign, spec, workers=1)
+    assert not any((campaign / "runs").iterdir())  # nothing crushed again
+    pd.testing.assert_frame_equal(Sweep(campaign).results(), table)

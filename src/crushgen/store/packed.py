@@ -205,7 +205,8 @@ def write_runs_table(campaign: Path, rows: list[dict]) -> Path:
     """Write ``campaign``'s runs table (rows sorted by run name, so a table is made the same way twice)."""
     rows = sorted(rows, key=lambda r: r["name"])
     frame = pd.DataFrame(rows, columns=list(RUN_COLUMNS)).astype(object)
-    return write_parquet(campaign / RUNS_TABLE, frame, compression="zstd")  # the records are JSON text: zstd packs them ~10×
+    # JSON text packs about 5× with zstd; per-column statistics of long texts would only add to the footer
+    return write_parquet(campaign / RUNS_TABLE, frame, compression="zstd", compression_level=19, write_statistics=False)
 
 
 def write_curves_table(campaign: Path, curves: dict[str, pd.DataFrame]) -> Path | None:
