@@ -25,8 +25,8 @@ import numpy as np
 import pandas as pd
 
 from crushgen.postproc.crush import force_displacement
-from crushgen.store import LOAD_CELL, RunDir, read_manifest, write_json, write_text
-from provenance import short_commit
+from crushgen.store import LOAD_CELL, RunDir, read_manifest
+from provenance import short_commit, write_page, write_record
 from stop_replay import recorded_crushes
 
 #: support forces, as shares of the crush's peak, below which the grain is still seating
@@ -85,7 +85,7 @@ def approach_report(roots: list[Path], results: Path, name: str = "approach") ->
     table = per_run.groupby(["campaign", "size_class"]).agg(**agg).reset_index()
     overall = {p: float(per_run[f"steps_{p}"].sum() / per_run["steps"].sum()) for p in PHASES}
     results.mkdir(parents=True, exist_ok=True)
-    write_json(results / f"{name}.json", {"roots": [str(r) for r in roots], "commit": short_commit(), "engine": engine,
+    write_record(results / f"{name}.json", {"roots": [str(r) for r in roots], "commit": short_commit(), "engine": engine,
                                           "crushes": len(per_run), "share_of_all_steps": overall,
                                           "classes": table.to_dict(orient="records")})
     L = [f"# Where a crush's steps go ({len(per_run)} crushes)", "",
@@ -99,7 +99,7 @@ def approach_report(roots: list[Path], results: Path, name: str = "approach") ->
                  + " | ".join(" / ".join(f"{d[f'{s}_{p}']:.1%}" for s in ("mean", "median", "max")) for p in PHASES) + " |")
     L += ["", "Share of all the steps run: " + "; ".join(f"{label} {overall[p]:.1%}" for p, label in PHASES.items())
           + f"; after the peak {1 - overall['to_peak']:.1%}."]
-    write_text(results / f"{name}.md", "\n".join(L) + "\n")
+    write_page(results / f"{name}.md", "\n".join(L) + "\n")
     print("\n".join(L))
     return table
 

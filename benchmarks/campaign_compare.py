@@ -17,8 +17,8 @@ from pathlib import Path
 
 from crushgen.analysis.modes import MODES, classify_run
 from crushgen.analysis.weibull import mle_fit
-from crushgen.store import Sweep, write_json, write_text
-from provenance import short_commit
+from crushgen.store import Sweep
+from provenance import short_commit, write_page, write_record
 
 
 def describe(label: str, root: Path) -> dict:
@@ -71,9 +71,9 @@ def main() -> None:
     rows = [describe(label, Path(path)) for label, path in pairs]
     commit = short_commit()
     command = " ".join(["python", "benchmarks/campaign_compare.py", *sys.argv[1:]])
-    write_json(args.out.with_suffix(".json"), {"command": command, "commit": commit, "campaigns": rows})
+    write_record(args.out.with_suffix(".json"), {"command": command, "commit": commit, "campaigns": rows})
     text = markdown(rows, command, commit)
-    write_text(args.out.with_suffix(".md"), text)
+    write_page(args.out.with_suffix(".md"), text)
     print(text)
 
 

@@ -27,6 +27,7 @@ from scipy import stats
 
 from crushgen.store import check_same_measure, read_parquet, summary_version
 from crushgen.analysis.weibull import class_table, mle_rows
+from provenance import write_record, write_page
 
 TOLERANCE = 0.03
 KEYS = ["size_class", "grain_index"]
@@ -276,8 +277,8 @@ def main(argv: list[str] | None = None) -> dict:
               "machine's load was.")]
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{a.name}.json").write_text(json.dumps(report, indent=2, default=float))
-    (out / f"{a.name}.md").write_text("\n".join(L) + "\n")
+    write_record(out / f"{a.name}.json", report, default=float)
+    write_page(out / f"{a.name}.md", "\n".join(L) + "\n")
     print("\n".join(L))
     return report
 

@@ -18,7 +18,6 @@ Writes ``convergence-<knob>.json`` and ``.md`` to ``--results``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -32,6 +31,7 @@ from crushgen.postproc.crush import force_displacement
 
 sys.path.insert(0, str(Path(__file__).parent))
 from quasi_static import _mean, crush, paired_ratio
+from provenance import write_record, write_page
 
 TOLERANCE = 0.03
 #: a value is unstable when more of the bonds break before the load than at the reference (this share more)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> dict:
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
     stem = f"convergence-{a.knob.split('.')[-1]}"
-    (out / f"{stem}.json").write_text(json.dumps(report, indent=2))
+    write_record(out / f"{stem}.json", report)
     spheres = sorted({r["spheres"] for r in rows})
     lines = [
         (f"# Convergence of `{a.knob}` ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, "
@@ -117,7 +117,7 @@ def main(argv: list[str] | None = None) -> dict:
                      f"| {c['early_breaks']:.2%}, {c['early_breaks_max']:.2%} | {'yes' if c['passes'] else 'no'} |")
     lines += ["", (f"Passes: mean ratio within ±{TOLERANCE:.0%} and early breaks at most the reference's + "
                   f"{EARLY_MARGIN:.0%} of the bonds. Run directories and per-grain values: `{stem}.json`.")]
-    (out / f"{stem}.md").write_text("\n".join(lines) + "\n")
+    write_page(out / f"{stem}.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report
 

@@ -20,8 +20,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from crushgen.store import write_json, write_text
-from provenance import short_commit
+from provenance import short_commit, write_page, write_record
 
 DURATION = re.compile(r"(?P<value>[0-9.]+) (?P<unit>min|h)\b")
 
@@ -75,8 +74,8 @@ def main() -> None:
         f"{row['took_min']:.1f} | **{row['ratio']:.2f}** | {wall:.1f} | {load_before[0]:.2f} → {row['load_after'][0]:.2f} |",
         "", f"The cost came from: {row['cost_source']}. The goal: took / expected within 0.75-1.25.", ""])
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    write_json(args.out.with_suffix(".json"), row)
-    write_text(args.out.with_suffix(".md"), text)
+    write_record(args.out.with_suffix(".json"), row)
+    write_page(args.out.with_suffix(".md"), text)
     print(text)
 
 

@@ -26,7 +26,7 @@ from scipy import stats as sps
 from crushgen.diagnose.data import StrengthData
 from crushgen.diagnose.gap import gap_table
 from crushgen.diagnose.stats import row_statistics, statistics, widen
-from crushgen.store import write_json, write_text
+from provenance import write_record, write_page
 
 STATS = ("ln_sigma0", "inv_m")
 SIZE = "9-12"
@@ -120,8 +120,8 @@ def main() -> None:
         res["pairs"][f"{ns}, {nr}"] = null_z(ns, nr, args.pairs, args.n_boot, args.m, args.seed)
         print(spec, res["pairs"][f"{ns}, {nr}"], flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
-    write_json(args.out / "gap_calibration.json", res)
-    write_text(args.out / "gap_calibration.md", markdown(res, command))
+    write_record(args.out / "gap_calibration.json", res)
+    write_page(args.out / "gap_calibration.md", markdown(res, command))
     print(markdown(res, command))
 
 

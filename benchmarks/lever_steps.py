@@ -24,14 +24,13 @@ The campaign itself needs its logs (the original, not a light copy).  Writes ``<
 from __future__ import annotations
 
 import argparse
-import json
-import sys
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from crushgen.store import INTACT_END, SLOWDOWN, SPEEDUP, RunDir, Sweep
+from provenance import write_record, write_page
 
 KEYS = ["size_class", "grain_index"]
 LEVERS = ("loading.timestep_factor", "loading.intact_speedup", "loading.post_peak_speedup")
@@ -194,9 +193,9 @@ def main(argv: list[str] | None = None) -> dict:
               "reference_factor": factor, "levers": levers, "classes": summarise(account(rows, factor), reference.results() if reference else None)}
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"{a.name}.json").write_text(json.dumps(report, indent=2))
+    write_record(out / f"{a.name}.json", report)
     text = markdown(report)
-    (out / f"{a.name}.md").write_text(text)
+    write_page(out / f"{a.name}.md", text)
     print(text)
     return report
 

@@ -35,7 +35,8 @@ from performance import code_version, edit_deck, generate, load_average, one, ot
 
 from crushgen.runs.engine import find_engine  # noqa: E402
 from crushgen.runs.launch import run_lammps  # noqa: E402
-from crushgen.store import INPUTS, LOG, MANIFEST, write_json, write_text  # noqa: E402
+from crushgen.store import INPUTS, LOG, MANIFEST  # noqa: E402
+from provenance import write_record, write_page  # noqa: E402
 
 #: sphere-steps of each measured run (about 50 s of one serial LAMMPS here)
 WORK = 4.0e7
@@ -145,8 +146,8 @@ def main(argv: list[str] | None = None) -> dict:
     report["load_end"] = load_average()
     report["crossover_spheres"] = crossover(report["rows"])
     args.results.mkdir(parents=True, exist_ok=True)
-    write_json(args.results / f"{args.name}.json", report)
-    write_text(args.results / f"{args.name}.md", markdown(report))
+    write_record(args.results / f"{args.name}.json", report)
+    write_page(args.results / f"{args.name}.md", markdown(report))
     print(markdown(report))
     return report
 

@@ -39,6 +39,7 @@ from crushgen.generator.geometry import make_polyhedron
 from crushgen.generator.grain import contact_free_factor, streams
 from crushgen.generator.liggghts_packer import find_liggghts, pack_spheres_liggghts
 from crushgen.generator.packing import pack_spheres
+from provenance import write_record, write_page
 
 PACKERS = {"crushgen": pack_spheres, "liggghts": pack_spheres_liggghts}
 
@@ -104,7 +105,7 @@ def main() -> None:
     args = ap.parse_args()
     if args.markdown_only:
         saved = json.loads((args.out / "packers.json").read_text())
-        (args.out / "packers.md").write_text(markdown(saved["meta"], saved["rows"]))
+        write_page(args.out / "packers.md", markdown(saved["meta"], saved["rows"]))
         return
     binary = find_liggghts()
     rows = []
@@ -118,8 +119,8 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     meta = {"size_class": args.size, "overrides": args.overrides, "liggghts": _liggghts_version(binary),
             "machine": f"{platform.machine()}, {platform.python_implementation()} {platform.python_version()}"}
-    (args.out / "packers.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
-    (args.out / "packers.md").write_text(markdown(meta, rows))
+    write_record(args.out / "packers.json", {"meta": meta, "rows": rows})
+    write_page(args.out / "packers.md", markdown(meta, rows))
 
 
 def markdown(meta: dict, rows: list[dict]) -> str:

@@ -48,6 +48,7 @@ from crushgen.store import LOAD_CELL, RunDir, read_manifest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from convergence import early_breaks
 from stop_replay import replay_campaign, replay_stop_rules, replay_table
+from provenance import write_record, write_page
 
 HERE = Path(__file__).resolve().parent
 PROFILE = "qiu2023-basalt"
@@ -506,9 +507,9 @@ def main(argv: list[str] | None = None) -> dict:
     report["estimates"] = estimates(report)
     res = Path(a.results)
     res.mkdir(parents=True, exist_ok=True)
-    (res / f"{report_stem(quick)}.json").write_text(json.dumps(report, indent=2, default=str))
+    write_record(res / f"{report_stem(quick)}.json", report, default=str)
     md = markdown(report)
-    (res / f"{report_stem(quick)}.md").write_text(md)
+    write_page(res / f"{report_stem(quick)}.md", md)
     print(md)
     return report
 
@@ -560,9 +561,9 @@ def rewrite(results: Path, stem: str = "performance") -> dict:
             x["floor"] = 1 + deck_of(run["run_dir"])["stop_travel"] / run["travel_at_peak"]
             x["early_breaks"] = early_breaks(run["run_dir"])
     report["estimates"] = estimates(report)
-    (results / f"{stem}.json").write_text(json.dumps(report, indent=2, default=str))
+    write_record(results / f"{stem}.json", report, default=str)
     md = markdown(report)
-    (results / f"{stem}.md").write_text(md)
+    write_page(results / f"{stem}.md", md)
     print(md)
     return report
 

@@ -26,7 +26,6 @@ and ``.png`` to ``--results``.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -39,6 +38,7 @@ from crushgen.config import load_config
 from crushgen.generator.deck import render
 from crushgen.postproc.canvas import new_figure, save_png
 from crushgen.runs.launch import read_result, run_lammps
+from provenance import write_record, write_page
 
 #: the check the core pipeline states: default speed against a 4× slower one, within 3 %
 CHECK_SPEEDS, CHECK_TOLERANCE = (1.0, 0.25), 0.03
@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> dict:
                                      for f, s in zip(fast, slow)]})
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "quasi_static.json").write_text(json.dumps(report, indent=2))
+    write_record(out / "quasi_static.json", report)
     write_figure(curve, out / "quasi_static.png", a.size)
     spheres = sorted({r["spheres"] for r in rows})
     lines = [
@@ -173,7 +173,7 @@ def main(argv: list[str] | None = None) -> dict:
                       f"ratio {ratio(check)}: {'within' if report['check_passes'] else 'outside'} ±{CHECK_TOLERANCE:.0%}. "
                       f"The moving platen's peak: {ratio(top)}."]
     lines += ["", "Figure: `quasi_static.png`. Run directories and per-grain values: `quasi_static.json`."]
-    (out / "quasi_static.md").write_text("\n".join(lines) + "\n")
+    write_page(out / "quasi_static.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report
 

@@ -38,8 +38,8 @@ from crushgen.config import SIZE_CLASSES, CrushConfig
 from crushgen.diagnose.effects import EFFECTS
 from crushgen.runs.estimate import campaign_estimate
 from crushgen.runs.sweep import SweepSpec, run_sweep
-from crushgen.store import RESULTS, write_json, write_text
-from provenance import short_commit
+from crushgen.store import RESULTS
+from provenance import short_commit, write_page, write_record
 
 #: campaign directories under --out: R<radius>mm, or R<radius>mm-flaws<θ> with porosity-led cracks
 CAMPAIGN = re.compile(r"^R(?P<radius>[0-9.]+)mm(?:-flaws(?P<flaws>[0-9.]+))?$")
@@ -230,8 +230,8 @@ def main() -> None:
         plain = {r: d for (r, f), d in found if f == 0}
         study["paired"] = [{"radius_mm": r, "flaws": f, **paired_flaws(plain[r], d)}
                            for (r, f), d in sorted(found) if f and r in plain]
-    write_json(args.out / "resolution.json", study)
-    write_text(args.out / "resolution.md", markdown(study))
+    write_record(args.out / "resolution.json", study)
+    write_page(args.out / "resolution.md", markdown(study))
     print(markdown(study))
 
 

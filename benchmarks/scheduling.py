@@ -18,7 +18,8 @@ from pathlib import Path
 import pandas as pd
 
 from crushgen.config import SIZE_CLASSES
-from crushgen.store import Sweep, write_json, write_text
+from crushgen.store import Sweep
+from provenance import write_record, write_page
 
 
 def makespan(durations: list[float], workers: int) -> float:
@@ -60,7 +61,7 @@ def main() -> None:
                          "saved": 1 - spans["largest class first"] / spans["class by class"]})
     table = pd.DataFrame(rows)
     args.out.mkdir(parents=True, exist_ok=True)
-    write_json(args.out / "scheduling.json", table.to_dict("records"))
+    write_record(args.out / "scheduling.json", table.to_dict("records"))
     lines = ["# Makespan by submission order (replayed from measured crush times)", "",
              f"Command: `python benchmarks/scheduling.py {' '.join(map(str, args.sweeps))} --workers {args.workers}` "
              "(crushgen's `largest_first` order against the definition's).",
@@ -71,7 +72,7 @@ def main() -> None:
         lines.append(f"| {Path(r['sweep']).name} | {r['crushes']} | {r['workers']} | {r['crush_time_h']:.2f} | "
                      f"{r['lower_bound_h']:.2f} | "
                      f"{r['class by class_h']:.2f} | {r['largest class first_h']:.2f} | {100 * r['saved']:.0f} % |")
-    write_text(args.out / "scheduling.md", "\n".join(lines) + "\n")
+    write_page(args.out / "scheduling.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
 
 

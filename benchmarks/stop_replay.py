@@ -9,7 +9,6 @@ chunk ends reproduces where LAMMPS would have stopped, up to the end of the reco
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import numpy as np
 from crushgen.config import LoadingConfig
 from crushgen.store import LOAD_CELL, MANIFEST, PLATEN_TABLE, RunDir, read_manifest
 from crushgen.postproc.fragments import FragmentHistory
+from provenance import write_record, write_page
 
 
 #: (stop_drop, stop_travel, stop_broken): crushgen's default, the strength-only setting, then other drops and guards
@@ -134,7 +134,7 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
         report["modes"] = modes_by_rule(replay["per_run"])
     results.mkdir(parents=True, exist_ok=True)
     # the per-crush rows stay out of the file (thousands of crushes × rules); the run directories hold them
-    (results / f"{name}.json").write_text(json.dumps({k: v for k, v in report.items() if k != "per_run"}, indent=2))
+    write_record(results / f"{name}.json", {k: v for k, v in report.items() if k != "per_run"})
     L = [f"# Stop rules replayed on {len(dirs)} recorded crushes", "",
          (f"Crushes: every run directory under `{root}` (engine {report['engine']}). They ran with the rule of the first "
          f"row{'' if len(ran) == 1 else f' (and {len(ran) - 1} other rule(s))'}, so 'peak kept' is judged against the largest "
@@ -167,7 +167,7 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
             n = m["I"] + m["II"] + m["III"]
             L.append(f"| {rule_label(m['rule'])} | {n} | {m['I']} ({m['I'] / n:.0%}) "
                      f"| {m['II']} | {m['III']} | {m['fragments_I']} |")
-    (results / f"{name}.md").write_text("\n".join(L) + "\n")
+    write_page(results / f"{name}.md", "\n".join(L) + "\n")
     print("\n".join(L))
     return report
 

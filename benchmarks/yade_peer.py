@@ -36,6 +36,7 @@ import numpy as np
 
 from crushgen.store import read_manifest
 from crushgen.runs.launch import read_result
+from provenance import write_record
 
 YADE_SCRIPT = r'''
 import json, math, time, sys
@@ -148,7 +149,7 @@ def run_yade(run_dir: Path, out: Path, factor: float, timeout: float, threads: i
         "sample_travel": 1e-5, "stop_drop": cfg["loading"]["stop_drop"], "stop_travel": cfg["loading"]["stop_travel"],
         "max_travel": cfg["loading"]["max_travel"], "timeout": timeout, "result": str(out / f"yade_{tag}.json"),
     }
-    (out / f"params_{tag}.json").write_text(json.dumps(params, indent=1))
+    (out / f"params_{tag}.json").write_text(json.dumps(params, indent=1))  # the YADE script's input
     script = out / f"crush_{tag}.py"
     script.write_text(f"PARAMS = {str(out / f'params_{tag}.json')!r}\n" + YADE_SCRIPT)
     t0 = time.perf_counter()
@@ -204,7 +205,7 @@ def compare(run_dir: Path, out: Path, calibrate: bool = True, timeout: float = 6
         md.append("Not calibrated: the uncalibrated YADE run hit the time limit or carried no load.")
     report = {"run_dir": str(run_dir), "lammps": lmp_side, "yade": runs, "markdown": md}
     out.mkdir(parents=True, exist_ok=True)
-    (out / "yade_peer.json").write_text(json.dumps(report, indent=2))
+    write_record(out / "yade_peer.json", report)
     print("\n".join(md))
     return report
 
@@ -249,7 +250,7 @@ def main(argv=None) -> dict:
           + "; calibrated YADE peak over crushgen's: " + ", ".join(f"{x:.2f}" for x in summary["calibrated_peak_ratio"]) + "."]
     report = {"grains": [r["run_dir"] for r in reports], "summary": summary, "markdown": md,
               "per_grain": [r["markdown"] for r in reports]}
-    (out / "yade_peer.json").write_text(json.dumps(report, indent=2))
+    write_record(out / "yade_peer.json", report)
     print("\n".join(md))
     return report
 

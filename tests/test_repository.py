@@ -15,7 +15,9 @@ TESTS = Path(__file__).resolve().parent
 #: a Markdown link or image: [text](target) or ![alt](target), the target up to a space or ")"
 LINK = re.compile(r"!?\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)")
 #: an absolute path of a machine: /work/..., /home/..., /tmp/..., /root/... (what a record must not name)
-MACHINE_PATH = re.compile(r"(?<![\w.:/-])/(?:work|home|root|tmp|scratch|Users|mnt|data)/[\w.+-]")
+MACHINE_PATH = re.compile(r"(?<![\w.:/-])/(?:work|home|root|tmp|scratch|Users|mnt|data)/[\w.+-][\w.+/-]*")
+#: absolute paths named on purpose: the files the deck-injection tests try to create
+ALLOWED = {"/tmp/x", "/tmp/crushgen-pwned"}
 
 
 def tracked(*patterns: str) -> list[Path]:
@@ -118,9 +120,9 @@ def test_no_committed_record_names_an_absolute_path_of_the_machine_that_wrote_it
             text = path.read_text(encoding="utf-8")
         except UnicodeDecodeError:
             continue
-        hits = MACHINE_PATH.findall(text)
         if path == Path(__file__).resolve():
             continue  # the pattern's own examples
+        hits = [hit for hit in MACHINE_PATH.findall(text) if hit not in ALLOWED]
         if hits:
             found[str(path.relative_to(ROOT))] = len(hits)
     assert not found, f"{sum(found.values())} absolute paths in {len(found)} files, e.g. {sorted(found)[:5]}"
@@ -128,4 +130,4 @@ def test_no_committed_record_names_an_absolute_path_of_the_machine_that_wrote_it
 
 def test_the_path_scan_sees_an_absolute_path():
     assert MACHINE_PATH.findall('{"run_dir": "/work/venv/lib/x", "ok": "results/a", "url": "https://x.org/tmp/a"}') \
-        == ["/work/v"]
+        == ["/work/venv/lib/x"]

@@ -104,8 +104,8 @@ def provenance_blocks(data: SweepData, out_dir: Path, now: str) -> list[dict]:
     spec = data.spec or {}
     version = summary_version(data.results)
     items = [
-        f"Sweep directory: `{data.root.resolve()}`; report written {now} by crushgen {__version__} "
-        f"into `{out_dir.resolve()}`.",
+        f"Sweep directory: `{data.root}`; report written {now} by crushgen {__version__} "
+        f"into `{out_dir}`.",
         f"Definition ({SPEC}): classes {', '.join(spec.get('sizes', [])) or DASH}; {spec.get('grains', DASH)} grains "
         f"per class; sweep seed {spec.get('seed', DASH)}; overrides: "
         f"{', '.join(f'`{o}`' for o in spec.get('overrides', [])) or 'none'}; configuration file: "
