@@ -25,7 +25,7 @@ import numpy as np
 import pandas as pd
 
 from crushgen.postproc.crush import force_displacement
-from crushgen.store import LOAD_CELL, RunDir, read_manifest
+from crushgen.store import LOAD_CELL, as_run
 from provenance import short_commit, write_page, write_record
 from stop_replay import recorded_crushes
 
@@ -38,12 +38,13 @@ BROKEN_SHARES = (0.005, 0.01)
 def phase_steps(run_dir: str | Path) -> dict | None:
     """The step at which each phase of one finished crush ends, and its share of the steps run (None for
     a directory without a platen table, or a crush still running or failed)."""
-    result = RunDir(run_dir).stored_result()
+    run = as_run(run_dir)
+    result = run.stored_result()
     if result is None:
         return None
     try:
-        table = force_displacement(run_dir)
-        manifest = read_manifest(run_dir)
+        table = force_displacement(run)
+        manifest = run.manifest()
     except (OSError, ValueError):
         return None
     force, step, broken = (table[c].to_numpy() for c in (LOAD_CELL, "step", "broken"))
@@ -56,7 +57,7 @@ def phase_steps(run_dir: str | Path) -> dict | None:
         # a crush that never broke that share of its bonds was intact throughout
         ends[f"intact_{x:g}"] = int(step[np.argmax(reached)] if reached.any() else step[-1])
     ends["to_peak"] = int(step[int(force.argmax())])
-    row = {"run_dir": str(run_dir), "size_class": manifest.get("size_class"), "engine": result["engine"]["version"],
+    row = {"run_dir": str(run.path), "size_class": manifest.get("size_class"), "engine": result["engine"]["version"],
            "spheres": manifest["grain"]["spheres"], "steps": int(step[-1])}
     for phase, end in ends.items():
         row[f"steps_{phase}"] = end

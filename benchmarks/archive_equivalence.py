@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import tempfile
 from pathlib import Path
@@ -77,8 +78,8 @@ def report_lines(tree: Path, rel: str, out: Path) -> list[str]:
     for line in index.with_name("report.md").read_text().splitlines():
         if any(mark in line for mark in _PLACE_AND_TIME):
             continue
-        for name in names:
-            line = line.replace(name, "TREE")
+        for name in names:  # a path into the tree, or the tree itself in backticks
+            line = re.sub(r"(?<![\w.-])" + re.escape(name) + r"(?=/)", "TREE", line).replace(f"`{name}`", "`TREE`")
         lines.append(line)
     return lines
 

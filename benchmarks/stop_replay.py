@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import LoadingConfig
-from crushgen.store import LOAD_CELL, MANIFEST, PLATEN_TABLE, RunDir, read_manifest
+from crushgen.store import LOAD_CELL, PLATEN_TABLE, RunDir, as_run, tree_runs
 from crushgen.postproc.fragments import FragmentHistory
 from provenance import write_record, write_page
 
@@ -31,7 +31,7 @@ def largest(history: FragmentHistory, step: int) -> float:
     return float(history.at(step)["mass_fraction"].max())
 
 
-def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
+def replay_stop_rules(run_dirs: list, rules=STOP_RULES) -> dict:
     """Where other stop rules would have ended each recorded crush (the trajectory up to a stop does not
     depend on the rule, so replaying the platen table at the deck's chunk ends is exact up to the end of
     the recorded table; a rule that would have run longer than the crush did is reported as such).
@@ -43,10 +43,10 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
     from crushgen.postproc.crush import force_displacement
 
     rows = []
-    for d in run_dirs:
+    for d in map(as_run, run_dirs):
         try:
             table = force_displacement(d)
-            manifest = read_manifest(d)
+            manifest = d.manifest()
         except (OSError, ValueError):
             continue
         deck, n_bonds = manifest["deck"], manifest["grain"]["bonds"]
@@ -61,7 +61,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
             drop, past, need = rule[:3]
             split = rule[3] if len(rule) > 3 else None
             if split is not None and history is None:
-                history = FragmentHistory(d)
+                history = FragmentHistory(d.path)
             peak = peak_travel = 0.0
             stop, beyond = len(step) - 1, True
 
@@ -81,7 +81,7 @@ def replay_stop_rules(run_dirs: list[str], rules=STOP_RULES) -> dict:
                 if travel[i] > max_travel or done:
                     stop, beyond = i, False
                     break
-            rows.append({"run_dir": d, "rule": list(rule), "steps": int(step[stop]), "beyond_table": beyond,
+            rows.append({"run_dir": str(d.path), "rule": list(rule), "steps": int(step[stop]), "beyond_table": beyond,
                          "size_class": manifest.get("size_class"), "gap0": gap, "spheres": manifest["grain"]["spheres"],
                          "peak_force": float(crushing[: stop + 1].max()),
                          "ratio": float(step[stop] / max(1, step[i_peak])),
@@ -113,9 +113,10 @@ CAMPAIGN_RULES = [DEFAULT, (0.5, 0.03, 0.02), (0.5, 0.01, 0.02), (0.5, 0.01, 0.0
                   (0.6, 0.01, 0.02, 0.75), (0.6, 0.01, 0.15, 0.75), (0.5, 0.01, 0.02, 0.75), (0.6, 0.01, 0.02, 0.5)]
 
 
-def recorded_crushes(root: Path) -> list[str]:
-    """Every run directory under ``root`` (a sweep, a calibration, a study) that holds a platen table."""
-    return sorted({str(p.parent) for p in root.rglob(PLATEN_TABLE) if (p.parent / MANIFEST).exists()})
+def recorded_crushes(root: Path) -> list[RunDir]:
+    """Every run under ``root`` (a sweep, a calibration, a study) that keeps its platen table: a run
+    directory with one, or a packed run of a light copy made with ``--curves``."""
+    return [run for run in tree_runs(root) if (run / PLATEN_TABLE).is_file() or run.kept_curve() is not None]
 
 
 def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: bool = False) -> dict:
@@ -123,7 +124,7 @@ def replay_campaign(root: Path, results: Path, name: str = "stop_rules", modes: 
     ``stop_rules.json`` and ``.md``: how many steps each rule saves and how many peaks it would lose."""
     dirs = recorded_crushes(root)
     # the rule the crushes ran with comes first: the reference every other rule is judged against
-    ran = {tuple(read_manifest(d)["config"]["loading"][k] for k in ("stop_drop", "stop_travel", "stop_broken"))
+    ran = {tuple(d.manifest()["config"]["loading"][k] for k in ("stop_drop", "stop_travel", "stop_broken"))
            for d in dirs}
     own = sorted(ran)[0]
     replay = replay_stop_rules(dirs, [own, *[r for r in CAMPAIGN_RULES if r != own]])
@@ -236,7 +237,7 @@ def weibull_summary(weibull: list[dict]) -> list[dict]:
 
 def engine_of(dirs: list[str]) -> str:
     for d in dirs:
-        result = RunDir(d).stored_result()
+        result = as_run(d).stored_result()
         if result is not None:
             return result.get("engine", {}).get("version", "unknown")
     return "unknown"

@@ -150,6 +150,16 @@ def test_the_phases_of_a_crush_come_in_order_and_the_report_skips_unfinished_cru
     report = approach_report([tmp_path / "sweep"], tmp_path / "results")
     assert report["crushes"].tolist() == [1]
     assert (tmp_path / "results" / "approach.md").read_text().count("| sweep |") == 1
+    # a light copy made with its curves reads as the original; one made without has no crush to read
+    from crushgen.store import archive
+    from stop_replay import recorded_crushes
+
+    archive(tmp_path / "sweep", tmp_path / "light", curves=True, read_curve=force_displacement)
+    archive(tmp_path / "sweep", tmp_path / "bare")
+    (packed,) = recorded_crushes(tmp_path / "light")
+    assert {k: v for k, v in phase_steps(packed).items() if k != "run_dir"} == {
+        k: v for k, v in phase_steps(tree / "done").items() if k != "run_dir"}
+    assert recorded_crushes(tmp_path / "bare") == []
 
 
 def test_the_lever_accounting_reads_each_phase_and_predicts_the_reference_to_the_peak(tmp_path):

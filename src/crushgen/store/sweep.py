@@ -31,7 +31,7 @@ import pandas as pd
 from ..errors import DataError, MissingData
 from .io import read_json_object, read_parquet, write_json, write_parquet
 from .packed import RUNS_TABLE, PackedRun, packed_rows
-from .rundir import PEAK_FORCE_MEANING, RunDir, was_crushed
+from .rundir import MANIFEST, PEAK_FORCE_MEANING, RunDir, was_crushed
 
 SPEC = "sweep.json"
 RESULTS = "results.parquet"
@@ -272,6 +272,17 @@ class Sweep:
         finally:
             fcntl.flock(fh, fcntl.LOCK_UN)
             fh.close()
+
+
+def tree_runs(root: str | Path) -> list[RunDir]:
+    """Every run under the folder ``root`` (a sweep, a calibration, a benchmark): each run directory,
+    and each packed run of a runs table whose directory is not there (:meth:`Sweep.find_run`'s rule)."""
+    root = Path(root)
+    runs = {p.parent: RunDir(p.parent) for p in root.rglob(MANIFEST) if p.is_file()}
+    for table in root.rglob(RUNS_TABLE):
+        for run in Sweep(table.parent).packed_runs():
+            runs.setdefault(run.path, run)
+    return [runs[path] for path in sorted(runs)]
 
 
 def summary_version(results: pd.DataFrame, where: str = "results") -> int:
