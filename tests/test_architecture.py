@@ -20,16 +20,21 @@ ROOT = Path(crushgen.__file__).parent
 #: floor of each top-level module or package of crushgen (lower numbers are lower floors)
 FLOORS = {
     "__init__": 0, "errors": 0, "units": 0, "config": 0, "studies": 0, "store": 0, "data": 0, "templates": 0,
+    "structure": 0, "canvas": 0,
     "postproc": 1,
     "generator": 2,
     "runs": 3,
     "analysis": 4,
     "calibrate": 5,
     "diagnose": 6,
-    "cli_common": 7, "cli_diagnose": 7, "cli": 7,
+    "cli": 7,
 }
 #: floor 0 is ordered too: units < errors < store < config (config reads files through the store)
-BASE = {"units": 0, "errors": 0, "store": 1, "config": 2, "studies": 2, "templates": 0, "data": 0, "__init__": 0}
+BASE = {"units": 0, "errors": 0, "store": 1, "config": 2, "studies": 2, "templates": 0, "data": 0, "__init__": 0,
+        "structure": 0, "canvas": 2}
+#: what parsing may import: the store and errors, and the floor-0 helpers that compute from a grain's
+#: tables (structure) or draw a figure (canvas); never the configuration, the generator or LAMMPS
+POSTPROC_MAY_IMPORT = {"store", "errors", "structure", "canvas"}
 
 
 def _modules():
@@ -84,10 +89,53 @@ def test_no_import_runs_back_up():
 
 
 def test_postproc_reads_files_only():
-    """Parsing never starts LAMMPS or builds grains, so it works on runs made elsewhere."""
-    bad = [f"{path.relative_to(ROOT)}:{node.lineno}" for path, node, parts, target, _ in _imports()
-           if parts[0] == "postproc" and target and target[0] in ("runs", "generator", "analysis")]
+    """Parsing never starts LAMMPS, builds grains or reads a configuration, so it works on runs made
+    elsewhere and on foreign dumps: postproc imports only the store, errors and floor-0 helpers."""
+    bad = [f"{path.relative_to(ROOT)}:{node.lineno} imports {'.'.join(target)}"
+           for path, node, parts, target, _ in _imports()
+           if parts[0] == "postproc" and target and target[0] not in POSTPROC_MAY_IMPORT | {"postproc"}]
     assert not bad, bad
+
+
+def _module_of(target: tuple[str, ...], names: list[str]) -> list[tuple[str, ...]]:
+    """The crushgen modules an import reaches: ``from .pkg import mod`` names a module, ``from .mod
+    import f`` a function of one."""
+    as_module = [(*target, n) for n in names if (ROOT.joinpath(*target, n).with_suffix(".py")).is_file()
+                 or (ROOT.joinpath(*target, n) / "__init__.py").is_file()]
+    if as_module or not target:
+        return as_module
+    return [target] if ROOT.joinpath(*target).with_suffix(".py").is_file() or (
+        ROOT.joinpath(*target) / "__init__.py").is_file() else []
+
+
+def import_cycles() -> list[list[str]]:
+    """Cycles among the modules of one package (imports inside functions count: a lazy import that
+    closes a circle only hides it)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    edges = set()
+    for _, _, parts, target, names in _imports():
+        for module in _module_of(target, names):
+            module = module[:-1] if module[-1] == "__init__" else module
+            if module != parts and module[:1] == parts[:1] and parts[-1] != "__init__":
+                edges.add((".".join(parts), ".".join(module)))
+    nodes = sorted({n for e in edges for n in e})
+    index = {n: i for i, n in enumerate(nodes)}
+    if not edges:
+        return []
+    rows, cols = zip(*((index[a], index[b]) for a, b in edges))
+    graph = coo_matrix(([1] * len(rows), (rows, cols)), shape=(len(nodes), len(nodes)))
+    _, labels = connected_components(graph, directed=True, connection="strong")
+    groups = {}
+    for node, label in zip(nodes, labels):
+        groups.setdefault(label, []).append(node)
+    return [sorted(g) for g in groups.values() if len(g) > 1]
+
+
+def test_no_circle_inside_a_package():
+    cycles = import_cycles()
+    assert not cycles, "modules that import each other: " + "; ".join(" ↔ ".join(c) for c in cycles)
 
 
 def test_no_private_name_crosses_modules():
@@ -129,3 +177,8 @@ def test_the_checks_see_a_violation(tmp_path, monkeypatch):
         test_no_import_runs_back_up()
     with pytest.raises(AssertionError, match="takes _secret"):
         test_no_private_name_crosses_modules()
+    with pytest.raises(AssertionError, match="postproc/bad.py:1 imports runs.launch"):
+        test_postproc_reads_files_only()
+    (pkg / "postproc" / "crush.py").write_text("def f():\n    from .bad import g\n")
+    (pkg / "postproc" / "bad.py").write_text("from .crush import f\n")
+    assert import_cycles() == [["postproc.bad", "postproc.crush"]]

@@ -256,7 +256,8 @@ def test_a_tuning_variant_is_judged_against_the_repeated_default_runs_noise():
     run-to-run noise (about 3 % here), one 1 % cheaper is not, and the levers row says which."""
     import numpy as np
 
-    from performance import REPEAT, tuning_lever_row, tuning_table
+    from performance import REPEAT, tuning_table
+    from performance_report import tuning_lever_row
 
     noise = np.random.default_rng(5).normal(0.0, 0.03, size=(5, 4))
     cost = {"default": 1.0, REPEAT: 1.0, "cheap": 0.75, "same": 0.99}

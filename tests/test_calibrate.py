@@ -23,7 +23,7 @@ def test_recovers_strength_and_stiffness_scales(tmp_path):
                      overrides=[*TINY, *(f"{k.replace('strength', 'bonds.strength').replace('stiffness', 'material.stiffness')}={v}" for k, v in TRUE.items())])
     lab = run_sweep(tmp_path / "lab", spec, workers=2)
     target = from_results(lab, name="synthetic")
-    assert target.classes["6-9"].travel is not None
+    assert target.classes["6-9"].ln_travel is not None
 
     cal = Calibration(target, tmp_path / "cal", ["strength_scale", "stiffness_scale"], grains=8, seed=1, on_event=print,
                       base_overrides=[*TINY, "bonds.strength_scale=8", "material.stiffness_scale=2.5"])
@@ -142,15 +142,25 @@ def test_profiles_record_resolution_and_grains_and_no_machine_path(tmp_path):
 
 
 def test_a_laboratory_csv_pins_the_travel_the_same_way_the_diagnosis_reads_it(tmp_path):
-    """One reader of laboratory files: travel_at_peak_mm reaches the calibration target in m."""
+    """One reader of laboratory files and one travel statistic: travel_at_peak_mm reaches the calibration
+    target in m as the mean of its logarithm, the value the diagnosis compares; a per-class CSV is a
+    target too."""
+    import numpy as np
+
+    from crushgen.analysis.strength_data import from_csv as data_from_csv
     from crushgen.calibrate.targets import from_csv as target_from_csv
-    from crushgen.diagnose.data import from_csv as data_from_csv
+    from crushgen.diagnose.stats import class_statistics
 
     lab = tmp_path / "lab.csv"
     lab.write_text("size_class,sigma_mpa,travel_at_peak_mm\n9-12,30,0.40\n9-12,35,0.50\n9-12,28,0.45\n9-12,40,\n")
     target = target_from_csv(str(lab))
-    assert target.classes["9-12"].travel == pytest.approx(0.45e-3, rel=0.05)
+    assert target.classes["9-12"].ln_travel == pytest.approx(np.log([0.40e-3, 0.50e-3, 0.45e-3]).mean())
     assert target.classes["9-12"].n_travel == 3 and target.classes["9-12"].n == 4
+    diagnosed = class_statistics(data_from_csv(lab), "9-12", n_boot=10, rng=np.random.default_rng(0))
+    assert diagnosed.point["ln_travel"] == pytest.approx(target.classes["9-12"].ln_travel)
+    summary = tmp_path / "summary.csv"
+    summary.write_text("size_class,sigma0_mpa,m,n\n9-12,33.68,2.93,35\n")
+    assert target_from_csv(str(summary)).classes["9-12"] == ClassStats(n=35, sigma0=33.68e6, m=2.93)
     assert data_from_csv(lab).grains["travel_at_peak"].dropna().tolist() == pytest.approx([0.40e-3, 0.50e-3, 0.45e-3])
     lab.write_text("size_class,sigma_mpa,travel_at_peak_mm\n9-12,30,0\n9-12,35,0.5\n9-12,28,0.45\n")
     with pytest.raises(ValueError, match="line 2: travel_at_peak_mm '0"):

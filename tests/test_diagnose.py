@@ -281,7 +281,7 @@ def test_explain_then_confirm_measures_the_shrinkage_on_a_held_out_class(bench):
 def test_signatures_with_modes_measure_the_post_peak_drop_and_the_mode_shifts(bench, tmp_path):
     """Read with their failure modes, the cached probes give signatures of the post-peak drop and of
     the mode fractions too (every run's curve and fragments are read; nothing is crushed again)."""
-    from crushgen.diagnose.data import from_sweep
+    from crushgen.analysis.strength_data import from_sweep
     from crushgen.diagnose.effects import get_effects
     from crushgen.diagnose.signatures import measure_signatures
 

@@ -13,7 +13,7 @@ import pytest
 from scipy import stats
 
 from crushgen.config import load_config
-from crushgen.diagnose.data import StrengthData, from_csv, from_study
+from crushgen.analysis.strength_data import StrengthData, from_csv, from_study
 from crushgen.diagnose.effects import EFFECTS, Effect, get_effects, register
 from crushgen.diagnose.explain import NULL, UNEXPLAINED, explain
 from crushgen.diagnose.gap import gap_map, holm

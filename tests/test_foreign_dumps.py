@@ -17,7 +17,7 @@ from typer.testing import CliRunner
 
 from crushgen.cli import app
 from crushgen.postproc.foreign import dump_frame_table
-from crushgen.postproc.inspect import read_frame, scan_dump
+from crushgen.postproc.dumps import read_frame, scan_dump
 
 pytestmark = pytest.mark.lammps
 

@@ -24,9 +24,8 @@ from crushgen.postproc.inspect import (
     frame_table,
     inspect_summary,
     open_universe,
-    read_frame,
-    scan_dump,
 )
+from crushgen.postproc.dumps import read_frame, scan_dump
 from crushgen.postproc.pictures import curve_picture, grain_picture
 
 FIXTURES = Path(__file__).parent / "data" / "inspect"

@@ -391,7 +391,7 @@ def test_a_shipped_packed_campaign_is_read_reported_diagnosed_and_resumed_from_i
     own definition crushes nothing (no run directory appears)."""
     from crushgen.analysis.report import write_report
     from crushgen.analysis.sweep_stats import classify_modes, load_sweep
-    from crushgen.diagnose.data import from_sweep
+    from crushgen.analysis.strength_data import from_sweep
     from crushgen.store import RUNS_TABLE, PackedRun, Sweep
 
     campaign = tmp_path / "campaign"

@@ -214,7 +214,7 @@ def test_readers_never_write_and_an_explicit_upgrade_resummarises(finished_sweep
 
     from crushgen.analysis.sweep_stats import load_sweep
     from crushgen.cli import app
-    from crushgen.diagnose.data import from_sweep
+    from crushgen.analysis.strength_data import from_sweep
     from crushgen.runs.sweep import upgrade_sweep
     from crushgen.store import SUMMARY_VERSION, check_same_measure, summary_version
     from typer.testing import CliRunner
@@ -354,7 +354,7 @@ def test_a_light_copy_keeps_each_runs_failure_mode_for_report_and_diagnose(finis
     another run is refused rather than read as this run's."""
     from crushgen.analysis.modes import ModeCriteria, classify_for_record, classify_run, failure_mode
     from crushgen.analysis.sweep_stats import classify_modes, load_sweep
-    from crushgen.diagnose.data import from_sweep
+    from crushgen.analysis.strength_data import from_sweep
     from crushgen.errors import MissingData
     from crushgen.store import FAILURE_MODE, RunDir, archive
 

@@ -12,7 +12,7 @@ from matplotlib import ticker
 
 from ..config import SIZE_CLASSES
 from ..store import LOAD_CELL
-from ..postproc.canvas import new_figure, save_png
+from ..canvas import new_figure, save_png
 from ..postproc.crush import force_displacement
 from .modes import MODES
 from .sweep_stats import (Eq23Summary, SizeEffectSummary, SweepData, fittable, fmt, fmt_ci, mid_size, strong_shares,

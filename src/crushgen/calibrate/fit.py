@@ -10,8 +10,8 @@ Method
   damped Gauss-Newton iteration on standardised residuals
   r = (statistic_sim - statistic_target) / se, with statistics ln σ0 and m of
   each fitted class (m only when a parameter that controls it, such as
-  the bond Weibull shape, is fitted; and ln of the mean travel at the peak when the target has
-  it, which pins the stiffness). The Jacobian comes from forward differences
+  the bond Weibull shape, is fitted; and the mean of ln travel at the peak when the target has
+  it, which pins the stiffness: the statistic the diagnosis compares). The Jacobian comes from forward differences
   of a local linear regression over the evaluations nearest the current best
   point (first design: one log-step ``h`` = 0.3 along each parameter; wide
   steps and a regression average over the bond-by-bond chaos of single
@@ -258,7 +258,7 @@ class Calibration:
             elif stat == "m":
                 d = s["m"] - t.m
             else:
-                d = math.log(s["travel"] / t.travel)
+                d = s["ln_travel"] - t.ln_travel
             r.append(d / self.weights[(size, stat)])
         return np.array(r)
 

@@ -2,10 +2,12 @@
 
 A target holds, for each sieve class, the Weibull characteristic strength σ0
 (Pa), the Weibull modulus m and the number of grains behind them, and
-optionally the mean platen travel at the peak (m) with its standard deviation
-(which pins the stiffness).  It comes from a shipped study (``qiu2023``), from
-a CSV of per-grain laboratory results, or from a crushgen results table (a
-synthetic target).
+optionally the platen travel at the peak as the mean of its logarithm with the
+standard deviation of that logarithm (the statistic the diagnosis compares;
+it pins the stiffness).  It is made from the strength data the diagnosis reads
+too (:mod:`crushgen.analysis.strength_data`): a shipped study (``qiu2023``), a
+laboratory CSV (per grain, or per class as published), or a crushgen results
+table (a synthetic target).
 
 Standard errors come from the asymptotic variances of the two-parameter
 Weibull maximum-likelihood estimators, Var(ln σ̂0) ≈ 1.109/(m² n) and
@@ -16,18 +18,21 @@ without the raw strengths.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import pandas as pd
 
-from ..analysis.lab import read_grains_csv
+from ..analysis import strength_data
+from ..analysis.strength_data import StrengthData
 from ..config import SIZE_CLASSES
-from ..studies import STUDIES, weibull_rows
+from ..studies import STUDIES
 
 #: asymptotic variance factors of the Weibull MLE (shape m, scale σ0)
 VAR_LN_SCALE = 1.109
 VAR_SHAPE = 0.608
+#: fewest grains of a class a target is made from
+MIN_GRAINS = 3
 
 
 @dataclass(frozen=True)
@@ -35,8 +40,8 @@ class ClassStats:
     n: int
     sigma0: float  # Pa
     m: float
-    travel: float | None = None  # mean platen travel at the peak, m
-    travel_sd: float | None = None
+    ln_travel: float | None = None  # mean of ln(platen travel at the peak / m)
+    ln_travel_sd: float | None = None  # standard deviation of that logarithm
     n_travel: int | None = None  # grains with a recorded travel (default: n)
 
     def se_ln_sigma0(self) -> float:
@@ -46,9 +51,9 @@ class ClassStats:
         return math.sqrt(VAR_SHAPE / self.n) * self.m
 
     def se_ln_travel(self) -> float | None:
-        if self.travel is None or self.travel_sd is None or self.travel <= 0:
+        if self.ln_travel is None or self.ln_travel_sd is None:
             return None
-        return self.travel_sd / self.travel / math.sqrt(self.n_travel or self.n)
+        return self.ln_travel_sd / math.sqrt(self.n_travel or self.n)
 
 
 @dataclass
@@ -67,16 +72,35 @@ class Target:
 
 
 def class_stats(strengths: np.ndarray, travel: np.ndarray | None = None) -> ClassStats:
-    """σ0, m (maximum likelihood) and the travel at peak of one class of crushes."""
+    """σ0, m (maximum likelihood) and the mean and spread of ln travel at the peak of one class of crushes
+    (grains without a recorded travel are left out, never imputed)."""
     from ..analysis.weibull import mle_fit
 
     fit = mle_fit(np.asarray(strengths, float), n_boot=0)
-    t_mean = t_sd = None
-    measured = None if travel is None else np.asarray(travel, float)[np.isfinite(np.asarray(travel, float))]
-    if measured is not None and len(measured) > 1:  # grains without a recorded travel are left out
-        t_mean, t_sd = float(np.mean(measured)), float(np.std(measured, ddof=1))
-    return ClassStats(n=len(strengths), sigma0=float(fit.sigma0), m=float(fit.m), travel=t_mean, travel_sd=t_sd,
-                      n_travel=None if t_mean is None else len(measured))
+    stats = ClassStats(n=len(strengths), sigma0=float(fit.sigma0), m=float(fit.m))
+    if travel is None:
+        return stats
+    measured = np.asarray(travel, float)
+    measured = measured[np.isfinite(measured) & (measured > 0)]
+    if len(measured) < 2:
+        return stats
+    ln = np.log(measured)
+    return replace(stats, ln_travel=float(ln.mean()), ln_travel_sd=float(ln.std(ddof=1)), n_travel=len(measured))
+
+
+def from_data(data: StrengthData, name: str | None = None) -> Target:
+    """The target of strength data: per grain, each class of at least :data:`MIN_GRAINS` fitted; per
+    class, the published σ0, m and n."""
+    classes = {}
+    if data.grains is not None:
+        for size in data.classes:
+            strengths = data.strengths(size)
+            if len(strengths) >= MIN_GRAINS:
+                classes[size] = class_stats(strengths, data.travel(size))
+    else:
+        for row in data.summary.itertuples():
+            classes[row.size_class] = ClassStats(n=int(row.n), sigma0=float(row.sigma0), m=float(row.m))
+    return Target(name or data.name, classes, source=data.source)
 
 
 def from_results(table: pd.DataFrame, name: str = "synthetic", strength: str = "sigma") -> Target:
@@ -84,35 +108,25 @@ def from_results(table: pd.DataFrame, name: str = "synthetic", strength: str = "
     classes = {}
     for size in SIZE_CLASSES:
         sub = table[table["size_class"] == size]
-        if len(sub) >= 3:
-            classes[size] = class_stats(sub[strength].to_numpy(), sub["travel_at_peak"].to_numpy())
+        if len(sub) >= MIN_GRAINS:
+            travel = sub["travel_at_peak"].to_numpy() if "travel_at_peak" in sub else None
+            classes[size] = class_stats(sub[strength].to_numpy(), travel)
     return Target(name, classes, source=f"crushgen results ({len(table)} crushes)")
 
 
 def from_study(name: str, source: str = "experiment") -> Target:
     """A shipped study's Table 3 (``source`` = experiment or simulation)."""
-    rows = weibull_rows(name, source)
-    classes = {
-        r.size_class: ClassStats(n=int(r.n), sigma0=float(r.sigma0_mpa) * 1e6, m=float(r.m)) for r in rows.itertuples()
-    }
-    return Target(name, classes, source=f"{name} Table 3 ({source})")
+    return from_data(strength_data.from_study(name, source))
 
 
 def from_csv(path: str) -> Target:
-    """Per-grain laboratory results (see :mod:`crushgen.analysis.lab` for the columns; the travel at the
-    peak, when given, pins the stiffness)."""
-    df = read_grains_csv(path)
-    if "travel_at_peak" not in df:
-        df["travel_at_peak"] = np.nan
-    target = from_results(df, name=str(path))
-    for size, stats in target.classes.items():
-        if stats.travel is not None and not math.isfinite(stats.travel):
-            target.classes[size] = ClassStats(stats.n, stats.sigma0, stats.m)
-    return target
+    """Laboratory results: per grain (see :mod:`crushgen.studies.lab` for the columns; the travel at the
+    peak, when given, pins the stiffness) or per class (``size_class, sigma0_mpa, m, n``)."""
+    return from_data(strength_data.from_csv(path), name=str(path))
 
 
 def load_target(spec: str) -> Target:
-    """``qiu2023`` (experiment), ``qiu2023:simulation``, or a CSV path."""
+    """``qiu2023`` (experiment), ``qiu2023:simulation``, or a laboratory CSV path."""
     name, _, source = spec.partition(":")
     if name in STUDIES:
         return from_study(name, source or "experiment")

@@ -24,7 +24,7 @@ from scipy import stats as sps
 
 from ..store import check_same_measure
 from ..runs.sweep import run_sweep
-from .data import StrengthData, from_sweep
+from ..analysis.strength_data import StrengthData, from_sweep
 from .effects import get_effects
 from .gap import comparison_estimator
 from .signatures import effect_spec, load_spec

@@ -2,7 +2,8 @@
 
 The fit statistics are ln σ0 and 1/m of every class, and the mean ln travel at
 the peak where both sides record it (``GapMap.fit_statistics``).  Each effect's
-signature (its paired shift of every fit statistic at its probes) is interpolated linearly in θ through the baseline (θ = 0).  Adding the
+signature (its paired shift of every fit statistic at its probes) is interpolated linearly in θ through
+the baseline (θ = 0; :class:`~crushgen.diagnose.signature_model.Signature`).  Adding the
 effect at θ turns the gap g into g + Δ(θ); θ is fitted by weighted least
 squares, χ²(θ) = Σ (g + Δ(θ))² / (se_g² + se_Δ(θ)²), over the effect's range,
 with a profile-likelihood 95 % interval (Δχ² = 3.84).
@@ -46,6 +47,14 @@ from scipy import stats as sps
 
 from .effects import EFFECTS
 from .gap import ALPHA, GapMap
+from .signature_model import REACH, Signature, pooled
+
+#: the attribution's names, the signature model's included, so that they import from here as well
+__all__ = [
+    "NULL", "UNEXPLAINED", "CHI2_95", "SET_DAICC", "SEPARATION", "GRID", "REACH", "pooled", "Signature", "Gap",
+    "prediction_covariance", "aicc", "Candidate", "Separation", "Explanation", "signed_fit_vector",
+    "akaike_weights", "explain",
+]
 
 NULL, UNEXPLAINED = "no significant gap", "unexplained"
 CHI2_95 = 3.841458820694124
@@ -55,116 +64,6 @@ SET_DAICC = 2.0
 #: expected χ² difference at which two effects count as separated: Akaike weights of about 0.9 to 0.1
 SEPARATION = 4.0
 GRID = 241
-#: θ may go this far past the outermost measured probe, on the side it was measured; a signature
-#: is a straight line through its probes, and beyond them that line is a guess, not a measurement
-REACH = 1.5
-
-
-def pooled(sub: pd.DataFrame) -> pd.DataFrame:
-    """One effect's signature rows with every class given the inverse-variance mean of its statistic's
-    shifts over the classes, and that mean's error."""
-    out = sub.copy()
-    for (_, _), grp in sub.groupby(["theta", "statistic"]):
-        ok = grp["se"].to_numpy(float)
-        use = np.isfinite(ok) & (ok > 0) & np.isfinite(grp["delta"].to_numpy(float))
-        if not use.any():
-            continue
-        w = 1.0 / ok[use] ** 2
-        out.loc[grp.index, "delta"] = float(np.sum(w * grp["delta"].to_numpy(float)[use]) / w.sum())
-        out.loc[grp.index, "se"] = float(1.0 / np.sqrt(w.sum()))
-    return out
-
-
-@dataclass(frozen=True)
-class Signature:
-    """Δ(θ) of one effect on the fit vector, piecewise linear through θ = 0."""
-
-    effect: str
-    thetas: np.ndarray  # probes and 0, sorted
-    deltas: np.ndarray  # (len(thetas), K)
-    ses: np.ndarray  # (len(thetas), K)
-    #: pooled over classes: every class holds the same shift of a statistic (one measurement, not K)
-    pooled: bool = False
-    keys: tuple = ()
-
-    @classmethod
-    def from_table(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]],
-                   pool: bool = False) -> "Signature":
-        """The signature of ``effect`` on ``keys``; with ``pool``, and a baseline the table marks
-        ``scale_free``, each statistic's shift is the inverse-variance mean over the classes."""
-        sub = table[table["effect"] == effect]
-        if sub.empty:
-            raise ValueError(f"no signature measured for effect {effect!r}; measured: {', '.join(table['effect'].unique())}")
-        pool = pool and "scale_free" in sub and bool(sub["scale_free"].all())
-        if pool:
-            sub = pooled(sub)
-        thetas = sorted({0.0, *sub["theta"].astype(float)})
-        d = np.zeros((len(thetas), len(keys)))
-        s = np.zeros_like(d)
-        idx = sub.set_index(["theta", "statistic", "size_class"])
-        for i, t in enumerate(thetas):
-            if t == 0.0:
-                continue
-            for k, (stat, size) in enumerate(keys):
-                d[i, k], s[i, k] = idx.loc[(t, stat, size), ["delta", "se"]]
-        return cls(effect, np.array(thetas), d, s, pool, tuple(keys))
-
-    @classmethod
-    def of_effect(cls, table: pd.DataFrame, effect: str, keys: list[tuple[str, str]]) -> "Signature":
-        """The signature of a registered effect, pooled over classes unless the effect is size-dependent."""
-        return cls.from_table(table, effect, keys, pool=not EFFECTS[effect].size_dependent)
-
-    def _interp(self, values: np.ndarray, theta: float) -> np.ndarray:
-        t = self.thetas
-        if theta <= t[0]:
-            i = 0
-        elif theta >= t[-1]:
-            i = len(t) - 2
-        else:
-            i = int(np.searchsorted(t, theta)) - 1
-        w = (theta - t[i]) / (t[i + 1] - t[i])  # linear extrapolation of the end segments
-        return (1 - w) * values[i] + w * values[i + 1]
-
-    def span(self, bounds: tuple[float, float]) -> tuple[float, float]:
-        """The θ range a fit may use: the effect's bounds within ``REACH`` × the measured probes (and 0)."""
-        return max(bounds[0], REACH * float(self.thetas.min())), min(bounds[1], REACH * float(self.thetas.max()))
-
-    def delta(self, theta: float) -> np.ndarray:
-        return self._interp(self.deltas, theta)
-
-    def se(self, theta: float) -> np.ndarray:
-        return np.abs(self._interp(self.ses, theta))
-
-    def slope(self, theta: float) -> np.ndarray:
-        """dΔ/dθ at ``theta`` (at a probe, the mean of the two segments that meet there)."""
-        h = 1e-6 * float(self.thetas.max() - self.thetas.min())
-        return (self.delta(theta + h) - self.delta(theta - h)) / (2 * h)
-
-    def error_covariance(self, theta: float, other: "Signature") -> np.ndarray:
-        """Covariance of this signature's errors at ``theta`` on its keys with those of ``other`` (the same
-        effect on other keys): a pooled shift is one measurement copied to every class, so its errors
-        are shared by every entry of its statistic; unpooled classes were measured on their own grains."""
-        mine = [key[0] if self.pooled else tuple(key) for key in self.keys]
-        theirs = [key[0] if other.pooled else tuple(key) for key in other.keys]
-        shared = np.array([[x == y for y in theirs] for x in mine], dtype=float).reshape(len(mine), len(theirs))
-        return shared * np.outer(self.se(theta), other.se(theta))
-
-    def p_value(self) -> float:
-        """p of "this effect changes nothing at its probes": χ² of Δ/se over every probe and statistic."""
-        probe = self.thetas != 0.0
-        d, se = self.deltas[probe], self.ses[probe]
-        if self.pooled:  # one measurement per statistic, whatever the number of classes it is copied to
-            first = sorted({stat: i for i, (stat, _) in reversed(list(enumerate(self.keys)))}.values())
-            d, se = d[:, first], se[:, first]
-        ok = se > 0
-        z2 = float(np.sum((d[ok] / se[ok]) ** 2))
-        if np.any((~ok) & (d != 0)):  # an exact, non-zero shift: measurable by definition
-            return 0.0
-        return float(sps.chi2.sf(z2, int(ok.sum()))) if ok.any() else 1.0
-
-    def exact(self) -> "Signature":
-        """The same signature with its errors set to zero (taken as exact)."""
-        return Signature(self.effect, self.thetas, self.deltas, np.zeros_like(self.ses), self.pooled, self.keys)
 
 
 @dataclass(frozen=True)
@@ -438,6 +337,200 @@ def akaike_weights(aiccs: list[float]) -> np.ndarray:
     return w / np.nansum(w)
 
 
+class _FitProblem:
+    """The gap :func:`explain` attributes, posed once for every model it tries: the fit vector of the
+    fitted classes, each effect's signature on it and the θ range its fit may use, and the same for the
+    held-out classes, against which each model is checked.
+
+    Parameters
+    ----------
+    gap : GapMap
+        The gap map to explain.
+    signatures : pandas.DataFrame
+        The signature table.
+    names : list of str
+        The effects to try.
+    sizes : list of str
+        The classes fitted.
+    holdout : list of str
+        The classes held out (none of ``sizes``); may be empty.
+    free_level : bool
+        Every model also fits a common shift of ln σ0.
+    """
+
+    def __init__(self, gap: GapMap, signatures: pd.DataFrame, names: list[str], sizes: list[str],
+                 holdout: list[str], free_level: bool) -> None:
+        g, se, self.keys, self.unsigned = signed_fit_vector(gap, sizes, signatures, names)
+        self.k = len(g)
+        self.problem = Gap(g, se, _level_mask(self.keys) if free_level else None)
+        self.sizes, self.holdout = sizes, holdout
+        self.sigs = {n: Signature.of_effect(signatures, n, self.keys) for n in names}
+        self.spans = {n: self.sigs[n].span(EFFECTS[n].bounds) for n in names}
+        if holdout:
+            self.hg, self.hse, hkeys, _ = signed_fit_vector(gap, holdout, signatures, names)
+            self.hsigs = {n: Signature.of_effect(signatures, n, hkeys) for n in names}
+            self.hlevel = _level_mask(hkeys)
+        self.chi0 = self.problem.chi2([], [])  # the null model's χ²: what a candidate's share explained is of
+
+    def held_out(self, effects: tuple[str, ...], theta, lvl: float | None) -> tuple[float, float]:
+        """χ² and p of the held-out gap at the fitted θ, shifted by the fitted level (not refitted),
+        against its prediction error (:func:`prediction_covariance`); NaN without held-out classes."""
+        if not self.holdout:
+            return float("nan"), float("nan")
+        fitted, held = [self.sigs[e] for e in effects], [self.hsigs[e] for e in effects]
+        r, _, _ = Gap(self.hg + (lvl or 0.0) * self.hlevel, self.hse).residual(held, theta)
+        cov = prediction_covariance(self.problem, fitted, Gap(self.hg, self.hse, None if lvl is None else self.hlevel),
+                                    held, theta)
+        chi = float(r @ np.linalg.solve(cov, r))
+        return chi, float(sps.chi2.sf(chi, len(self.hg)))
+
+    def candidate(self, effects: tuple[str, ...], theta, ci, chi: float) -> Candidate:
+        """The model of ``effects`` at their fitted ``theta`` (interval ``ci``, χ² ``chi``), judged.
+
+        Returns
+        -------
+        Candidate
+            With its AICc, residual p, the share of the null χ² it removes, its level, its χ² with the
+            signatures taken as exact, whether θ ended on the edge of its span, and its held-out check.
+        """
+        problem, spans, k = self.problem, self.spans, self.k
+        n_par = len(effects) + problem.nuisance
+        used = [self.sigs[e] for e in effects]
+        on_bound = any(min(abs(t - spans[e][0]), abs(t - spans[e][1])) <= 1e-3 * (spans[e][1] - spans[e][0])
+                       for e, t in zip(effects, theta))
+        lvl = None if problem.level is None else problem.residual(used, theta)[2]
+        chi_h, p_h = self.held_out(effects, theta, lvl)
+        p_all = float(sps.chi2.sf(chi + chi_h, k + len(self.hg))) if self.holdout and n_par == 0 else float("nan")
+        return Candidate(effects, theta, ci, chi, aicc(chi, n_par, k), float(sps.chi2.sf(chi, k - n_par)),
+                         1 - chi / self.chi0 if self.chi0 > 0 else 0.0, lvl,
+                         chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects),
+                         chi2_holdout=chi_h, p_holdout=p_h, p_all=p_all)
+
+
+def _signature_notes(signatures: pd.DataFrame, unsigned: list[str], unmeasurable: dict[str, float]) -> list[str]:
+    """What an explanation says of the signatures it was given, before any fit.
+
+    Parameters
+    ----------
+    signatures : pandas.DataFrame
+        The signature table.
+    unsigned : list of str
+        Statistics of the gap that no signature holds (not fitted).
+    unmeasurable : dict
+        Effects whose signature did not differ from the baseline at its probes, with that p.
+
+    Returns
+    -------
+    list of str
+        One note for each of: unsigned statistics, a scale-free baseline, unmeasurable effects.
+    """
+    notes: list[str] = []
+    if unsigned:
+        notes.append(f"the gap has {', '.join(unsigned)} but the signatures do not (measured before it was "
+                     "recorded, or a side lacks it): not fitted; measuring the signatures again (the probes are "
+                     "cached, nothing is crushed) adds it")
+    if "scale_free" in signatures and bool(signatures["scale_free"].all()):
+        notes.append("the baseline is scale-free (a fixed sphere count): the signatures of the size-independent "
+                     "effects are pooled over the classes")
+    if unmeasurable:
+        notes.append("no measurable effect at the probes of " + ", ".join(
+            f"{n} (p = {p:.2g})" for n, p in unmeasurable.items()) + ": not a candidate; a stronger probe or more "
+            "grains would be needed to say what it does")
+    return notes
+
+
+def _weigh(models: list[Candidate]) -> None:
+    """Set every model's Akaike weight among ``models``."""
+    for c, w in zip(models, akaike_weights([c.aicc for c in models])):
+        c.weight = float(w)
+
+
+#: a verdict, the candidates it names, and the separations of a set's members
+_Verdict = tuple[str, list[Candidate], list[Separation]]
+
+
+def _set_verdict(fit: _FitProblem, null: Candidate, cands: list[Candidate], fitting: list[Candidate],
+                 notes: list[str]) -> _Verdict:
+    """The verdict when single effects fit: the best one, or the set within ``SET_DAICC`` of it with
+    what would separate its members (noted in ``notes``).
+
+    Returns
+    -------
+    tuple
+        The verdict, the candidates it names, and the separations of the set's members (empty for one).
+    """
+    members = [c for c in fitting if c.aicc - fitting[0].aicc < SET_DAICC]
+    if len(members) == 1:
+        return members[0].name, members, []
+    _weigh([null, *cands])  # the notes quote the weights
+    seps = [_separation(fit.problem, fit.keys, a, b, fit.sigs, fit.spans)
+            for a, b in itertools.combinations(members, 2)]
+    notes.append("the data cannot tell these apart (Akaike weights " +
+                 ", ".join(f"{c.name} {c.weight:.2f}" for c in members) + ")")
+    notes += [sp.advice() for sp in seps]
+    return " or ".join(c.name for c in members), members, seps
+
+
+def _pair_verdict(fit: _FitProblem, null: Candidate, cands: list[Candidate], singles: list[Candidate],
+                  top_pairs: int, notes: list[str]) -> _Verdict | None:
+    """Fit the pairs of the ``top_pairs`` best single effects (appended to ``cands``); the best pair
+    that fits and beats the null model, or None.
+
+    Returns
+    -------
+    tuple or None
+        The verdict, the pair it names and no separations; None when no pair explains the gap.
+    """
+    top = [c.effects[0] for c in singles[:top_pairs]]
+    for a, b in itertools.combinations(top, 2):
+        theta, chi = _fit_pair(fit.problem, [fit.sigs[a], fit.sigs[b]], [fit.spans[a], fit.spans[b]])
+        cands.append(fit.candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi))
+    both = sorted([c for c in cands if len(c.effects) == 2 and c.fits()],
+                  key=lambda c: c.aicc)
+    if both and both[0].aicc < null.aicc:
+        notes.append("no single effect leaves a residual consistent with noise; a pair does")
+        return both[0].name, both[:1], []
+    return None
+
+
+def _verdict(fit: _FitProblem, null: Candidate, cands: list[Candidate], notes: list[str], pairs: bool,
+             top_pairs: int) -> _Verdict:
+    """Decide between no gap, an effect or a set of them, a pair, and unexplained (see the module
+    docstring), appending the reasons to ``notes`` and any pair tried to ``cands``.
+
+    Returns
+    -------
+    tuple
+        The verdict, the candidates it names, and the separations of a set's members.
+    """
+    if null.fits():
+        return NULL, [], []
+    if null.fits_in_sample():
+        if not null.passes_holdout():
+            notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
+        else:  # only the one test over every class fails
+            notes.append(f"neither the fitted classes (p = {null.p_residual:.2g}) nor the held-out ones "
+                         f"(p = {null.p_holdout:.2g}) show a gap alone; all classes together do (p = {null.p_all:.2g})")
+    singles = sorted(cands, key=lambda c: c.aicc)
+    in_sample = [c for c in singles if c.fits_in_sample() and c.aicc < null.aicc]
+    fitting = [c for c in in_sample if c.passes_holdout()]
+    if fit.holdout and len(fitting) < len(in_sample):
+        notes.append("fit classes " + ", ".join(fit.sizes) + " but fail the held-out " + ", ".join(fit.holdout) + ": " +
+                     ", ".join(f"{c.name} (p = {c.p_holdout:.2g})" for c in in_sample if not c.passes_holdout()))
+    if fitting:
+        return _set_verdict(fit, null, cands, fitting, notes)
+    if pairs and fit.k > 3 + fit.problem.nuisance:
+        pair = _pair_verdict(fit, null, cands, singles, top_pairs, notes)
+        if pair is not None:
+            return pair
+    if in_sample:
+        notes.append("every effect that fits the fitted classes fails the held-out ones: the cause lies outside "
+                     "the library, or acts across sizes as no effect in it does")
+    else:
+        notes.append("even the best effect leaves a significant residual: the cause lies outside the library")
+    return UNEXPLAINED, [], []
+
+
 def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = None,
             sizes: list[str] | None = None, pairs: bool = True, top_pairs: int = 4,
             free_level: bool = False, holdout: list[str] | None = None) -> Explanation:
@@ -452,116 +545,24 @@ def explain(gap: GapMap, signatures: pd.DataFrame, effects: list[str] | None = N
     sizes = sizes or gap.sizes
     holdout = [c for c in (holdout or []) if c not in sizes]
     names = effects or [e for e in EFFECTS if e in set(signatures["effect"])]
-    g, se, keys, unsigned = signed_fit_vector(gap, sizes, signatures, names)
-    k = len(g)
-    level = _level_mask(keys) if free_level else None
-    problem = Gap(g, se, level)
-    sigs = {n: Signature.of_effect(signatures, n, keys) for n in names}
-    spans = {n: sigs[n].span(EFFECTS[n].bounds) for n in names}
-    if holdout:
-        hg, hse, hkeys, _ = signed_fit_vector(gap, holdout, signatures, names)
-        hsigs = {n: Signature.of_effect(signatures, n, hkeys) for n in names}
-        hlevel = _level_mask(hkeys)
-
-    def held_out(effects_, theta, lvl) -> tuple[float, float]:
-        """χ² and p of the held-out gap at the fitted θ, shifted by the fitted level (not refitted),
-        against its prediction error (:func:`prediction_covariance`)."""
-        if not holdout:
-            return float("nan"), float("nan")
-        fitted, held = [sigs[e] for e in effects_], [hsigs[e] for e in effects_]
-        r, _, _ = Gap(hg + (lvl or 0.0) * hlevel, hse).residual(held, theta)
-        cov = prediction_covariance(problem, fitted, Gap(hg, hse, None if lvl is None else hlevel), held, theta)
-        chi = float(r @ np.linalg.solve(cov, r))
-        return chi, float(sps.chi2.sf(chi, len(hg)))
-    unmeasurable = {n: p for n in names if (p := sigs[n].p_value()) >= ALPHA}
-    notes: list[str] = []
-    if unsigned:
-        notes.append(f"the gap has {', '.join(unsigned)} but the signatures do not (measured before it was "
-                     "recorded, or a side lacks it): not fitted; measuring the signatures again (the probes are "
-                     "cached, nothing is crushed) adds it")
-    if "scale_free" in signatures and bool(signatures["scale_free"].all()):
-        notes.append("the baseline is scale-free (a fixed sphere count): the signatures of the size-independent "
-                     "effects are pooled over the classes")
-    if unmeasurable:
-        notes.append("no measurable effect at the probes of " + ", ".join(
-            f"{n} (p = {p:.2g})" for n, p in unmeasurable.items()) + ": not a candidate; a stronger probe or more "
-            "grains would be needed to say what it does")
-
-    def candidate(effects_, theta, ci, chi) -> Candidate:
-        n_par = len(effects_) + problem.nuisance
-        used = [sigs[e] for e in effects_]
-        on_bound = any(min(abs(t - spans[e][0]), abs(t - spans[e][1])) <= 1e-3 * (spans[e][1] - spans[e][0])
-                       for e, t in zip(effects_, theta))
-        lvl = None if level is None else problem.residual(used, theta)[2]
-        chi_h, p_h = held_out(effects_, theta, lvl)
-        p_all = float(sps.chi2.sf(chi + chi_h, k + len(hg))) if holdout and n_par == 0 else float("nan")
-        return Candidate(effects_, theta, ci, chi, aicc(chi, n_par, k), float(sps.chi2.sf(chi, k - n_par)),
-                         1 - chi / chi0 if chi0 > 0 else 0.0, lvl,
-                         chi2_exact=problem.chi2([s.exact() for s in used], theta), on_bound=bool(on_bound and effects_),
-                         chi2_holdout=chi_h, p_holdout=p_h, p_all=p_all)
-
-    chi0 = problem.chi2([], [])
-    null = candidate((), (), (), chi0)
+    fit = _FitProblem(gap, signatures, names, sizes, holdout, free_level)
+    unmeasurable = {n: p for n in names if (p := fit.sigs[n].p_value()) >= ALPHA}
+    notes = _signature_notes(signatures, fit.unsigned, unmeasurable)
+    null = fit.candidate((), (), (), fit.chi0)
     if free_level:
         notes.insert(0, f"every model also fits the strength level (null model: strengths × {np.exp(null.level):.3g})")
     cands = []
     for n in names:
         if n in unmeasurable:
             continue
-        theta, chi, ci = _fit_single(problem, sigs[n], spans[n])
-        cands.append(candidate((n,), (theta,), (ci,), chi))
-
-    def weigh() -> None:
-        for c, w in zip([null, *cands], akaike_weights([c.aicc for c in (null, *cands)])):
-            c.weight = float(w)
-
-    def done(verdict: str, members: list[Candidate], separations: list[Separation] | None = None) -> Explanation:
-        weigh()  # over every candidate tried, pairs included
-        for c in members:
-            if c.on_bound:
-                notes.append(f"θ of {c.name} ends on the edge of its measured range {spans[c.effects[0]]}: "
-                             "measure a further probe there before trusting it")
-        return Explanation(verdict, members[0] if members else None, cands, null, keys, list(sizes), notes,
-                           members, separations or [], unmeasurable, spans,
-                           {n: tuple(float(t) for t in sigs[n].thetas if t != 0.0) for n in names})
-
-    if null.fits():
-        return done(NULL, [])
-    if null.fits_in_sample():
-        if not null.passes_holdout():
-            notes.append(f"the fitted classes show no gap; the held-out ones do (p = {null.p_holdout:.2g})")
-        else:  # only the one test over every class fails
-            notes.append(f"neither the fitted classes (p = {null.p_residual:.2g}) nor the held-out ones "
-                         f"(p = {null.p_holdout:.2g}) show a gap alone; all classes together do (p = {null.p_all:.2g})")
-    singles = sorted(cands, key=lambda c: c.aicc)
-    in_sample = [c for c in singles if c.fits_in_sample() and c.aicc < null.aicc]
-    fitting = [c for c in in_sample if c.passes_holdout()]
-    if holdout and len(fitting) < len(in_sample):
-        notes.append("fit classes " + ", ".join(sizes) + " but fail the held-out " + ", ".join(holdout) + ": " +
-                     ", ".join(f"{c.name} (p = {c.p_holdout:.2g})" for c in in_sample if not c.passes_holdout()))
-    if fitting:
-        members = [c for c in fitting if c.aicc - fitting[0].aicc < SET_DAICC]
-        if len(members) == 1:
-            return done(members[0].name, members)
-        weigh()
-        seps = [_separation(problem, keys, a, b, sigs, spans) for a, b in itertools.combinations(members, 2)]
-        notes.append("the data cannot tell these apart (Akaike weights " +
-                     ", ".join(f"{c.name} {c.weight:.2f}" for c in members) + ")")
-        notes += [sp.advice() for sp in seps]
-        return done(" or ".join(c.name for c in members), members, seps)
-    if pairs and k > 3 + problem.nuisance:
-        top = [c.effects[0] for c in singles[:top_pairs]]
-        for a, b in itertools.combinations(top, 2):
-            theta, chi = _fit_pair(problem, [sigs[a], sigs[b]], [spans[a], spans[b]])
-            cands.append(candidate((a, b), theta, ((np.nan, np.nan),) * 2, chi))
-        both = sorted([c for c in cands if len(c.effects) == 2 and c.fits()],
-                      key=lambda c: c.aicc)
-        if both and both[0].aicc < null.aicc:
-            notes.append("no single effect leaves a residual consistent with noise; a pair does")
-            return done(both[0].name, both[:1])
-    if in_sample:
-        notes.append("every effect that fits the fitted classes fails the held-out ones: the cause lies outside "
-                     "the library, or acts across sizes as no effect in it does")
-    else:
-        notes.append("even the best effect leaves a significant residual: the cause lies outside the library")
-    return done(UNEXPLAINED, [])
+        theta, chi, ci = _fit_single(fit.problem, fit.sigs[n], fit.spans[n])
+        cands.append(fit.candidate((n,), (theta,), (ci,), chi))
+    verdict, members, separations = _verdict(fit, null, cands, notes, pairs, top_pairs)
+    _weigh([null, *cands])  # over every candidate tried, pairs included
+    for c in members:
+        if c.on_bound:
+            notes.append(f"θ of {c.name} ends on the edge of its measured range {fit.spans[c.effects[0]]}: "
+                         "measure a further probe there before trusting it")
+    return Explanation(verdict, members[0] if members else None, cands, null, fit.keys, list(sizes), notes,
+                       members, separations, unmeasurable, fit.spans,
+                       {n: tuple(float(t) for t in fit.sigs[n].thetas if t != 0.0) for n in names})

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..postproc.canvas import new_figure, save_png
+from ..canvas import new_figure, save_png
 
 
 def _heatmap(ax, values: np.ndarray, rows: list[str], cols: list[str], label: str, marks=None, limit: float = 4.0):

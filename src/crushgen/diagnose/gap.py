@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from .data import StrengthData
+from ..analysis.strength_data import StrengthData
 from .null import NULL_LAW_STATS, cell_z, null_p
 from .stats import FIT_STATS, OPTIONAL_FIT_STATS, ClassStatistics, satterthwaite, statistics
 

@@ -20,8 +20,8 @@ from ..errors import DataError
 from ..runs.sweep import SweepSpec, run_sweep
 from ..store import SPEC, Sweep, check_same_measure, summary_version, write_json, write_parquet
 from .effects import Effect
-from ..analysis.lab import DROP_COLUMN, MODES
-from .data import from_sweep
+from ..studies.lab import DROP_COLUMN, MODES
+from ..analysis.strength_data import from_sweep
 from .stats import FIT_STATS, MODE_STATS, OPTIONAL_FIT_STATS, row_statistics, unbiased
 
 SIGNATURES = "signatures.parquet"

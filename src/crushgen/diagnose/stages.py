@@ -16,7 +16,7 @@ import pandas as pd
 from .. import __version__
 from ..store import Sweep, finite_or_none, read_json, write_csv, write_json
 from .confirm import confirm
-from .data import StrengthData, from_sweep, load_data
+from ..analysis.strength_data import StrengthData, from_sweep, load_data
 from .effects import get_effects
 from .explain import explain
 from .figures import gap_figure, signature_figure

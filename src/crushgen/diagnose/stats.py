@@ -29,8 +29,8 @@ import numpy as np
 
 from ..config import SIZE_CLASSES
 from ..analysis.weibull import ROW_ESTIMATORS as ESTIMATORS, UnbiasedWeibull, ls_slopes, unbiased_rows
-from ..analysis.lab import MODES, MPA
-from .data import StrengthData
+from ..studies.lab import MODES, MPA
+from ..analysis.strength_data import StrengthData
 
 MODE_STATS = tuple(f"mode_{m}" for m in MODES)
 #: what the attribution always fits: the Weibull σ0 and 1/m of every class (the sample sd of ln σ

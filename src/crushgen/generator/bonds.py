@@ -79,7 +79,7 @@ def build_bond_table(
         if field_rng is None:
             raise ValueError("bonds.correlated_fraction > 0 needs a random stream for the strength field")
         u = correlate(u, 0.5 * (x[i] + x[j]), cfg.correlated_fraction, cfg.correlation_length, field_rng)
-    scale = cfg.weibull_scale * cfg.strength_scale
+    scale = cfg.reference_strength
     drawn = weibull_strength(u, scale, cfg.weibull_shape)
 
     ks, kr = cfg.strength_types, min(cfg.radius_types, len(pairs))

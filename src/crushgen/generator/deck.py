@@ -255,7 +255,7 @@ def write_run_dir(grain: Grain, cfg: CrushConfig, path: Path) -> Path:
         "config": cfg.model_dump(mode="json"),
         "grain": grain.summary(),
         "deck": asdict(p),
-        "weak_strong_threshold": cfg.bonds.weibull_scale * cfg.bonds.strength_scale,
+        "weak_strong_threshold": cfg.bonds.reference_strength,
         "versions": _versions(),
     }
     return RunDir.create(path, write_inputs, manifest).path

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from ..config import CrushConfig
-from ..postproc.structure import grain_porosity, initial_bond_gaps
+from ..structure import grain_porosity, initial_bond_gaps
 from .bonds import BondTable, build_bond_table, drop_bonds, find_bonds, largest_cluster
 from .flaws import cut_bonds
 from .geometry import Polyhedron, make_polyhedron

@@ -26,8 +26,15 @@ import pandas as pd
 
 from ..store import (BOND_TABLE, BREAKS, DONE, SLOWDOWN, SPEEDUP, LOAD_CELL, MANIFEST_KEYS, PARSE_KEYS, PLATEN_TABLE, SPHERES,
                      SUMMARY_VERSION, RunDir, as_run, finite_or_none, was_crushed)
-from .structure import grain_porosity, initial_bond_gaps
+from ..structure import grain_porosity, initial_bond_gaps
 from .tables import TruncatedOutput, log_value, read_breaks, read_platen_table
+
+def weak_bonds(bonds: pd.DataFrame, manifest: dict) -> np.ndarray:
+    """Which of ``bonds`` (a bond table or break records, with ``tensile_strength``) are weak: the
+    study's definition, a strength below the Weibull scale Φ of the run's bond strengths (the
+    manifest's ``weak_strong_threshold``, Φ × the strength scale); the others are strong."""
+    return (bonds["tensile_strength"] < manifest["weak_strong_threshold"]).to_numpy()
+
 
 def force_displacement(run_dir: "str | Path | RunDir") -> pd.DataFrame:
     """Platen table of a run: step, time, travel (m), gap (m), F_top, F_bottom (N), broken, ke.
@@ -50,15 +57,16 @@ def bond_breaks(run_dir: str | Path, manifest: dict | None = None) -> pd.DataFra
     deck = manifest["deck"]
     joined["time"] = joined["step"] * deck["dt"]
     joined["travel"] = joined["time"] * deck["speed"]
-    joined["weak"] = joined["tensile_strength"] < manifest["weak_strong_threshold"]
+    joined["weak"] = weak_bonds(joined, manifest)
     return joined
 
 
-def damage_ratios(breaks: pd.DataFrame, bonds: pd.DataFrame, threshold: float) -> dict[str, float]:
-    """p, p_w, p_h, Ψ of the study for the breaks given (e.g. those before the peak)."""
+def damage_ratios(breaks: pd.DataFrame, bonds: pd.DataFrame, manifest: dict) -> dict[str, float]:
+    """p, p_w, p_h, Ψ of the study for the breaks given (e.g. those before the peak), weak and strong
+    as :func:`weak_bonds` tells them apart."""
     total = len(bonds)
-    weak_total = int((bonds["tensile_strength"] < threshold).sum())
-    weak = int((breaks["tensile_strength"] < threshold).sum())
+    weak_total = int(weak_bonds(bonds, manifest).sum())
+    weak = int(weak_bonds(breaks, manifest).sum())
     strong = len(breaks) - weak
     return {
         "broken": len(breaks),
@@ -161,9 +169,8 @@ def summarise(run_dir: str | Path) -> dict:
     breaks = bond_breaks(run_dir, manifest)
     i_peak = int(table[LOAD_CELL].to_numpy().argmax())
     peak = table.iloc[i_peak]
-    threshold = manifest["weak_strong_threshold"]
-    at_peak = damage_ratios(breaks[breaks["step"] <= peak["step"]], bonds, threshold)
-    at_end = damage_ratios(breaks, bonds, threshold)
+    at_peak = damage_ratios(breaks[breaks["step"] <= peak["step"]], bonds, manifest)
+    at_end = damage_ratios(breaks, bonds, manifest)
     gap0 = manifest["deck"]["gap0"]
     d_nominal = manifest["grain"]["sieve_size"]
     log_text = run.log_text()

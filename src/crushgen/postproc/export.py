@@ -40,9 +40,9 @@ import numpy as np
 import pandas as pd
 
 from ..store import ATOM_DUMP, BOND_TABLE, SPHERES, PARSE_KEYS, read_manifest, write_text
-from .crush import bond_breaks
+from .crush import bond_breaks, weak_bonds
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
-from .inspect import read_frame, scan_dump
+from .dumps import read_frame, scan_dump
 
 _VTK_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.int64): "Int64", np.dtype(np.int32): "Int32",
               np.dtype(np.uint8): "UInt8"}
@@ -189,7 +189,7 @@ def export_vtk(run_dir: str | Path, out_dir: str | Path | None = None, binary: b
     frames = scan_dump(dump) if dump.exists() else []
     if not frames:
         warnings.warn(f"{run_dir}: no atom dump frames; writing the initial grain only", stacklevel=2)
-    weak = (bonds["tensile_strength"] < manifest["weak_strong_threshold"]).to_numpy().astype(np.int32)
+    weak = weak_bonds(bonds, manifest).astype(np.int32)
     files, times = [], []
     for i, step in enumerate([f.step for f in frames] or [0]):
         atoms = read_frame(dump, frames[i]) if frames else spheres

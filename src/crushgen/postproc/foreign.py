@@ -24,8 +24,8 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from ..errors import DataError
-from .fragments import fragment_table
-from .inspect import fragment_stats_row, read_frame, read_rows, scan_dump
+from .fragments import fragment_stats_row, fragment_table
+from .dumps import read_frame, read_rows, scan_dump
 
 #: contact rule of the approximation: a gap below this share of ri + rj joins two spheres
 CONTACT_TOLERANCE = 0.05
@@ -117,28 +117,3 @@ def dump_frame_table(dump: str | Path, bond_dump: str | Path | None = None,
                      "height": top - bottom, "speed_max": float(speed),
                      **fragment_stats_row(fragment_table(r, _labels(len(atoms), pairs))), "pieces_by": by})
     return pd.DataFrame(rows)
-
-
-def find_dump(directory: str | Path) -> Path:
-    """The atom dump in a folder that is not a crushgen run directory: ``dump.atoms`` (or ``.gz``), else
-    the one file that reads as a LAMMPS text dump; a DataError lists the candidates otherwise."""
-    directory = Path(directory)
-    for name in ("dump.atoms", "dump.atoms.gz"):
-        if (directory / name).is_file():
-            return directory / name
-    dumps = [p for p in sorted(directory.iterdir()) if p.is_file() and _looks_like_dump(p)]
-    if len(dumps) == 1:
-        return dumps[0]
-    found = ", ".join(p.name for p in dumps) or "none"
-    raise DataError(f"{directory}: not a crushgen run directory (no crushgen.json), and not one LAMMPS dump in it "
-                    f"(dumps found: {found}); give the dump file itself", directory)
-
-
-def _looks_like_dump(path: Path) -> bool:
-    from .inspect import open_dump
-
-    try:
-        with open_dump(path) as f:
-            return f.read(5) == b"ITEM:"
-    except OSError:
-        return False

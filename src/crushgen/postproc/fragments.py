@@ -14,6 +14,7 @@ mass; the mass rule keeps the count comparable between a 250-sphere and a
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -178,4 +179,20 @@ def fragment_summary(table: pd.DataFrame, min_spheres: int = MIN_SPHERES, min_ma
         "ratio": second / largest if largest > 0 else 0.0,
         "top_two": largest + second,
         "debris_mass": float(table["mass_fraction"].to_numpy()[~counted].sum()),
+    }
+
+
+#: Piece counts of :func:`frame_table` by mass fraction: [0, 1 %), [1 %, 10 %), [10 %, 100 %].
+SIZE_BINS = {"pieces_lt_1pct": 0.0, "pieces_1_10pct": 0.01, "pieces_ge_10pct": 0.1}
+
+
+def fragment_stats_row(table: pd.DataFrame) -> dict:
+    summary = fragment_summary(table)
+    masses = table["mass_fraction"].to_numpy()
+    counted = masses[(table["spheres"].to_numpy() >= MIN_SPHERES) & (masses >= MIN_MASS)]
+    counts = np.histogram(masses, [*SIZE_BINS.values(), math.inf])[0]
+    return {
+        **{k: summary[k] for k in ("fragments", "pieces", "largest", "second")},
+        "fragment_sizes": np.round(counted, 6).tolist(),
+        **{name: int(n) for name, n in zip(SIZE_BINS, counts)},
     }

@@ -27,10 +27,10 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 
 from ..store import ATOM_DUMP, BOND_TABLE, LOAD_CELL, SPHERES, PARSE_KEYS, read_manifest
-from .canvas import save_png
-from .crush import bond_breaks, force_displacement
+from ..canvas import save_png
+from .crush import bond_breaks, force_displacement, weak_bonds
 from .fragments import MIN_MASS, MIN_SPHERES, fragment_labels, fragment_table
-from .inspect import check_frame, read_frame, scan_dump
+from .dumps import check_frame, read_frame, scan_dump
 
 WEAK, STRONG = "#d62728", "#111111"
 #: Light, mutually distinct fragment colours (the weak/strong segments stay readable on top); the
@@ -63,7 +63,7 @@ class _Run:
         self.bonds = pd.read_csv(self.dir / BOND_TABLE)
         self.breaks = bond_breaks(self.dir, self.manifest)
         self.platen = force_displacement(self.dir)
-        self.weak = (self.bonds["tensile_strength"] < self.manifest["weak_strong_threshold"]).to_numpy()
+        self.weak = weak_bonds(self.bonds, self.manifest)
         dump = self.dir / ATOM_DUMP
         self.dump = dump if dump.exists() else None
         self.frames = scan_dump(dump) if self.dump else []

@@ -171,8 +171,7 @@ def crush_seconds(cfg, spheres: float, radius: float, height: float,
 def failure_strain(cfg) -> float:
     """The strain at which a bond of the reference strength fails: strength_scale × Φ over the
     stiffened modulus stiffness_scale × E* (the quasi-static platen speed follows the same ratio)."""
-    return (cfg.bonds.weibull_scale * cfg.bonds.strength_scale
-            / (cfg.material.effective_modulus * cfg.material.stiffness_scale))
+    return cfg.bonds.reference_strength / (cfg.material.effective_modulus * cfg.material.stiffness_scale)
 
 
 def intact_bond_share(cfg, radius: float) -> float:

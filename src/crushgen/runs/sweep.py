@@ -269,6 +269,125 @@ def _check_same_definition(sweep: Sweep, old: SweepSpec, new: SweepSpec) -> None
         )
 
 
+def _read_stored(sweep: Sweep, spec: SweepSpec, expected: dict[str, str]) -> tuple[bool, list[dict], list[dict], int]:
+    """What ``sweep`` holds, all read and checked before anything is written.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        The sweep directory (locked by the caller).
+    spec : SweepSpec
+        The campaign to run: a stored definition must be the same.
+    expected : dict
+        Run directory name of each grain's configuration digest: the stored rows must be of these.
+
+    Returns
+    -------
+    defined : bool
+        Whether the directory holds the sweep's definition already.
+    rows : list of dict
+        The stored results, in the current summary version.
+    failures : list of dict
+        The stored failures.
+    resummarised : int
+        How many of ``rows`` were re-summarised from an older version.
+    """
+    old = sweep.spec()
+    if old is not None:
+        _check_same_definition(sweep, SweepSpec.from_dict(old, str(sweep.root / "sweep.json")), spec)
+    table = sweep.results()
+    failures: list[dict] = sweep.failures().to_dict("records")
+    stored = table.to_dict("records") if len(table) else []
+    sweep.check_rows(stored, expected)
+    rows, resummarised = _current_rows(sweep, stored)
+    return old is not None, rows, failures, resummarised
+
+
+def _plan(sweep: Sweep, configs: list[tuple[str, int, CrushConfig]], expected: dict[str, str],
+          rows: list[dict]) -> tuple[list[tuple[str, int, CrushConfig]], int]:
+    """The grains still to crush, and how many are skipped.
+
+    A grain is skipped when its row is in ``rows``, or when its run directory holds its result
+    (a crush that finished after the table was last written): that row is appended to ``rows``.
+
+    Returns
+    -------
+    todo : list of (size class, grain index, configuration)
+        The grains to crush, in the order of ``configs``.
+    skipped : int
+        The grains not to crush.
+    """
+    have = {r["digest"] for r in rows}
+    todo, skipped = [], 0
+    for size, index, cfg in configs:
+        digest = cfg.digest()
+        if digest in have:
+            skipped += 1
+            continue
+        row = _finished_row(sweep.find_run(expected[digest]))  # finished but not yet in the table
+        if row is not None:
+            rows.append({**row, "grain_index": index})
+            have.add(digest)
+            skipped += 1
+            continue
+        todo.append((size, index, cfg))
+    return todo, skipped
+
+
+def _sweep_client(sweep: Sweep, workers: int, scheduler: str | None, slurm: dict | None):
+    """:func:`make_client` for ``sweep``: its SLURM jobs write their output files into the sweep."""
+    if slurm is not None and "log_directory" not in slurm:
+        # the jobs' output files in the sweep, not in whatever folder the sweep was started from
+        slurm = {**slurm, "log_directory": str(sweep.root / "slurm-logs")}
+    return make_client(workers, scheduler, slurm)
+
+
+def _crush_all(client, sweep: Sweep, todo: list[tuple[str, int, CrushConfig]], rows: list[dict],
+               failures: list[dict], progress: Progress, retries: int,
+               on_progress: Callable[[Progress], None] | None) -> None:
+    """Crush ``todo`` on ``client`` and store each result as it comes.
+
+    A crush that fails is tried again up to ``retries`` times, then recorded in the failures table;
+    one that succeeds is appended to ``rows``, the results table is written, and an earlier failure
+    of that grain is dropped.  ``progress`` is updated (and ``on_progress`` called) after each.
+    """
+    from dask.distributed import as_completed
+
+    submit = lambda cfg: client.submit(crush_task, cfg.model_dump_json(), str(sweep.runs), pure=False)  # noqa: E731
+    futures = {}
+    for size, index, cfg in todo:
+        futures[submit(cfg)] = (size, index, cfg, 0)
+    progress.running = len(futures)
+    pending = as_completed(list(futures))
+    for fut in pending:
+        size, index, cfg, tries = futures.pop(fut)
+        try:
+            row = fut.result()
+        except Exception as exc:  # a failed crush never stops the sweep
+            if tries < retries:
+                again = submit(cfg)
+                futures[again] = (size, index, cfg, tries + 1)
+                pending.add(again)
+                continue
+            failures.append(
+                {"digest": cfg.digest(), "size_class": size, "grain_index": index,
+                 "seed": cfg.seed, "error": str(exc)[-4000:], "time": time.time()}
+            )
+            sweep.write_failures(failures)
+            progress.failed += 1
+        else:
+            rows.append({**row, "grain_index": index})
+            sweep.write_results(rows)
+            if any(f["digest"] == row["digest"] for f in failures):
+                failures = [f for f in failures if f["digest"] != row["digest"]]
+                sweep.write_failures(failures)
+            progress.done += 1
+        progress.finished[size] += 1
+        progress.running = len(futures)
+        if on_progress:
+            on_progress(progress)
+
+
 def run_sweep(
     root: str | Path,
     spec: SweepSpec,
@@ -278,9 +397,25 @@ def run_sweep(
     retries: int = 1,
     on_progress: Callable[[Progress], None] | None = None,
 ) -> pd.DataFrame:
-    """Run (or resume) the campaign ``spec`` in ``root``; returns the results table."""
-    from dask.distributed import as_completed
+    """Run (or resume) the campaign ``spec`` in ``root``; returns the results table.
 
+    Parameters
+    ----------
+    root : str or Path
+        The sweep directory (made if missing; resumed if it holds this campaign).
+    spec : SweepSpec
+        The campaign.
+    workers : int
+        Crushes at once on the local Dask cluster.
+    scheduler : str or None
+        Address of an existing Dask scheduler to run on instead.
+    slurm : dict or None
+        dask-jobqueue SLURMCluster arguments (and ``jobs``) to run on instead.
+    retries : int
+        Further tries of a crush that fails before it is recorded as failed.
+    on_progress : callable or None
+        Called with the :class:`Progress` once the tables are read and after every crush.
+    """
     spec.validate()
     configs = spec.configs()  # validates every grain's configuration before anything runs
     expected = {cfg.digest(): run_dir_name(cfg) for _, _, cfg in configs}
@@ -288,82 +423,21 @@ def run_sweep(
     if sweep.root.exists() and not sweep.root.is_dir():
         raise DataError(f"{sweep.root}: exists and is not a directory; give --out a folder", sweep.root)
     with sweep.lock():
-        old = sweep.spec()
-        if old is not None:
-            _check_same_definition(sweep, SweepSpec.from_dict(old, str(sweep.root / "sweep.json")), spec)
-        # everything read and checked before anything is written
-        table = sweep.results()
-        failures: list[dict] = sweep.failures().to_dict("records")
-        stored = table.to_dict("records") if len(table) else []
-        sweep.check_rows(stored, expected)
-        rows, resummarised = _current_rows(sweep, stored)
-        if old is None:
+        defined, rows, failures, resummarised = _read_stored(sweep, spec, expected)
+        if not defined:
             sweep.write_spec(asdict(spec))
         sweep.runs.mkdir(exist_ok=True)
-        have = {r["digest"] for r in rows}
-        todo = []
-        progress = Progress(total=len(configs))
-        for size, index, cfg in configs:
-            digest = cfg.digest()
-            if digest in have:
-                progress.skipped += 1
-                continue
-            row = _finished_row(sweep.find_run(expected[digest]))  # finished but not yet in the table
-            if row is not None:
-                rows.append({**row, "grain_index": index})
-                have.add(digest)
-                progress.skipped += 1
-                continue
-            todo.append((size, index, cfg))
-        if (progress.skipped or resummarised) and rows:
+        todo, skipped = _plan(sweep, configs, expected, rows)
+        if (skipped or resummarised) and rows:
             sweep.write_results(rows)
-        progress.done = progress.skipped
+        progress = Progress(total=len(configs), done=skipped, skipped=skipped)
         progress.queued.update(size for size, _, _ in todo)
         if on_progress:
             on_progress(progress)
         if todo:
-            todo = largest_first(todo)
-            if slurm is not None and "log_directory" not in slurm:
-                # the jobs' output files in the sweep, not in whatever folder the sweep was started from
-                slurm = {**slurm, "log_directory": str(sweep.root / "slurm-logs")}
-            client = make_client(workers, scheduler, slurm)
+            client = _sweep_client(sweep, workers, scheduler, slurm)
             try:
-                submit = lambda cfg: client.submit(  # noqa: E731
-                    crush_task, cfg.model_dump_json(), str(sweep.runs), pure=False
-                )
-                futures = {}
-                for size, index, cfg in todo:
-                    futures[submit(cfg)] = (size, index, cfg, 0)
-                progress.running = len(futures)
-                pending = as_completed(list(futures))
-                for fut in pending:
-                    size, index, cfg, tries = futures.pop(fut)
-                    try:
-                        row = fut.result()
-                    except Exception as exc:  # a failed crush never stops the sweep
-                        if tries < retries:
-                            again = submit(cfg)
-                            futures[again] = (size, index, cfg, tries + 1)
-                            pending.add(again)
-                            continue
-                        failures.append(
-                            {"digest": cfg.digest(), "size_class": size, "grain_index": index,
-                             "seed": cfg.seed, "error": str(exc)[-4000:], "time": time.time()}
-                        )
-                        sweep.write_failures(failures)
-                        progress.failed += 1
-                        progress.finished[size] += 1
-                    else:
-                        rows.append({**row, "grain_index": index})
-                        sweep.write_results(rows)
-                        if any(f["digest"] == row["digest"] for f in failures):
-                            failures = [f for f in failures if f["digest"] != row["digest"]]
-                            sweep.write_failures(failures)
-                        progress.done += 1
-                        progress.finished[size] += 1
-                    progress.running = len(futures)
-                    if on_progress:
-                        on_progress(progress)
+                _crush_all(client, sweep, largest_first(todo), rows, failures, progress, retries, on_progress)
             finally:
                 client.close()
                 if client.cluster is not None:

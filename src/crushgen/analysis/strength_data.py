@@ -1,4 +1,4 @@
-"""Crushing-strength data on either side of the gap: laboratory or simulated.
+"""Crushing-strength data of a laboratory or a simulation: the one loader calibration and diagnosis share.
 
 Researchers hold their data in one of two forms, and both are accepted:
 
@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..analysis.lab import DROP_COLUMN, MPA, grains_from_frame, read_grains_csv
+from ..studies.lab import DROP_COLUMN, MPA, grains_from_frame, read_grains_csv
 from ..config import SIZE_CLASSES
 from ..errors import DataError, MissingData
 from ..store import RESULTS, RunDir, Sweep, summary_version
@@ -148,7 +148,7 @@ def from_sweep(root: str | Path, modes: bool = False) -> StrengthData:
     if "grain_index" in table:
         grains["grain_index"] = table["grain_index"].to_numpy()
     if modes:
-        from ..analysis.modes import failure_mode
+        from .modes import failure_mode
 
         classified = [failure_mode(_run_path(sweep, d)) for d in table["run_dir"]]
         grains["mode"] = [mode for mode, _, _ in classified]

@@ -7,7 +7,7 @@ from pathlib import Path
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from ..store import write_png
+from .store import write_png
 
 
 def new_figure(width: float = 6.4, height: float = 4.6, ncols: int = 1):

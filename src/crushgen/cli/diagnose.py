@@ -1,4 +1,4 @@
-"""``crushgen diagnose``: gap map, attribution, confirmation and benchmark of the sim-to-real gap."""
+"""The ``crushgen diagnose`` sub-app: gap map, attribution, confirmation and benchmark of the sim-to-real gap."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from .cli_common import Typer, console, fail
-from .config import SIZE_CLASSES
+from ..config import SIZE_CLASSES
+from .common import Typer, console, fail, workers_option
 
 app = Typer(no_args_is_help=True, help="Where simulation and laboratory disagree, why, and how far it shrinks.")
 
@@ -21,27 +21,43 @@ FURTHER_HELP = ("rounds of further probes where a fitted θ ends on the edge of 
                 "the edge is only reported)")
 OUT_HELP = "directory the diagnosis writes into (tables, figures, JSON with provenance); default SIM/diagnosis"
 
-
-_fail = fail
+# shared by several stages
+SIM_ARGUMENT = typer.Argument(..., help=SIM_HELP)
+REAL_ARGUMENT = typer.Argument(..., help=REAL_HELP)
+OUT_OPTION = typer.Option(None, help=OUT_HELP)
+PROBES_OPTION = typer.Option("all", help=PROBES_HELP)
 
 
 def _list(text: Optional[str], valid=None, what: str = "value") -> Optional[list[str]]:
+    """The items of a comma-separated option (None when it is not given).
+
+    Parameters
+    ----------
+    text : str or None
+        The option's value.
+    valid : list of str or None
+        The items accepted; another one is an error naming it (None: any).
+    what : str
+        What an item is, for the error.
+    """
     if text is None:
         return None
     items = [t.strip() for t in text.split(",") if t.strip()]
     bad = [t for t in items if valid is not None and t not in valid]
     if bad:
-        _fail(f"unknown {what} {', '.join(bad)}; valid: {', '.join(valid)}")
+        fail(f"unknown {what} {', '.join(bad)}; valid: {', '.join(valid)}")
     return items
 
 
 def _effects(text: Optional[str]) -> Optional[list[str]]:
-    from .diagnose.effects import EFFECTS
+    """The effects of a comma-separated ``--effects`` (None: not given), each checked against the library."""
+    from ..diagnose.effects import EFFECTS
 
     return _list(text, list(EFFECTS), "effect")
 
 
 def _show(df, title: str) -> None:
+    """Print ``df`` as a table titled ``title``, its floats to three significant digits."""
     t = Table(title=title)
     for c in df.columns:
         t.add_column(str(c))
@@ -53,7 +69,7 @@ def _show(df, title: str) -> None:
 @app.command()
 def effects() -> None:
     """List the effect library: name, what θ means, its probes and range."""
-    from .diagnose.effects import EFFECTS
+    from ..diagnose.effects import EFFECTS
 
     t = Table(title="effect library")
     for c in ("effect", "θ", "probes", "range", "size-dependent", "what it changes"):
@@ -66,36 +82,36 @@ def effects() -> None:
 
 @app.command()
 def gap(
-    sim: Path = typer.Argument(..., help=SIM_HELP),
-    real: str = typer.Argument(..., help=REAL_HELP),
-    out: Optional[Path] = typer.Option(None, help=OUT_HELP),
+    sim: Path = SIM_ARGUMENT,
+    real: str = REAL_ARGUMENT,
+    out: Optional[Path] = OUT_OPTION,
     sizes: Optional[str] = typer.Option(None, help="classes to compare (default: those both hold)"),
     boot: int = typer.Option(1000, min=100, max=100_000, help="bootstrap replicates per side"),
     seed: int = typer.Option(0, min=0, help="seed of the bootstrap"),
     modes: bool = typer.Option(False, help="also compare failure-mode fractions and the post-peak drop (data need a mode or post_peak_drop column; reads every run's curve and fragments)"),
 ) -> None:
     """Gap map: simulated minus real per class and statistic, with Holm-corrected significance."""
-    from .diagnose.stages import run_gap
+    from ..diagnose.stages import run_gap
 
     out = out or sim / "diagnosis"
     result = run_gap(sim, real, out, _list(sizes, list(SIZE_CLASSES), "size class"), boot, seed, modes)
     _show(result.table[["statistic", "size_class", "sim", "real", "gap", "se", "z", "p_holm", "significant"]], "gap map")
-    from .diagnose.report import write_diagnosis
+    from ..diagnose.report import write_diagnosis
 
     console.print(f"{result.verdict}  →  {out / 'gap.csv'}, {out / 'gap.png'}, {write_diagnosis(out)}")
 
 
 @app.command()
 def explain(
-    sim: Path = typer.Argument(..., help=SIM_HELP),
-    real: str = typer.Argument(..., help=REAL_HELP),
-    out: Optional[Path] = typer.Option(None, help=OUT_HELP),
+    sim: Path = SIM_ARGUMENT,
+    real: str = REAL_ARGUMENT,
+    out: Optional[Path] = OUT_OPTION,
     effects: Optional[str] = typer.Option(None, help="effects to try, comma-separated (default: the whole library)"),
     grains: int = typer.Option(20, min=3, max=10_000, help="paired grains per class of every signature sweep "
                                "(fewer make signatures too noisy to attribute with)"),
     fit_sizes: Optional[str] = typer.Option(None, help="classes θ is fitted on (default: all); the rest are held out"),
-    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers (one serial LAMMPS each)"),
-    probes: str = typer.Option("all", help=PROBES_HELP),
+    workers: int = workers_option("Dask workers (one serial LAMMPS each)", most=1024),
+    probes: str = PROBES_OPTION,
     free_level: bool = typer.Option(False, "--free-level", help="also fit a common strength level (a re-calibrated "
                                     "strength scale), so that effects are judged on the gap's shape across classes"),
     further_probes: int = typer.Option(1, min=0, max=5, help=FURTHER_HELP),
@@ -104,34 +120,34 @@ def explain(
                                "and fragments"),
 ) -> None:
     """Measure each effect's signature (common random numbers) and fit it to the gap; rank by AICc."""
-    from .diagnose.stages import run_explain
+    from ..diagnose.stages import run_explain
 
     out = out or sim / "diagnosis"
     if probes not in ("all", "first"):
-        _fail(f"--probes {probes!r}; valid: all, first")
+        fail(f"--probes {probes!r}; valid: all, first")
     result = run_explain(sim, real, out, _effects(effects), grains,
                     _list(fit_sizes, list(SIZE_CLASSES), "size class"), workers, probes=probes,
                     free_level=free_level, further_rounds=further_probes, modes=modes)
     _show(result.table(), "attribution (best first)")
-    from .diagnose.report import write_diagnosis
+    from ..diagnose.report import write_diagnosis
 
     console.print(f"verdict: {result.verdict}  " + " ".join(result.notes) + f"  →  {write_diagnosis(out)}")
 
 
 @app.command()
 def confirm(
-    sim: Path = typer.Argument(..., help=SIM_HELP),
-    real: str = typer.Argument(..., help=REAL_HELP),
+    sim: Path = SIM_ARGUMENT,
+    real: str = REAL_ARGUMENT,
     out: Optional[Path] = typer.Option(None, help=OUT_HELP + " (must hold explanation.json)"),
     grains: Optional[int] = typer.Option(None, min=3, max=10_000, help="grains per class (default: the campaign's)"),
-    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
+    workers: int = workers_option("Dask workers", most=1024),
     effect: Optional[str] = typer.Option(
         None, help="confirm this candidate of the explanation (e.g. a member of a set verdict) instead of "
         "the chosen effect; names as in explanation.csv"),
 ) -> None:
     """Re-simulate with the chosen effect at its fitted θ (new seeds) and measure the remaining gap."""
-    from .diagnose.report import write_diagnosis
-    from .diagnose.stages import run_confirm
+    from ..diagnose.report import write_diagnosis
+    from ..diagnose.stages import run_confirm
 
     out = out or sim / "diagnosis"
     result = run_confirm(sim, real, out, grains, workers, effect=effect)
@@ -142,7 +158,7 @@ def confirm(
 @app.command()
 def report(out: Path = typer.Argument(..., help="a diagnosis directory")) -> None:
     """Write diagnosis.md from the stages found in a diagnosis directory."""
-    from .diagnose.report import write_diagnosis
+    from ..diagnose.report import write_diagnosis
 
     console.print(str(write_diagnosis(out)))
 
@@ -157,8 +173,8 @@ def benchmark(
     seed: int = typer.Option(1, min=0, help="seed of the baseline and of the cases' draws"),
     profile: Optional[str] = typer.Option("qiu2023-basalt-quick", help="parameter profile of every campaign"),
     set_: list[str] = typer.Option(["packing.spheres=150"], "--set", help="configuration overrides"),
-    workers: int = typer.Option(2, min=1, max=1024, help="Dask workers"),
-    probes: str = typer.Option("all", help=PROBES_HELP),
+    workers: int = workers_option("Dask workers", most=1024),
+    probes: str = PROBES_OPTION,
     independent: bool = typer.Option(True, "--independent/--shared-baseline",
                                      help="give every case a baseline campaign of its own (independent draws, as "
                                      "a user's data are), or compare all with one shared baseline (cheaper, biased)"),
@@ -184,7 +200,7 @@ def benchmark(
                                                 "given (strengths only otherwise); --out links to its campaigns"),
 ) -> None:
     """Score the diagnosis on synthetic laboratories whose cause is withheld from it."""
-    from .diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, interim_score, metrics,
+    from ..diagnose.benchmark import (OUTSIDE_KINDS, BenchmarkPlan, confusion, interim_score, metrics,
                                      rescore_benchmark, run_benchmark, write_benchmark_report)
 
     if rescore_from is not None:
