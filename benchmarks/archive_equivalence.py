@@ -24,7 +24,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from crushgen.diagnose.data import from_sweep
+from crushgen.analysis.strength_data import from_sweep
 from crushgen.errors import DataError
 from crushgen.store import RESULTS, Sweep
 

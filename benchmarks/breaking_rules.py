@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from crushgen.postproc.canvas import new_figure, save_png
+from crushgen.canvas import new_figure, save_png
 
 
 def lammps_breaks(a: float, b: float) -> bool:

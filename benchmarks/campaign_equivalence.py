@@ -260,7 +260,7 @@ def main(argv: list[str] | None = None) -> dict:
            + ", ".join(f"{k} {v:.1%}" for k, v in null["per_class"].items())
            + f" of draws, and in at least one class in **{null['any_class']:.1%}**: the test's false-failure rate."), ""]
     if modes:
-        L += [(f"Failure modes (I / II / III; the same grains, classified alike in both: share; p: paired permutation "
+        L += [("Failure modes (I / II / III; the same grains, classified alike in both: share; p: paired permutation "
                "test of equal counts, the two modes of a grain swapped at random):"), "",
               f"| class | n | {a.labels[0]} | {a.labels[1]} | same mode | p |", "|---|---|---|---|---|---|"]
         L += [f"| {m['size_class']} | {m['n']} | {' / '.join(map(str, m['ref']))} | {' / '.join(map(str, m['fast']))} "

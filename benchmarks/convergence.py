@@ -26,25 +26,12 @@ from pathlib import Path
 import numpy as np
 
 from crushgen.config import load_config
-from crushgen.store import LOAD_CELL, read_manifest
-from crushgen.postproc.crush import force_displacement
-
-sys.path.insert(0, str(Path(__file__).parent))
-from quasi_static import _mean, crush, paired_ratio
+from crush_runs import crush_or_resume, early_breaks, mean_of, paired_ratio
 from provenance import write_record, write_page
 
 TOLERANCE = 0.03
 #: a value is unstable when more of the bonds break before the load than at the reference (this share more)
 EARLY_MARGIN = 0.01
-
-
-def early_breaks(run_dir: str) -> float:
-    """Share of the bonds broken when the support first carries 10 % of its peak force."""
-    table = force_displacement(run_dir)
-    f = table[LOAD_CELL].to_numpy()
-    first = int(np.argmax(f >= 0.1 * f.max()))
-    n_bonds = read_manifest(run_dir)["grain"]["bonds"]
-    return float(table["broken"].to_numpy()[first] / n_bonds)
 
 
 def main(argv: list[str] | None = None) -> dict:
@@ -68,7 +55,7 @@ def main(argv: list[str] | None = None) -> dict:
     jobs = [([*base, f"seed={s}", f"{a.knob}={v!r}"], a.profile, a.out) for v in values for s in seeds]
     t0 = time.time()
     with ProcessPoolExecutor(a.workers) as pool:
-        rows = list(pool.map(crush, jobs))
+        rows = list(pool.map(crush_or_resume, jobs))
     by_value = {v: rows[i * len(seeds):(i + 1) * len(seeds)] for i, v in enumerate(values)}
     early = {v: [early_breaks(r["run_dir"]) for r in by_value[v]] for v in values}
     ref = values[0]
@@ -78,12 +65,12 @@ def main(argv: list[str] | None = None) -> dict:
         stable = float(np.mean(early[v])) <= float(np.mean(early[ref])) + EARLY_MARGIN
         table.append({
             "value": v,
-            "mean_peak_force": _mean(by_value[v], "peak_force"),
+            "mean_peak_force": mean_of(by_value[v], "peak_force"),
             "ratio_to_reference": ratio,
-            "mean_steps": _mean(by_value[v], "steps"),
-            "mean_step_at_peak": _mean(by_value[v], "step_at_peak"),
-            "steps_vs_reference": _mean(by_value[v], "steps") / _mean(by_value[ref], "steps"),
-            "mean_ke_at_peak": _mean(by_value[v], "ke_at_peak"),
+            "mean_steps": mean_of(by_value[v], "steps"),
+            "mean_step_at_peak": mean_of(by_value[v], "step_at_peak"),
+            "steps_vs_reference": mean_of(by_value[v], "steps") / mean_of(by_value[ref], "steps"),
+            "mean_ke_at_peak": mean_of(by_value[v], "ke_at_peak"),
             "early_breaks": float(np.mean(early[v])),
             "early_breaks_max": float(np.max(early[v])),
             "stable": stable,

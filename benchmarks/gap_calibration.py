@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats as sps
 
-from crushgen.diagnose.data import StrengthData
+from crushgen.analysis.strength_data import StrengthData
 from crushgen.diagnose.gap import gap_table
 from crushgen.diagnose.stats import row_statistics, statistics, widen
 from provenance import write_record, write_page

@@ -24,19 +24,16 @@ import argparse
 import math
 import os
 import re
-import shutil
 import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from performance import code_version, edit_deck, generate, load_average, one, other_lammps  # noqa: E402
-
-from crushgen.runs.engine import find_engine  # noqa: E402
-from crushgen.runs.launch import run_lammps  # noqa: E402
-from crushgen.store import INPUTS, LOG, MANIFEST  # noqa: E402
-from provenance import write_record, write_page  # noqa: E402
+from crushgen.runs.engine import find_engine
+from crushgen.runs.launch import run_lammps
+from crushgen.store import LOG
+from crush_runs import copy_inputs, edit_deck, generate, one
+from provenance import code_version, load_average, other_lammps, write_page, write_record
 
 #: sphere-steps of each measured run (about 50 s of one serial LAMMPS here)
 WORK = 4.0e7
@@ -46,13 +43,6 @@ LOOP = re.compile(r"^Loop time of ([0-9.eE+-]+) on (\d+) procs for (\d+) steps",
 def cut_deck(run_dir: Path, steps: int) -> None:
     """Run ``steps`` steps of loading, then end as a finished crush does (the chunk loop skipped)."""
     edit_deck(str(run_dir), [[r"^run\s+\d+\s*$", f"run             {steps}\njump            SELF finished"]])
-
-
-def copy_inputs(src: Path, dst: Path) -> Path:
-    if dst.exists():
-        shutil.rmtree(dst)
-    shutil.copytree(src, dst, ignore=lambda d, names: [n for n in names if n not in INPUTS and n != MANIFEST])
-    return dst
 
 
 def loop_time(run_dir: Path) -> tuple[float, int]:

@@ -32,42 +32,33 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
 
 from crushgen.config import load_config
-from crushgen.generator.deck import render
-from crushgen.postproc.canvas import new_figure, save_png
-from crushgen.runs.launch import read_result, run_lammps
+from crushgen.canvas import new_figure, save_png
+from crush_runs import crush_or_resume, mean_of, paired_ratio
 from provenance import write_record, write_page
 
 #: the check the core pipeline states: default speed against a 4× slower one, within 3 %
 CHECK_SPEEDS, CHECK_TOLERANCE = (1.0, 0.25), 0.03
 
 
-def crush(args: tuple[list[str], str | None, str]) -> dict:
-    overrides, profile, out = args
-    run_dir = render(load_config(overrides=overrides, profile=profile), out)
-    row = read_result(run_dir)
-    return row if row is not None and row.get("complete") else run_lammps(run_dir)
-
-
-def paired_ratio(fast: list[dict], slow: list[dict], key: str = "peak_force") -> dict:
-    """Mean per-grain ratio of ``key`` fast/slow with a 95 % t interval (grains in the same order)."""
-    r = np.array([f[key] / s[key] for f, s in zip(fast, slow)])
-    half = stats.t.ppf(0.975, len(r) - 1) * r.std(ddof=1) / np.sqrt(len(r)) if len(r) > 1 else np.nan
-    return {"mean": float(r.mean()), "ci95": [float(r.mean() - half), float(r.mean() + half)], "per_grain": r.tolist()}
-
-
-def _mean(rows: list[dict], key: str) -> float | None:
-    vals = [r[key] for r in rows if r.get(key) is not None]
-    return float(np.mean(vals)) if vals else None
-
-
 def _fmt(x, spec: str = ".3f") -> str:
+    """``x`` formatted, or "n/a" for a value no grain had."""
     return "n/a" if x is None else format(x, spec)
 
 
 def write_figure(curve: list[dict], path: Path, size: str) -> None:
+    """The curve's figure: peak-force ratios to the slowest speed, and the grain's equilibrium at its peak.
+
+    Parameters
+    ----------
+    curve : list of dict
+        The record's ``curve`` (``curve_point`` rows).
+    path : Path
+        The PNG written.
+    size : str
+        The size class, for the title.
+    """
     fig, (ax_f, ax_b) = new_figure(9.0, 3.8, ncols=2)
     # I is unknown when the configuration fixes the platen speed; then plot against the speed itself
     by_number = all(c["quasi_static_number"] is not None for c in curve)
@@ -90,7 +81,8 @@ def write_figure(curve: list[dict], path: Path, size: str) -> None:
     save_png(fig, path)
 
 
-def main(argv: list[str] | None = None) -> dict:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    """The benchmark's command line (``--help``)."""
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="9-12")
     ap.add_argument("--grains", type=int, default=6)
@@ -102,8 +94,126 @@ def main(argv: list[str] | None = None) -> dict:
     ap.add_argument("--out", default="runs/quasi_static")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--results", default=str(Path(__file__).parent / "results"))
-    a = ap.parse_args(argv)
+    return ap.parse_args(argv)
 
+
+def curve_point(k: float, rows: list[dict], slowest: list[dict], v: float, i0: float | None) -> dict:
+    """One speed of the curve: its means over the grains and its paired ratios to the slowest speed.
+
+    Parameters
+    ----------
+    k : float
+        The speed as a multiple of the configured one.
+    rows, slowest : list of dict
+        The result rows of the grains at this speed and at the slowest, in the same grain order.
+    v : float
+        The configured platen speed (m/s).
+    i0 : float or None
+        The configured quasi-static number (None when the configuration fixes the speed).
+
+    Returns
+    -------
+    dict
+    """
+    return {
+        "speed_factor": k,
+        "platen_speed": v * k,
+        "quasi_static_number": None if i0 is None else i0 * k,
+        "mean_peak_force": mean_of(rows, "peak_force"),
+        "mean_peak_force_top": mean_of(rows, "peak_force_top"),
+        "ratio_to_slowest": paired_ratio(rows, slowest),
+        "ratio_to_slowest_top": paired_ratio(rows, slowest, "peak_force_top"),
+        "bottom_top_at_peak": mean_of(rows, "bottom_top_at_peak"),
+        "mean_steps": mean_of(rows, "steps"),
+        "mean_step_at_peak": mean_of(rows, "step_at_peak"),
+        "mean_wall_time": mean_of(rows, "wall_time"),
+        "runs": [{key: r.get(key) for key in ("seed", "spheres", "peak_force", "peak_force_top", "bottom_top_at_peak", "steps",
+                                              "step_at_peak", "wall_time", "run_dir")} for r in rows],
+    }
+
+
+def check(fast: list[dict], slow: list[dict]) -> dict:
+    """The core pipeline's check (``CHECK_SPEEDS``): the record's keys that benchmarks/performance.py reads.
+
+    Parameters
+    ----------
+    fast, slow : list of dict
+        The result rows of the grains at the default speed and at the 4× slower one.
+
+    Returns
+    -------
+    dict
+        The mean ratios with their intervals, for the support and the moving platen, whether the
+        check passes, and the per-grain peaks and steps.
+    """
+    support, top = paired_ratio(fast, slow), paired_ratio(fast, slow, "peak_force_top")
+    return {"mean_ratio": support["mean"], "mean_ratio_ci95": support["ci95"],
+            "mean_ratio_top": top["mean"], "mean_ratio_top_ci95": top["ci95"],
+            "check_passes": bool(abs(support["mean"] - 1) <= CHECK_TOLERANCE),
+            "per_grain": [{"seed": f["seed"], "spheres": f["spheres"], "peak_force": f["peak_force"],
+                           "peak_force_slow": s["peak_force"], "steps": f["steps"], "steps_slow": s["steps"]}
+                          for f, s in zip(fast, slow)]}
+
+
+def _ratio_text(r: dict) -> str:
+    """A paired ratio as the table prints it: mean (95 % interval)."""
+    return f"{r['mean']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f})"
+
+
+def markdown_lines(report: dict, a: argparse.Namespace, spheres: list[int], crushes: int) -> list[str]:
+    """The report's Markdown, one line per list item.
+
+    Parameters
+    ----------
+    report : dict
+        The record.
+    a : argparse.Namespace
+        The command line it was made with.
+    spheres : list of int
+        The sphere counts of its grains, sorted.
+    crushes : int
+        How many crushes it read.
+    """
+    seeds, v, i0 = report["seeds"], report["default_speed"], report["default_quasi_static_number"]
+    lines = [
+        f"# Quasi-static curve ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, {spheres[0]}-{spheres[-1]} spheres)",
+        "",
+        f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; default speed {v:.4g} m/s"
+        + (f" (I = {i0:g})" if i0 is not None else "") + f"; {crushes} crushes, {report['elapsed'] / 60:.0f} min wall time",
+        "",
+        "| speed × default | I | v (m/s) | support peak F (N) | ratio to slowest (95 % CI) "
+        "| moving-platen peak (N) | ratio to slowest (95 % CI) | F_bot/F_top at peak | steps to peak | steps run |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for c in report["curve"]:
+        lines.append(f"| {c['speed_factor']:g} | {_fmt(c['quasi_static_number'], '.3g')} | {c['platen_speed']:.4g} "
+                     f"| {c['mean_peak_force']:.1f} | {_ratio_text(c['ratio_to_slowest'])} "
+                     f"| {c['mean_peak_force_top']:.1f} | {_ratio_text(c['ratio_to_slowest_top'])} "
+                     f"| {_fmt(c['bottom_top_at_peak'])} | {c['mean_step_at_peak']:.0f} | {c['mean_steps']:.0f} |")
+    if "mean_ratio" in report:
+        support = {"mean": report["mean_ratio"], "ci95": report["mean_ratio_ci95"]}
+        top = {"mean": report["mean_ratio_top"], "ci95": report["mean_ratio_top_ci95"]}
+        lines += ["", f"Check (default speed against 4× slower), support peak force, the measure: mean per-grain "
+                      f"ratio {_ratio_text(support)}: {'within' if report['check_passes'] else 'outside'} ±{CHECK_TOLERANCE:.0%}. "
+                      f"The moving platen's peak: {_ratio_text(top)}."]
+    lines += ["", "Figure: `quasi_static.png`. Run directories and per-grain values: `quasi_static.json`."]
+    return lines
+
+
+def main(argv: list[str] | None = None) -> dict:
+    """Crush the grains at every speed (resuming finished crushes) and write the curve's record.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The command line (``sys.argv[1:]`` when None).
+
+    Returns
+    -------
+    dict
+        The record written.
+    """
+    a = parse_args(argv)
     speeds = sorted({float(s) for s in a.speeds.split(",")}, reverse=True)
     base = [f'grain.size_class="{a.size}"', *a.overrides]
     cfg = load_config(overrides=base, profile=a.profile)
@@ -114,65 +224,20 @@ def main(argv: list[str] | None = None) -> dict:
     t0 = time.time()
     # slowest first: the longest crushes start early, so the two workers finish together
     with ProcessPoolExecutor(a.workers) as pool:
-        rows = list(pool.map(crush, jobs[::-1]))[::-1]
+        rows = list(pool.map(crush_or_resume, jobs[::-1]))[::-1]
     by_speed = {k: rows[i * len(seeds):(i + 1) * len(seeds)] for i, k in enumerate(speeds)}
-    slowest = by_speed[speeds[-1]]
-    curve = [{
-        "speed_factor": k,
-        "platen_speed": v * k,
-        "quasi_static_number": None if i0 is None else i0 * k,
-        "mean_peak_force": _mean(by_speed[k], "peak_force"),
-        "mean_peak_force_top": _mean(by_speed[k], "peak_force_top"),
-        "ratio_to_slowest": paired_ratio(by_speed[k], slowest),
-        "ratio_to_slowest_top": paired_ratio(by_speed[k], slowest, "peak_force_top"),
-        "bottom_top_at_peak": _mean(by_speed[k], "bottom_top_at_peak"),
-        "mean_steps": _mean(by_speed[k], "steps"),
-        "mean_step_at_peak": _mean(by_speed[k], "step_at_peak"),
-        "mean_wall_time": _mean(by_speed[k], "wall_time"),
-        "runs": [{key: r.get(key) for key in ("seed", "spheres", "peak_force", "peak_force_top", "bottom_top_at_peak", "steps",
-                                              "step_at_peak", "wall_time", "run_dir")} for r in by_speed[k]],
-    } for k in speeds]
+    curve = [curve_point(k, by_speed[k], by_speed[speeds[-1]], v, i0) for k in speeds]
     report = {"size_class": a.size, "profile": a.profile, "overrides": a.overrides, "grains": a.grains, "seeds": seeds,
               "default_speed": v, "default_quasi_static_number": i0, "curve": curve,
               "engine": rows[0]["engine"], "elapsed": time.time() - t0}
     fast, slow = (by_speed.get(k) for k in CHECK_SPEEDS)
-    if fast and slow:  # the keys benchmarks/performance.py reads
-        check, top = paired_ratio(fast, slow), paired_ratio(fast, slow, "peak_force_top")
-        report.update({"mean_ratio": check["mean"], "mean_ratio_ci95": check["ci95"],
-                       "mean_ratio_top": top["mean"], "mean_ratio_top_ci95": top["ci95"],
-                       "check_passes": bool(abs(check["mean"] - 1) <= CHECK_TOLERANCE),
-                       "per_grain": [{"seed": f["seed"], "spheres": f["spheres"], "peak_force": f["peak_force"],
-                                      "peak_force_slow": s["peak_force"], "steps": f["steps"], "steps_slow": s["steps"]}
-                                     for f, s in zip(fast, slow)]})
+    if fast and slow:
+        report.update(check(fast, slow))
     out = Path(a.results)
     out.mkdir(parents=True, exist_ok=True)
     write_record(out / "quasi_static.json", report)
     write_figure(curve, out / "quasi_static.png", a.size)
-    spheres = sorted({r["spheres"] for r in rows})
-    lines = [
-        f"# Quasi-static curve ({a.size} mm, {a.grains} grains, seeds {seeds[0]}-{seeds[-1]}, {spheres[0]}-{spheres[-1]} spheres)",
-        "",
-        f"engine: {report['engine']['version']}; profile: {a.profile or 'none'}; overrides: {a.overrides or 'none'}; default speed {v:.4g} m/s"
-        + (f" (I = {i0:g})" if i0 is not None else "") + f"; {len(rows)} crushes, {report['elapsed'] / 60:.0f} min wall time",
-        "",
-        "| speed × default | I | v (m/s) | support peak F (N) | ratio to slowest (95 % CI) "
-        "| moving-platen peak (N) | ratio to slowest (95 % CI) | F_bot/F_top at peak | steps to peak | steps run |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-
-    def ratio(r: dict) -> str:
-        return f"{r['mean']:.3f} ({r['ci95'][0]:.3f}-{r['ci95'][1]:.3f})"
-
-    for c in curve:
-        lines.append(f"| {c['speed_factor']:g} | {_fmt(c['quasi_static_number'], '.3g')} | {c['platen_speed']:.4g} "
-                     f"| {c['mean_peak_force']:.1f} | {ratio(c['ratio_to_slowest'])} "
-                     f"| {c['mean_peak_force_top']:.1f} | {ratio(c['ratio_to_slowest_top'])} "
-                     f"| {_fmt(c['bottom_top_at_peak'])} | {c['mean_step_at_peak']:.0f} | {c['mean_steps']:.0f} |")
-    if "mean_ratio" in report:
-        lines += ["", f"Check (default speed against 4× slower), support peak force, the measure: mean per-grain "
-                      f"ratio {ratio(check)}: {'within' if report['check_passes'] else 'outside'} ±{CHECK_TOLERANCE:.0%}. "
-                      f"The moving platen's peak: {ratio(top)}."]
-    lines += ["", "Figure: `quasi_static.png`. Run directories and per-grain values: `quasi_static.json`."]
+    lines = markdown_lines(report, a, sorted({r["spheres"] for r in rows}), len(rows))
     write_page(out / "quasi_static.md", "\n".join(lines) + "\n")
     print("\n".join(lines))
     return report

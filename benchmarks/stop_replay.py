@@ -1,6 +1,9 @@
 """Stop rules replayed on recorded crushes: where each rule would have ended a crush, and what that does
 to σ0, m and the failure modes (issue 8's step economy).
 
+A library module of the benchmark scripts (no command line of its own): ``performance.py`` replays
+its crushes and whole campaigns with it, ``approach.py`` finds recorded crushes with it.
+
     python benchmarks/performance.py --replay DIR [--replay-name N] [--replay-modes]
 
 The trajectory up to a stop does not depend on the rule, so replaying a platen table at the deck's
