@@ -578,7 +578,9 @@ def zero_step_check(run_dir: Path, engine, scratch: Path) -> str:
     """
     work = scratch / "check"
     shutil.copytree(run_dir, work)
-    deck = re.sub(r"^(run\s+)\d+", r"\g<1>0", (work / DECK).read_text(), flags=re.M)
+    # every run, the stop-rule loop's ``run ${chunk_steps}`` too: a slow sampled platen makes a chunk of
+    # hundreds of millions of steps, which a check of the deck must not run
+    deck = re.sub(r"^(run\s+)(\d+|\$\{chunk_steps\})", r"\g<1>0", (work / DECK).read_text(), flags=re.M)
     (work / "in.check").write_text(deck)
     proc = subprocess.run(
         [str(engine.path), "-in", "in.check", "-log", "log.check", "-screen", "screen.check", "-nocite"],
