@@ -3,6 +3,7 @@ with reference data of their own, and records that name no machine's absolute pa
 
 from __future__ import annotations
 
+import functools
 import re
 import subprocess
 from pathlib import Path
@@ -36,8 +37,14 @@ def slug(heading: str) -> str:
     return text.replace(" ", "-")
 
 
+def prose(markdown: Path) -> str:
+    """The text of a Markdown file without its fenced code blocks (no link or heading lives there)."""
+    return re.sub(r"```.*?```", "", markdown.read_text(encoding="utf-8"), flags=re.S)
+
+
+@functools.lru_cache(maxsize=None)
 def anchors(markdown: Path) -> set[str]:
-    text = re.sub(r"```.*?```", "", markdown.read_text(encoding="utf-8"), flags=re.S)
+    text = prose(markdown)
     found = {slug(m.group(1).replace("`", "")) for m in re.finditer(r"^#{1,6}\s+(.+?)\s*#*\s*$", text, flags=re.M)}
     found |= set(re.findall(r"<a\s+(?:name|id)=\"([^\"]+)\"", text))
     return found
@@ -45,8 +52,7 @@ def anchors(markdown: Path) -> set[str]:
 
 def broken_links(markdown: Path) -> list[str]:
     """The relative links of ``markdown`` whose file, or whose heading in a Markdown file, is not there."""
-    text = re.sub(r"```.*?```", "", markdown.read_text(encoding="utf-8"), flags=re.S)
-    text = re.sub(r"`[^`\n]*`", "", text)  # code spans are not links
+    text = re.sub(r"`[^`\n]*`", "", prose(markdown))  # code spans are not links
     broken = []
     for target in LINK.findall(text):
         if re.match(r"^[a-z][a-z+.-]*:", target):  # https:, mailto:

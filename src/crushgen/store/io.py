@@ -101,17 +101,20 @@ def read_text(path: str | Path, what: str = "file") -> str:
         raise DataError(f"{path}: cannot read the {what} ({exc.strerror or exc})", path) from None
 
 
-def _reason(exc: Exception) -> str:
-    return "nested too deeply" if isinstance(exc, RecursionError) else str(exc)
+def _loads(text: str, where: str | Path, what: str) -> Any:
+    """``text`` parsed as JSON; a :class:`DataError` naming ``where`` when it is not JSON or nested too
+    deeply for the parser."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise DataError(f"{where}: damaged {what}, not valid JSON (nested too deeply)", Path(where)) from None
+    except ValueError as exc:  # json.JSONDecodeError among them
+        raise DataError(f"{where}: damaged {what}, not valid JSON ({exc})", Path(where)) from None
 
 
 def read_json(path: str | Path, what: str = "JSON file") -> Any:
     """A JSON document; a :class:`DataError` naming the file when it is unreadable or not JSON."""
-    text = read_text(path, what)
-    try:
-        return json.loads(text)
-    except (json.JSONDecodeError, ValueError, RecursionError) as exc:
-        raise DataError(f"{path}: damaged {what}, not valid JSON ({_reason(exc)})", Path(path)) from None
+    return _loads(read_text(path, what), path, what)
 
 
 def read_json_object(path: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:
@@ -124,11 +127,7 @@ def parse_json_object(text: str, where: str | Path, what: str, required: tuple[s
     checks a file; ``where`` names it in the errors."""
     if not isinstance(text, str):
         raise DataError(f"{where}: damaged {what}: JSON text was expected, found {type(text).__name__}", Path(where))
-    try:
-        value = json.loads(text)
-    except (json.JSONDecodeError, ValueError, RecursionError) as exc:
-        raise DataError(f"{where}: damaged {what}, not valid JSON ({_reason(exc)})", Path(where)) from None
-    return check_json_object(value, where, what, required)
+    return check_json_object(_loads(text, where, what), where, what, required)
 
 
 def check_json_object(value: Any, path: str | Path, what: str, required: tuple[str, ...] = ()) -> dict:

@@ -123,9 +123,10 @@ class PackedRun(RunDir):
         return super().write_failure_mode(mode, features, criteria, target)
 
     def upgrade(self, summarise) -> dict | None:
-        if self.result_version() in (None, SUMMARY_VERSION):
+        version = self.result_version()
+        if version in (None, SUMMARY_VERSION):
             return self.result()
-        raise self._read_only(f"re-summarising its result (summary version {self.result_version()})")
+        raise self._read_only(f"re-summarising its result (summary version {version})")
 
 
 def _stamp(path: Path) -> tuple[int, int]:

@@ -182,11 +182,15 @@ class Sweep:
         if (self.runs / name).is_dir():
             return RunDir(self.runs / name)
         row = packed_rows(self.root).get(name)
-        return None if row is None else PackedRun(self.runs / name, self.root / RUNS_TABLE, row)
+        return None if row is None else self._packed_run(name, row)
 
     def packed_runs(self) -> list[PackedRun]:
         """The runs of this campaign's runs table (none unless it is a packed campaign)."""
-        return [PackedRun(self.runs / name, self.root / RUNS_TABLE, row) for name, row in packed_rows(self.root).items()]
+        return [self._packed_run(name, row) for name, row in packed_rows(self.root).items()]
+
+    def _packed_run(self, name: str, row: dict) -> PackedRun:
+        # addressed where its directory would be, so its result's run_dir names this sweep's runs/<name>
+        return PackedRun(self.runs / name, self.root / RUNS_TABLE, row)
 
     def own_run_dir(self, name: str) -> RunDir:
         return RunDir(self.runs / name)
